@@ -1,0 +1,142 @@
+"""The two implementations that walk flights through time with the closed-loop step function.
+
+* :class:`CompiledFlyer`: the generated C of
+  :func:`~dragaware.layered.closed_loop.closed_loop_step` plus ``rollout_driver.c``, compiled and
+  cached (:func:`~dragaware.layered.backends.compile_library`); flights run in parallel threads,
+  each through all its samples.
+* :class:`PythonFlyer`: the same bookkeeping in NumPy, one batched evaluation of the step per time
+  step through CasADi's evaluator. It needs no compiler and is the reference the C driver is
+  tested against.
+
+Both fill the same output arrays (see :func:`dragaware.layered.rollout.rollout`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import warnings
+from importlib import resources
+
+import numpy as np
+
+from ..vehicle import SE3Gains, Vehicle
+from .backends import BACKENDS, EvaluatorBatch, compile_library, default_threads, generated_source
+from .closed_loop import DT, N_SAMPLE, SAMPLE, closed_loop_step
+
+SPEED_LIMIT = 20.0  # m/s, per world axis (RotorPy's OVER_SPEED)
+RATE_LIMIT = 100.0  # rad/s, per body axis (RotorPy's OVER_SPIN)
+
+_P = ctypes.c_void_p
+
+
+@functools.lru_cache(maxsize=16)
+def flyer(vehicle: Vehicle, controller: str, gains: SE3Gains, degree: int, substeps: int, integrator: str,
+          backend: str = "auto", threads: int | None = None):
+    """The flyer for this configuration, built (and compiled) once per process."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    f = closed_loop_step(vehicle, controller, gains, degree, DT, substeps, integrator)
+    if backend == "casadi":
+        return PythonFlyer(f)
+    try:
+        return CompiledFlyer(f, threads)
+    except (RuntimeError, OSError) as exc:
+        if backend == "compiled":
+            raise
+        warnings.warn(f"falling back to CasADi's evaluator: {exc}", RuntimeWarning, stacklevel=2)
+        return PythonFlyer(f)
+
+
+class CompiledFlyer:
+    """Generated step function + C rollout driver; see module doc."""
+
+    n_sample = N_SAMPLE
+
+    def __init__(self, f, threads: int | None = None):
+        self.threads = threads or default_threads()
+        defines = {
+            "STEP_FN": f.name(), "N_STATE": 17, "N_SAMPLE": N_SAMPLE, "N_RHO": 4, "DT": repr(DT),
+            "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
+            "IDX_POSITION_ERROR": SAMPLE["position_error"], "IDX_SATURATED": SAMPLE["saturated"],
+            "SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w(),
+        }
+        driver = resources.files(__package__).joinpath("rollout_driver.c").read_text()
+        source = generated_source(f) + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
+        self._lib = compile_library(source, "rollout")
+        fn = self._lib.dragaware_rollout
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P,
+                       ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P, _P, _P, _P]
+        self._fn = fn
+
+    def __call__(self, coef, knots, n_total, x0, noise, k_max, rho, out):
+        B, m, n_coef = coef.shape
+        ptr = lambda a: None if a is None else a.ctypes.data  # noqa: E731
+        arrays = [np.ascontiguousarray(a) for a in (coef, knots, n_total, x0)]
+        noise = None if noise is None else np.ascontiguousarray(noise)
+        rho = np.ascontiguousarray(rho, dtype=np.float64)
+        status = self._fn(B, self.threads, m, n_coef, *[ptr(a) for a in arrays], ptr(noise), k_max,
+                          SPEED_LIMIT, RATE_LIMIT, ptr(rho), ptr(out["labels"]), ptr(out["position_error"]),
+                          ptr(out["saturated"]), ptr(out["n_flown"]), ptr(out["crashed"]),
+                          ptr(out["states"]), ptr(out["samples"]))
+        if status:
+            raise RuntimeError("the compiled closed-loop step failed")
+
+
+class PythonFlyer:
+    """The rollout bookkeeping in NumPy over CasADi's evaluator; mirrors ``rollout_driver.c``."""
+
+    n_sample = N_SAMPLE
+
+    def __init__(self, f):
+        self.step = EvaluatorBatch(f)
+
+    def __call__(self, coef, knots, n_total, x0, noise, k_max, rho, out):
+        B, m, _ = coef.shape
+        T = knots[:, -1]
+        interior = knots[:, 1:-1]
+        rows = np.arange(B)
+        x = x0.copy()
+        labels, pos_err, sat, n_flown = out["labels"], out["position_error"], out["saturated"], out["n_flown"]
+        labels[:] = 0.0
+        pos_err[:] = 0.0
+        sat[:] = 0.0
+        n_flown[:] = 0
+        crashed = np.zeros(B, dtype=bool)
+        last_cost = np.zeros((B, len(rho)))
+        last_pos = np.zeros(B)
+        zero = np.zeros((B, 4))
+        for k in range(k_max):
+            live = ~crashed & (k < n_total)
+            if not live.any():
+                break
+            t = np.minimum(k * DT, T)
+            seg = (t[:, None] >= interior).sum(axis=1)
+            tau = t - knots[rows, seg]
+            x_next, smp = self.step(x, coef[rows, seg], tau, zero if noise is None else noise[:, k])
+
+            finite_x = np.isfinite(x).all(axis=1)
+            unsafe = ~finite_x | (np.abs(x[:, 3:6]) > SPEED_LIMIT).any(axis=1) | (np.abs(x[:, 10:13]) > RATE_LIMIT).any(axis=1)
+            counted = live & finite_x & np.isfinite(smp).all(axis=1)
+            cost_k = smp[:, SAMPLE["tracking"], None] + rho * smp[:, SAMPLE["effort"], None]
+            labels[counted] += cost_k[counted]
+            last_cost[counted] = cost_k[counted]
+            last_pos[counted] = smp[counted, SAMPLE["position_error"]]
+            pos_err[counted] += last_pos[counted]
+            sat[counted] += smp[counted, SAMPLE["saturated"]]
+            if out["states"] is not None:
+                out["states"][counted, k] = x[counted]
+                out["samples"][counted, k] = smp[counted]
+            n_flown[counted] += 1
+
+            stop = live & unsafe
+            if stop.any():
+                remaining = (n_total - n_flown)[stop]
+                labels[stop] += last_cost[stop] * remaining[:, None].astype(float)
+                pos_err[stop] += last_pos[stop] * remaining
+                crashed |= stop
+            advance = live & ~stop
+            x[advance] = x_next[advance]
+        sat /= np.maximum(n_flown, 1)
+        out["crashed"][:] = crashed

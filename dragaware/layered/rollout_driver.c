@@ -1,0 +1,80 @@
+/* Closed-loop rollout driver: flies each flight through all its samples with the generated step
+ * function STEP_FN(x, coef, tau, noise) -> (x_next, sample). The bookkeeping mirrors
+ * dragaware/layered/rollout.py::_fly_python line for line; the tests check the two agree.
+ * Flights are independent, so the outer loop runs in parallel (OpenMP); each flight's state stays
+ * in cache for its whole flight. Prepended at build time: the generated STEP_FN and the #defines
+ * N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, IDX_SATURATED, SZ_ARG, SZ_RES,
+ * SZ_IW, SZ_W, N_RHO, DT. */
+#include <math.h>
+#include <string.h>
+
+static int all_finite(const double* v, int n) {
+  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const double* coef,
+                      const double* knots, const long long* n_total, const double* x0,
+                      const double* noise, long long k_max, double speed_limit, double rate_limit,
+                      const double* rho, double* labels, double* position_error, double* saturated,
+                      long long* n_flown, unsigned char* crashed, double* states, double* samples) {
+  int failed = 0;
+  #pragma omp parallel num_threads(threads) reduction(|:failed)
+  {
+    const casadi_real* arg[SZ_ARG];
+    casadi_real* res[SZ_RES];
+    casadi_int iw[SZ_IW > 0 ? SZ_IW : 1];
+    casadi_real w[SZ_W > 0 ? SZ_W : 1];
+    double x[N_STATE], x_next[N_STATE], smp[N_SAMPLE], tau;
+    static const double zero_noise[4] = {0, 0, 0, 0};
+    long long b;
+    #pragma omp for schedule(dynamic, 16)
+    for (b = 0; b < n_flights; ++b) {
+      const double* kn = knots + b * (m + 1);
+      const double T = kn[m];
+      double last_cost[N_RHO] = {0}, last_pos = 0.0;
+      double* lab = labels + b * N_RHO;
+      for (int r = 0; r < N_RHO; ++r) lab[r] = 0.0;
+      position_error[b] = 0.0; saturated[b] = 0.0; n_flown[b] = 0; crashed[b] = 0;
+      memcpy(x, x0 + b * N_STATE, sizeof(x));
+      for (long long k = 0; k < n_total[b]; ++k) {
+        double t = k * DT;
+        if (t > T) t = T;
+        int seg = 0;
+        for (int i = 1; i < m; ++i) seg += (t >= kn[i]);
+        tau = t - kn[seg];
+        arg[0] = x; arg[1] = coef + (b * m + seg) * n_coef; arg[2] = &tau;
+        arg[3] = noise ? noise + (b * k_max + k) * 4 : zero_noise;
+        res[0] = x_next; res[1] = smp;
+        if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
+
+        int finite_x = all_finite(x, N_STATE);
+        int unsafe = !finite_x;
+        for (int i = 3; i < 6; ++i) unsafe |= fabs(x[i]) > speed_limit;
+        for (int i = 10; i < 13; ++i) unsafe |= fabs(x[i]) > rate_limit;
+        if (finite_x && all_finite(smp, N_SAMPLE)) {
+          for (int r = 0; r < N_RHO; ++r) {
+            last_cost[r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];
+            lab[r] += last_cost[r];
+          }
+          last_pos = smp[IDX_POSITION_ERROR];
+          position_error[b] += last_pos;
+          saturated[b] += smp[IDX_SATURATED];
+          if (states) memcpy(states + (b * k_max + k) * N_STATE, x, sizeof(x));
+          if (samples) memcpy(samples + (b * k_max + k) * N_SAMPLE, smp, sizeof(smp));
+          n_flown[b] += 1;
+        }
+        if (unsafe) {
+          double remaining = (double)(n_total[b] - n_flown[b]);
+          for (int r = 0; r < N_RHO; ++r) lab[r] += last_cost[r] * remaining;
+          position_error[b] += last_pos * remaining;
+          crashed[b] = 1;
+          break;
+        }
+        memcpy(x, x_next, sizeof(x));
+      }
+      saturated[b] /= (n_flown[b] > 0 ? (double)n_flown[b] : 1.0);
+    }
+  }
+  return failed;
+}

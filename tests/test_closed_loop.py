@@ -1,0 +1,107 @@
+"""The closed loop against RotorPy 3.0.0 (solve_ivp RK45, rtol 1e-9, atol 1e-11), same plan, no noise."""
+
+import numpy as np
+import pytest
+
+from rotorpy_oracle import fly_rotorpy
+from dragaware import dynamics, spline
+from dragaware.layered.closed_loop import SAMPLE
+from dragaware.layered.rollout import RHO_BARS, rollout
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+
+def _picks(flight_pool):
+    pts, yaw, dur, C = flight_pool
+    r = rollout(C, dur, record=False)
+    calm = [i for i in range(len(C)) if r.saturated_fraction[i] == 0][:2]
+    saturating = [i for i in range(len(C)) if r.saturated_fraction[i] > 0.02][:2]
+    assert len(calm) == 2 and len(saturating) == 2
+    return calm, saturating
+
+
+def _labels_from(states, controls, flat_samples, yaw_of):
+    """Labels of DESIGN.md computed from RotorPy's trajectory (our definition, their numbers)."""
+    out = np.zeros(len(RHO_BARS))
+    for x, c, (p_ref, v_ref) in zip(states, controls, flat_samples):
+        e_yaw = yaw_of(x[6:10]) - yaw_of(c["R_des"])
+        e_yaw = np.arctan2(np.sin(e_yaw), np.cos(e_yaw))
+        track = np.sum((x[0:3] - p_ref) ** 2) + np.sum((x[3:6] - v_ref) ** 2) + e_yaw**2
+        effort = c["cmd_thrust"] ** 2 + np.sum(c["cmd_moment"] ** 2)
+        out += track + np.asarray(RHO_BARS) * effort
+    return out
+
+
+def _hopf_yaw(q_or_R):
+    from scipy.spatial.transform import Rotation
+
+    R = q_or_R if np.ndim(q_or_R) == 2 else Rotation.from_quat(q_or_R).as_matrix()
+    b = R[:, 2]
+    H = np.array([[1 - b[0] ** 2 / (1 + b[2]), -b[0] * b[1] / (1 + b[2]), b[0]],
+                  [-b[0] * b[1] / (1 + b[2]), 1 - b[1] ** 2 / (1 + b[2]), b[1]], [-b[0], -b[1], b[2]]])
+    M = H.T @ R
+    return np.arctan2(M[1, 0], M[0, 0])
+
+
+@pytest.mark.parametrize("controller", ["se3", "se3-drag"])
+def test_closed_loop_matches_rotorpy(flight_pool, controller):
+    pts, yaw, dur, C = flight_pool
+    calm, saturating = _picks(flight_pool)
+    for i in calm + saturating:
+        tk = spline.knot_times(dur[i])
+        ours = rollout(C[i], dur[i], controller=controller, backend="compiled")
+        n = int(ours.n_total[0])
+        x0 = dynamics.hover_state(CRAZYFLIE_PAPER, C[i, 0, :3, 0], C[i, 0, 3, 0])
+        X, controls = fly_rotorpy(CRAZYFLIE_PAPER, C[i], tk, n, controller == "se3-drag", x0=x0)
+        assert len(X) == ours.n_flown[0] and bool(ours.crashed[0]) == (len(X) < n)
+        err = np.abs(ours.states[0, :len(X), 0:3] - X[:, 0:3]).max()
+        assert err <= (1e-4 if i in calm else 2e-3), (i, err)
+        ts = np.arange(len(X)) * 0.01
+        p_ref = spline.evaluate(C[i], tk, ts, 0)[:, :3]
+        v_ref = spline.evaluate(C[i], tk, ts, 1)[:, :3]
+        theirs = _labels_from(X, controls, zip(p_ref, v_ref), _hopf_yaw)
+        np.testing.assert_allclose(ours.labels[0], theirs, rtol=0.01)
+        np.testing.assert_allclose(ours.samples[0, :len(X), SAMPLE["x_ref"]:SAMPLE["z_ref"] + 1], p_ref, atol=1e-9)
+
+
+def test_compiled_equals_evaluator_with_noise(flight_pool):
+    pts, yaw, dur, C = flight_pool
+    a = rollout(C[:12], dur[:12], motor_noise=100.0, seed=7, backend="compiled")
+    b = rollout(C[:12], dur[:12], motor_noise=100.0, seed=7, backend="casadi")
+    np.testing.assert_array_equal(a.n_flown, b.n_flown)
+    np.testing.assert_allclose(a.labels, b.labels, rtol=1e-9)
+    scale = np.nanmax(np.abs(b.states), axis=(0, 1))
+    assert np.nanmax(np.abs(a.states - b.states) / scale) < 1e-9
+    np.testing.assert_allclose(a.saturated_fraction, b.saturated_fraction, rtol=1e-12)
+
+
+def test_noise_stream_does_not_depend_on_batch_layout(flight_pool):
+    pts, yaw, dur, C = flight_pool
+    whole = rollout(C[:10], dur[:10], motor_noise=100.0, seed=3, record=False)
+    part = rollout(C[4:7], dur[4:7], motor_noise=100.0, seed=3, flight_index=np.arange(4, 7), record=False)
+    np.testing.assert_array_equal(whole.labels[4:7], part.labels)
+    again = rollout(C[:10], dur[:10], motor_noise=100.0, seed=3, record=False, threads=1)
+    np.testing.assert_array_equal(whole.labels, again.labels)
+    other = rollout(C[:10], dur[:10], motor_noise=100.0, seed=4, record=False)
+    assert not np.array_equal(whole.labels, other.labels)
+
+
+def test_crash_is_flagged_and_label_completed():
+    """A reference that moves 30 m in 0.5 s, flown by a vehicle whose rotors may spin 40 times faster
+    than the Crazyflie's (the real one saturates and lags instead): it passes 20 m/s and is stopped."""
+    import dataclasses
+
+    strong = dataclasses.replace(CRAZYFLIE_PAPER, rotor_speed_max=1e5)
+    pts = np.array([[0, 0, 0], [30.0, 0, 0], [30, 0.5, 0], [30, 0.5, 0.6]])
+    d = np.array([0.5, 0.5, 0.5])
+    from dragaware.layered.minsnap import minsnap_coefficients
+
+    C = minsnap_coefficients(pts, np.zeros(4), d)
+    for backend in ("compiled", "casadi"):
+        r = rollout(C, d, vehicle=strong, backend=backend)
+        assert r.crashed[0] and r.n_flown[0] < r.n_total[0]
+        assert np.isfinite(r.labels).all() and np.isfinite(r.position_error).all()
+        flown = r.samples[0, : r.n_flown[0]]
+        last = flown[-1, SAMPLE["tracking"]]
+        expect0 = flown[:, SAMPLE["tracking"]].sum() + last * (r.n_total[0] - r.n_flown[0])
+        np.testing.assert_allclose(r.labels[0, 0], expect0, rtol=1e-12)
+        assert r.labels[0, 0] >= flown[:, SAMPLE["tracking"]].sum()
