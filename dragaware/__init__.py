@@ -1,1 +1,14 @@
-"""dragaware."""
+"""dragaware: drag-aware quadrotor trajectory planning (Zhang, Srikanthan, Folk, Kumar, Matni, L4DC 2024).
+
+    import dragaware as da
+    plan = da.plan([[0, 0, 0], [1, 2, 0.5], [2, 0, 1]], planner="minsnap")
+    run = da.simulate(plan, controller="se3")
+    run.position_error, run.cost(0.1), run.crashed
+"""
+
+from .api import Plan, Rollout, plan, simulate
+from .errors import InputError
+from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
+
+__version__ = "0.1.0"
+__all__ = ["Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]

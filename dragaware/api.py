@@ -1,0 +1,198 @@
+"""The Python API of CONTRACTS.md: ``plan``, ``simulate``, ``Plan``, ``Rollout``."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import io, spline
+from .errors import InputError
+from .keyframes import validate_keyframes
+from .layered.closed_loop import SAMPLE
+from .layered.minsnap import minsnap_coefficients
+from .layered.rollout import RHO_BARS, FlightBatch, rollout
+from .layered.se3 import CONTROLLERS
+from .vehicle import get_vehicle
+
+PLANNERS = ("minsnap",)
+
+
+@dataclass
+class Plan:
+    """A reference through keyframes: coefficients (m, 4, n+1) [segment, (x, y, z, yaw), power]."""
+
+    planner: str
+    waypoints: np.ndarray
+    yaw: np.ndarray
+    durations: np.ndarray
+    coefficients: np.ndarray
+    objective: dict = field(default_factory=dict)
+    status: dict = field(default_factory=dict)
+    model: dict | None = None
+
+    @property
+    def t_keyframes(self) -> np.ndarray:
+        """Keyframe times, s, starting at 0."""
+        return spline.knot_times(self.durations)
+
+    @property
+    def duration(self) -> float:
+        return float(self.durations.sum())
+
+    def vector(self) -> np.ndarray:
+        """The decision vector c (4 m (n+1),), ordered (x, y, z, yaw) > segment > power."""
+        return spline.coefficients_to_vector(self.coefficients)
+
+    def evaluate(self, t, order: int = 0) -> np.ndarray:
+        """(len(t), 4) values of the order-th derivative of (x, y, z, yaw) at times t, s."""
+        return spline.evaluate(self.coefficients, self.t_keyframes, np.atleast_1d(t), order)
+
+    def to_dict(self) -> dict:
+        segs = [
+            {"duration": float(d), **{v: seg[i].tolist() for i, v in enumerate(("x", "y", "z", "yaw"))}}
+            for d, seg in zip(self.durations, self.coefficients)
+        ]
+        return {
+            "format": io.PLAN_FORMAT,
+            "planner": self.planner,
+            "waypoints": self.waypoints.tolist(),
+            "yaw": self.yaw.tolist(),
+            "t_keyframes": self.t_keyframes.tolist(),
+            "segments": segs,
+            "objective": self.objective,
+            "status": self.status,
+            "model": self.model,
+        }
+
+    def save(self, path, crazyflie_csv=None) -> None:
+        """Write PLAN.json (and optionally the Crazyflie CSV); both atomically."""
+        text = io.crazyflie_csv(self.durations, self.coefficients) if crazyflie_csv else None
+        io.write_json(path, self.to_dict())
+        if text is not None:
+            io.write_atomic(crazyflie_csv, text)
+
+    @classmethod
+    def from_dict(cls, obj: dict, source: str = "plan") -> "Plan":
+        if obj.get("format") != io.PLAN_FORMAT:
+            raise InputError(f"{source} is not a {io.PLAN_FORMAT} file (format: {obj.get('format')!r})")
+        try:
+            segs = obj["segments"]
+            durations = np.array([s["duration"] for s in segs], dtype=float)
+            C = np.array([[s[v] for v in ("x", "y", "z", "yaw")] for s in segs], dtype=float)
+            waypoints = np.array(obj["waypoints"], dtype=float)
+            yaw = np.array(obj["yaw"], dtype=float)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{source} is malformed: {exc}") from None
+        m = len(durations)
+        if m < 1 or C.ndim != 3 or C.shape[:2] != (m, 4) or C.shape[2] < 2:
+            raise InputError(f"{source} is malformed: segments must hold x, y, z, yaw coefficient lists of one length")
+        if waypoints.shape != (m + 1, 3) or yaw.shape != (m + 1,):
+            raise InputError(f"{source} is malformed: {m} segments need {m + 1} waypoints and yaw angles")
+        if not (np.isfinite(C).all() and np.isfinite(durations).all() and np.isfinite(waypoints).all() and np.isfinite(yaw).all()):
+            raise InputError(f"{source} contains a non-finite number")
+        if (durations <= 0).any():
+            raise InputError(f"{source} has a segment of non-positive duration")
+        return cls(obj.get("planner", "unknown"), waypoints, yaw, durations, C,
+                   obj.get("objective") or {}, obj.get("status") or {}, obj.get("model"))
+
+    @classmethod
+    def load(cls, path) -> "Plan":
+        return cls.from_dict(io.read_json(path, "plan"), f"plan file {str(path)!r}")
+
+
+def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False) -> Plan:
+    """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s)."""
+    if planner not in PLANNERS:
+        raise InputError(f"unknown planner {planner!r}; available: {', '.join(PLANNERS)}")
+    if model is not None or weight is not None or verify:
+        raise InputError("the min-snap planner takes no model, weight or verification")
+    kf = validate_keyframes(points, yaw, v_avg)
+    t0 = time.perf_counter()
+    d = spline.time_allocation(kf.points, kf.v_avg)
+    C = minsnap_coefficients(kf.points, kf.yaw, d)
+    elapsed = time.perf_counter() - t0
+    c = spline.coefficients_to_vector(C)
+    snap = float(c @ spline.snap_cost_matrix(d) @ c)
+    return Plan(
+        planner, kf.points, kf.yaw, d, C,
+        objective={"snap": snap, "tracking_cost_predicted": None, "weight": None},
+        status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
+    )
+
+
+class Rollout:
+    """One closed-loop flight of a plan: states, samples, labels and the evaluation metrics."""
+
+    def __init__(self, plan: Plan, batch: FlightBatch, controller: str, vehicle, motor_noise: float, seed: int):
+        n = int(batch.n_flown[0])
+        self.plan, self.controller, self.vehicle = plan, controller, vehicle
+        self.motor_noise, self.seed = motor_noise, seed
+        self.t = batch.t[:n]
+        self.states = batch.states[0, :n]
+        self.samples = batch.samples[0, :n]
+        self.labels = batch.labels[0]
+        self.position_error = float(batch.position_error[0])
+        self.saturated_fraction = float(batch.saturated_fraction[0])
+        self.crashed = bool(batch.crashed[0])
+
+    def cost(self, rho_bar: float) -> float:
+        """Tracking cost label cost(rho_bar) of DESIGN.md, rho_bar in (0, 0.1, 0.5, 1)."""
+        for r, v in zip(RHO_BARS, self.labels):
+            if math.isclose(r, float(rho_bar), abs_tol=1e-12):
+                return float(v)
+        raise InputError(f"rho_bar must be one of {RHO_BARS}, got {rho_bar}")
+
+    def sample(self, name: str) -> np.ndarray:
+        return self.samples[:, SAMPLE[name]]
+
+    @property
+    def waypoint_error(self) -> list[float]:
+        """Distance (m) between the vehicle and each keyframe at its keyframe time (NaN after a crash)."""
+        out = []
+        for tk, w in zip(self.plan.t_keyframes, self.plan.waypoints):
+            k = int(round(tk / 0.01))
+            out.append(float(np.linalg.norm(self.states[k, 0:3] - w)) if k < len(self.states) else float("nan"))
+        return out
+
+    def summary(self) -> dict:
+        return {
+            "cost": {f"{r:g}": float(v) for r, v in zip(RHO_BARS, self.labels)},
+            "position_error": self.position_error,
+            "waypoint_error": [None if math.isnan(e) else e for e in self.waypoint_error],
+            "crashed": self.crashed,
+            "saturated_fraction": self.saturated_fraction,
+            "controller": self.controller,
+            "vehicle": self.vehicle.name,
+            "motor_noise": self.motor_noise,
+            "seed": self.seed,
+        }
+
+    def log_rows(self) -> np.ndarray:
+        """Rows of LOG.csv (see io.LOG_COLUMNS)."""
+        s = self.samples
+        cols = [self.t[:, None], self.states,
+                s[:, SAMPLE["x_ref"]:SAMPLE["yaw_ref"] + 1], s[:, SAMPLE["yaw"]:SAMPLE["mz_cmd"] + 1]]
+        return np.hstack(cols)
+
+    def save_log(self, path) -> None:
+        io.write_atomic(path, io.csv_text(io.LOG_COLUMNS, self.log_rows()))
+
+
+def simulate(plan: Plan, controller: str = "se3", motor_noise: float | None = 0.0, seed: int = 0,
+             vehicle="crazyflie-paper", backend: str = "auto") -> Rollout:
+    """Fly a plan closed-loop at 100 Hz. ``motor_noise`` in rad/s (None: the vehicle preset's value)."""
+    if controller not in CONTROLLERS:
+        raise InputError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
+    try:
+        vehicle = get_vehicle(vehicle)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    noise = vehicle.motor_noise_std if motor_noise is None else float(motor_noise)
+    if not math.isfinite(noise) or noise < 0:
+        raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")
+    batch = rollout(plan.coefficients, plan.durations, vehicle, controller, noise, seed, backend=backend)
+    return Rollout(plan, batch, controller, vehicle, noise, seed)

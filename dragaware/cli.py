@@ -1,0 +1,104 @@
+"""The ``dragaware`` command (CONTRACTS.md). Bad input: exit 2 with one ``error: ...`` line, no traceback."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from .errors import InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: one line, exit 2
+        sys.stderr.write(f"error: {message}\n")
+        sys.exit(2)
+
+
+def _finite_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return v
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from .api import PLANNERS
+    from .layered.se3 import CONTROLLERS
+    from .vehicle import PRESETS
+
+    p = _Parser(prog="dragaware", description="Drag-aware quadrotor trajectory planning.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    pl = sub.add_parser("plan", help="plan a reference through keyframes")
+    pl.add_argument("keyframes", help="KEYFRAMES.json")
+    pl.add_argument("--planner", choices=PLANNERS, default="minsnap")
+    pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
+    pl.add_argument("--out", required=True, help="PLAN.json to write")
+    pl.add_argument("--crazyflie-csv", default=None, help="also write the Crazyflie polynomial CSV")
+
+    si = sub.add_parser("simulate", help="fly a plan closed-loop at 100 Hz")
+    si.add_argument("plan", help="PLAN.json")
+    si.add_argument("--controller", choices=CONTROLLERS, default="se3")
+    si.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
+    si.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
+    si.add_argument("--seed", type=int, default=0)
+    si.add_argument("--out", required=True, help="LOG.csv to write")
+    si.add_argument("--summary", default=None, help="SUMMARY.json to write")
+
+    de = sub.add_parser("demo", help="plan the bundled keyframes, fly them with both controllers, write a report")
+    de.add_argument("--out", default="out/demo")
+    return p
+
+
+def _plan(args) -> None:
+    from . import api, io
+
+    kf = io.read_keyframes(args.keyframes)
+    v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
+    result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg)
+    result.save(args.out, crazyflie_csv=args.crazyflie_csv)
+    print(f"{result.planner}: {len(result.durations)} segments, {result.duration:.3f} s, snap {result.objective['snap']:.4g} -> {args.out}")
+
+
+def _simulate(args) -> None:
+    from . import api, io
+
+    plan = api.Plan.load(args.plan)
+    run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle)
+    summary = run.summary()
+    text = io.csv_text(io.LOG_COLUMNS, run.log_rows())
+    if args.summary:
+        io.write_json(args.summary, summary)
+    io.write_atomic(args.out, text)
+    print(f"{args.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
+
+
+def main(argv=None) -> int:
+    try:
+        args = _build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error already printed (2)
+        return int(exc.code or 0)
+    try:
+        if args.command == "plan":
+            _plan(args)
+        elif args.command == "simulate":
+            _simulate(args)
+        elif args.command == "demo":
+            from .demo import run_demo
+
+            run_demo(args.out)
+    except InputError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted\n")
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
