@@ -1,16 +1,10 @@
-"""Batched evaluation of a CasADi step function: generated C compiled with gcc, or CasADi's evaluator.
+"""Ways to run a CasADi function fast: its generated C compiled with gcc, or CasADi's evaluator.
 
-A backend evaluates ``f(in_0[b], ..., in_k[b]) -> (out_0[b], ...)`` for every row b of row-major
-(B, n_i) float64 arrays. Two implementations of the same function:
-
-* ``CompiledBatch``: CasADi generates C for one flight; a small C driver loops over the batch
-  (OpenMP over the machine's cores) and the library is compiled once with ``gcc -O3`` and cached
-  under ``$DRAGAWARE_CACHE`` (default ``~/.cache/dragaware``), keyed by a hash of the generated
-  source, the compiler flags and the CPU. Compilation writes to a temporary name, then renames.
-* ``EvaluatorBatch``: ``f.map(B)`` in CasADi's own virtual machine; needs no compiler.
-
-``batch_backend(f, "auto")`` takes the compiled path where a compiler works and falls back to the
-evaluator with a warning. The tests check both give the same numbers.
+* :func:`compile_library`: C source (CasADi's generated code plus a driver) compiled once with
+  ``gcc -O3 -fopenmp`` and cached under ``$DRAGAWARE_CACHE`` (default ``~/.cache/dragaware``), keyed
+  by a hash of the source, the compiler flags, the CPU and CasADi's version. Compilation writes to
+  a temporary name, then renames, so concurrent processes never load a half-written library.
+* :class:`EvaluatorBatch`: ``f.map(B)`` in CasADi's own virtual machine; needs no compiler.
 """
 
 from __future__ import annotations
@@ -22,7 +16,6 @@ import platform
 import shutil
 import subprocess
 import tempfile
-import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -54,38 +47,6 @@ def _cpu_tag() -> str:
     return platform.machine() + hashlib.sha256(flags.encode()).hexdigest()[:12]
 
 
-def _driver_source(f: ca.Function) -> str:
-    n_in, n_out = f.n_in(), f.n_out()
-    sizes_in = [f.nnz_in(i) for i in range(n_in)]
-    sizes_out = [f.nnz_out(i) for i in range(n_out)]
-    name = f.name()
-    ins = ", ".join(f"const double* in{i}" for i in range(n_in))
-    outs = ", ".join(f"double* out{i}" for i in range(n_out))
-    set_args = "\n".join(f"      arg[{i}] = in{i} + b * {s};" for i, s in enumerate(sizes_in))
-    set_res = "\n".join(f"      res[{i}] = out{i} + b * {s};" for i, s in enumerate(sizes_out))
-    return f"""
-/* dragaware batch driver {_DRIVER_VERSION}: evaluate {name} on every row of row-major arrays. */
-int dragaware_batch(long long n, int threads, {ins}, {outs}) {{
-  int failed = 0;
-  #pragma omp parallel num_threads(threads) reduction(|:failed)
-  {{
-    const casadi_real* arg[{max(f.sz_arg(), 1)}];
-    casadi_real* res[{max(f.sz_res(), 1)}];
-    casadi_int iw[{max(f.sz_iw(), 1)}];
-    casadi_real w[{max(f.sz_w(), 1)}];
-    long long b;
-    #pragma omp for schedule(static)
-    for (b = 0; b < n; ++b) {{
-{set_args}
-{set_res}
-      if ({name}(arg, res, iw, w, 0)) failed = 1;
-    }}
-  }}
-  return failed;
-}}
-"""
-
-
 def generated_source(f: ca.Function) -> str:
     """CasADi's C code for f (no header, double precision)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -115,30 +76,6 @@ def compile_library(source: str, stem: str) -> ctypes.CDLL:
     return ctypes.CDLL(str(target))
 
 
-class CompiledBatch:
-    """``f`` as generated C with a batch driver, compiled once and cached; see module doc."""
-
-    def __init__(self, f: ca.Function, threads: int | None = None):
-        self.f = f
-        self.threads = threads or default_threads()
-        self.sizes_in = [f.nnz_in(i) for i in range(f.n_in())]
-        self.sizes_out = [f.nnz_out(i) for i in range(f.n_out())]
-        lib = compile_library(generated_source(f) + _driver_source(f), f.name() + "_batch")
-        fn = lib.dragaware_batch
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_int] + [ctypes.c_void_p] * (len(self.sizes_in) + len(self.sizes_out))
-        self._lib, self._fn = lib, fn
-
-    def __call__(self, *inputs: np.ndarray) -> tuple[np.ndarray, ...]:
-        n = inputs[0].shape[0]
-        args = [np.ascontiguousarray(a, dtype=np.float64).reshape(n, s) for a, s in zip(inputs, self.sizes_in)]
-        outs = [np.empty((n, s)) for s in self.sizes_out]
-        status = self._fn(n, self.threads, *[a.ctypes.data for a in args], *[o.ctypes.data for o in outs])
-        if status:
-            raise RuntimeError(f"{self.f.name()} failed in compiled code")
-        return tuple(outs)
-
-
 class EvaluatorBatch:
     """``f`` mapped over the batch in CasADi's evaluator (no compiler needed)."""
 
@@ -156,18 +93,3 @@ class EvaluatorBatch:
         res = fmap(*args)
         res = res if isinstance(res, (tuple, list)) else (res,)
         return tuple(np.array(r).T.copy() for r in res)
-
-
-def batch_backend(f: ca.Function, backend: str = "auto", threads: int | None = None):
-    """A batched evaluator of f: ``compiled``, ``casadi`` or ``auto`` (compiled, else the evaluator)."""
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
-    if backend == "casadi":
-        return EvaluatorBatch(f)
-    try:
-        return CompiledBatch(f, threads)
-    except (RuntimeError, OSError) as exc:
-        if backend == "compiled":
-            raise
-        warnings.warn(f"falling back to CasADi's evaluator: {exc}", RuntimeWarning, stacklevel=2)
-        return EvaluatorBatch(f)

@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import dynamics, spline
 from ..vehicle import PAPER_GAINS, SE3Gains, Vehicle, get_vehicle
-from .flyers import DT, RATE_LIMIT, SPEED_LIMIT, flyer
+from .flyers import DT, RATE_LIMIT, SPEED_LIMIT, flyer  # noqa: F401  (limits re-exported, see module doc)
 
 RHO_BARS = (0.0, 0.1, 0.5, 1.0)
 FLIGHT_CHUNK = 2048  # flights per driver call: bounds the noise buffer and paces the progress bar
