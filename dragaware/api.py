@@ -118,7 +118,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     snap = float(c @ spline.snap_cost_matrix(d) @ c)
     return Plan(
         planner, kf.points, kf.yaw, d, C,
-        objective={"snap": snap, "tracking_cost_predicted": None, "weight": None},
+        objective={"snap": snap, "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
         status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
     )
 

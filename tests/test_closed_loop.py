@@ -105,3 +105,39 @@ def test_crash_is_flagged_and_label_completed():
         expect0 = flown[:, SAMPLE["tracking"]].sum() + last * (r.n_total[0] - r.n_flown[0])
         np.testing.assert_allclose(r.labels[0, 0], expect0, rtol=1e-12)
         assert r.labels[0, 0] >= flown[:, SAMPLE["tracking"]].sum()
+
+
+def test_hummingbird_flies_as_in_rotorpy():
+    """Nothing is wired to the Crazyflie: the 0.5 kg Hummingbird, with translational lift, agrees too."""
+    from dragaware.layered.minsnap import minsnap_coefficients
+    from dragaware.vehicle import HUMMINGBIRD
+
+    pts = np.array([[0, 0, 1.0], [1.5, 0.5, 1.5], [2.5, 2.0, 1.0], [1.0, 3.0, 2.0]])
+    yaw = np.array([0, 0.4, -0.3, 0.2])
+    d = spline.time_allocation(pts, 1.5)
+    C = minsnap_coefficients(pts, yaw, d)
+    ours = rollout(C, d, vehicle=HUMMINGBIRD)
+    x0 = dynamics.hover_state(HUMMINGBIRD, pts[0], yaw[0])
+    X, _ = fly_rotorpy(HUMMINGBIRD, C, spline.knot_times(d), int(ours.n_total[0]), x0=x0)
+    assert len(X) == ours.n_flown[0] and not ours.crashed[0]
+    assert np.abs(ours.states[0, :, 0:3] - X[:, 0:3]).max() <= 1e-4
+
+
+def test_no_compiler_falls_back_to_the_evaluator(flight_pool, monkeypatch, tmp_path):
+    from dragaware.layered import flyers
+
+    pts, yaw, dur, C = flight_pool
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setenv("DRAGAWARE_CACHE", str(tmp_path))
+    flyers.flyer.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="falling back"):
+            slow = rollout(C[:3], dur[:3], backend="auto", substeps=3)
+        with pytest.raises(RuntimeError, match="no C compiler"):
+            rollout(C[:3], dur[:3], backend="compiled", substeps=3)
+    finally:
+        flyers.flyer.cache_clear()
+    monkeypatch.delenv("CC")
+    fast = rollout(C[:3], dur[:3], backend="compiled", substeps=3)
+    np.testing.assert_allclose(slow.labels, fast.labels, rtol=1e-9)
+    assert list(tmp_path.glob("rollout_*.so"))  # compiled into the cache folder, once CC works
