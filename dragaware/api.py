@@ -13,7 +13,7 @@ from .errors import InputError
 from .keyframes import validate_keyframes
 from .layered.closed_loop import SAMPLE
 from .layered.minsnap import minsnap_coefficients
-from .layered.rollout import RHO_BARS, FlightBatch, rollout
+from .layered.rollout import FlightBatch, rho_index, rollout
 from .layered.se3 import CONTROLLERS
 from .vehicle import get_vehicle
 
@@ -134,16 +134,17 @@ class Rollout:
         self.states = batch.states[0, :n]
         self.samples = batch.samples[0, :n]
         self.labels = batch.labels[0]
+        self.rho_bars = batch.rho_bars
         self.position_error = float(batch.position_error[0])
         self.saturated_fraction = float(batch.saturated_fraction[0])
         self.crashed = bool(batch.crashed[0])
 
     def cost(self, rho_bar: float) -> float:
         """Tracking cost label cost(rho_bar) of DESIGN.md, rho_bar in (0, 0.1, 0.5, 1)."""
-        for r, v in zip(RHO_BARS, self.labels):
-            if math.isclose(r, float(rho_bar), abs_tol=1e-12):
-                return float(v)
-        raise InputError(f"rho_bar must be one of {RHO_BARS}, got {rho_bar}")
+        try:
+            return float(self.labels[rho_index(self.rho_bars, rho_bar)])
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
 
     def sample(self, name: str) -> np.ndarray:
         return self.samples[:, SAMPLE[name]]
@@ -159,7 +160,7 @@ class Rollout:
 
     def summary(self) -> dict:
         return {
-            "cost": {f"{r:g}": float(v) for r, v in zip(RHO_BARS, self.labels)},
+            "cost": {f"{r:g}": float(v) for r, v in zip(self.rho_bars, self.labels)},
             "position_error": self.position_error,
             "waypoint_error": [None if math.isnan(e) else e for e in self.waypoint_error],
             "crashed": self.crashed,

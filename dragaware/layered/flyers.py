@@ -28,6 +28,7 @@ SPEED_LIMIT = 20.0  # m/s, per world axis (RotorPy's OVER_SPEED)
 RATE_LIMIT = 100.0  # rad/s, per body axis (RotorPy's OVER_SPIN)
 
 _P = ctypes.c_void_p
+MAX_RHO = 16  # rho_bar values labelled in one flight
 
 
 @functools.lru_cache(maxsize=16)
@@ -56,7 +57,7 @@ class CompiledFlyer:
     def __init__(self, f, threads: int | None = None):
         self.threads = threads or default_threads()
         defines = {
-            "STEP_FN": f.name(), "N_STATE": 17, "N_SAMPLE": N_SAMPLE, "N_RHO": 4, "DT": repr(DT),
+            "STEP_FN": f.name(), "N_STATE": 17, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO, "DT": repr(DT),
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"], "IDX_SATURATED": SAMPLE["saturated"],
             "SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w(),
@@ -67,7 +68,7 @@ class CompiledFlyer:
         fn = self._lib.dragaware_rollout
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P,
-                       ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P, _P, _P, _P]
+                       ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, _P]
         self._fn = fn
 
     def __call__(self, coef, knots, n_total, x0, noise, k_max, rho, out):
@@ -77,7 +78,7 @@ class CompiledFlyer:
         noise = None if noise is None else np.ascontiguousarray(noise)
         rho = np.ascontiguousarray(rho, dtype=np.float64)
         status = self._fn(B, self.threads, m, n_coef, *[ptr(a) for a in arrays], ptr(noise), k_max,
-                          SPEED_LIMIT, RATE_LIMIT, ptr(rho), ptr(out["labels"]), ptr(out["position_error"]),
+                          SPEED_LIMIT, RATE_LIMIT, len(rho), ptr(rho), ptr(out["labels"]), ptr(out["position_error"]),
                           ptr(out["saturated"]), ptr(out["n_flown"]), ptr(out["crashed"]),
                           ptr(out["states"]), ptr(out["samples"]))
         if status:

@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import dynamics, spline
 from ..vehicle import PAPER_GAINS, SE3Gains, Vehicle, get_vehicle
-from .flyers import DT, RATE_LIMIT, SPEED_LIMIT, flyer  # noqa: F401  (limits re-exported, see module doc)
+from .flyers import DT, MAX_RHO, RATE_LIMIT, SPEED_LIMIT, flyer  # noqa: F401  (limits re-exported, see module doc)
 
 RHO_BARS = (0.0, 0.1, 0.5, 1.0)
 FLIGHT_CHUNK = 2048  # flights per driver call: bounds the noise buffer and paces the progress bar
@@ -46,7 +46,7 @@ class FlightBatch:
     """Results of B flights. Arrays are indexed [flight, ...]; per-sample arrays [flight, sample, ...].
 
     ``states`` (B, K+1, 17) and ``samples`` (B, K+1, N_SAMPLE) exist when recorded; entries after a
-    flight's last sample (``n_flown``) are NaN. ``labels`` (B, 4): cost(rho_bar) for RHO_BARS.
+    flight's last sample (``n_flown``) are NaN. ``labels`` (B, len(rho_bars)): cost(rho_bar).
     """
 
     t: np.ndarray
@@ -58,16 +58,18 @@ class FlightBatch:
     n_total: np.ndarray
     states: np.ndarray | None = None
     samples: np.ndarray | None = None
+    rho_bars: tuple = RHO_BARS
 
     def cost(self, rho_bar: float) -> np.ndarray:
-        return self.labels[:, _rho_index(rho_bar)]
+        return self.labels[:, rho_index(self.rho_bars, rho_bar)]
 
 
-def _rho_index(rho_bar: float) -> int:
-    for i, r in enumerate(RHO_BARS):
+def rho_index(rho_bars, rho_bar: float) -> int:
+    """Position of rho_bar among the labelled values, or ValueError."""
+    for i, r in enumerate(rho_bars):
         if abs(r - float(rho_bar)) < 1e-12:
             return i
-    raise ValueError(f"rho_bar {rho_bar} is not one of the labelled values {RHO_BARS}")
+    raise ValueError(f"rho_bar {rho_bar} is not one of the labelled values {tuple(rho_bars)}")
 
 
 def rollout(
@@ -85,6 +87,7 @@ def rollout(
     integrator: str = DEFAULT_INTEGRATOR,
     threads: int | None = None,
     progress: bool = False,
+    rho_bars=RHO_BARS,
 ) -> FlightBatch:
     """Fly B spline references closed-loop (see module doc).
 
@@ -99,8 +102,12 @@ def rollout(
         backend: ``auto`` (compiled C where a compiler works), ``compiled`` or ``casadi``.
         threads: parallel threads of the compiled driver (default: all cores).
         progress: show a tqdm bar over flights.
+        rho_bars: the effort weights to label, at most 16 (default 0, 0.1, 0.5, 1).
     """
     vehicle = get_vehicle(vehicle)
+    rho = np.asarray(rho_bars, dtype=np.float64).ravel()
+    if not (1 <= rho.size <= MAX_RHO and np.isfinite(rho).all() and (rho >= 0).all()):
+        raise ValueError(f"rho_bars must be 1 to {MAX_RHO} finite non-negative numbers")
     C = np.asarray(coefficients, dtype=np.float64)
     durations = np.asarray(durations, dtype=np.float64)
     if C.ndim == 3:
@@ -118,7 +125,7 @@ def rollout(
     coef = np.ascontiguousarray(C.reshape(B, m, 4 * nc))
 
     out = {
-        "labels": np.zeros((B, len(RHO_BARS))), "position_error": np.zeros(B), "saturated": np.zeros(B),
+        "labels": np.zeros((B, rho.size)), "position_error": np.zeros(B), "saturated": np.zeros(B),
         "n_flown": np.zeros(B, dtype=np.int64), "crashed": np.zeros(B, dtype=np.uint8),
         "states": np.full((B, K, dynamics.N_STATE), np.nan) if record else None,
         "samples": np.full((B, K, fly.n_sample), np.nan) if record else None,
@@ -131,7 +138,7 @@ def rollout(
     for s in range(0, B, FLIGHT_CHUNK):
         sl = slice(s, min(s + FLIGHT_CHUNK, B))
         noise = flight_noise(seed, flight_index[sl], motor_noise, K) if motor_noise > 0 else None
-        fly(coef[sl], knots[sl], n_total[sl], x0[sl], noise, K, np.asarray(RHO_BARS), {k: (v[sl] if v is not None else None) for k, v in out.items()})
+        fly(coef[sl], knots[sl], n_total[sl], x0[sl], noise, K, rho, {k: (v[sl] if v is not None else None) for k, v in out.items()})
         if bar is not None:
             bar.update(sl.stop - sl.start)
     if bar is not None:
@@ -146,6 +153,7 @@ def rollout(
         n_total=n_total,
         states=out["states"],
         samples=out["samples"],
+        rho_bars=tuple(float(r) for r in rho),
     )
 
 

@@ -4,7 +4,7 @@
  * Flights are independent, so the outer loop runs in parallel (OpenMP); each flight's state stays
  * in cache for its whole flight. Prepended at build time: the generated STEP_FN and the #defines
  * N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, IDX_SATURATED, SZ_ARG, SZ_RES,
- * SZ_IW, SZ_W, N_RHO, DT. */
+ * SZ_IW, SZ_W, MAX_RHO, DT. */
 #include <math.h>
 #include <string.h>
 
@@ -16,9 +16,10 @@ static int all_finite(const double* v, int n) {
 int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const double* coef,
                       const double* knots, const long long* n_total, const double* x0,
                       const double* noise, long long k_max, double speed_limit, double rate_limit,
-                      const double* rho, double* labels, double* position_error, double* saturated,
+                      int n_rho, const double* rho, double* labels, double* position_error, double* saturated,
                       long long* n_flown, unsigned char* crashed, double* states, double* samples) {
   int failed = 0;
+  if (n_rho > MAX_RHO) return 2;
   #pragma omp parallel num_threads(threads) reduction(|:failed)
   {
     const casadi_real* arg[SZ_ARG];
@@ -32,9 +33,9 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
     for (b = 0; b < n_flights; ++b) {
       const double* kn = knots + b * (m + 1);
       const double T = kn[m];
-      double last_cost[N_RHO] = {0}, last_pos = 0.0;
-      double* lab = labels + b * N_RHO;
-      for (int r = 0; r < N_RHO; ++r) lab[r] = 0.0;
+      double last_cost[MAX_RHO] = {0}, last_pos = 0.0;
+      double* lab = labels + b * n_rho;
+      for (int r = 0; r < n_rho; ++r) lab[r] = 0.0;
       position_error[b] = 0.0; saturated[b] = 0.0; n_flown[b] = 0; crashed[b] = 0;
       memcpy(x, x0 + b * N_STATE, sizeof(x));
       for (long long k = 0; k < n_total[b]; ++k) {
@@ -53,7 +54,7 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
         for (int i = 3; i < 6; ++i) unsafe |= fabs(x[i]) > speed_limit;
         for (int i = 10; i < 13; ++i) unsafe |= fabs(x[i]) > rate_limit;
         if (finite_x && all_finite(smp, N_SAMPLE)) {
-          for (int r = 0; r < N_RHO; ++r) {
+          for (int r = 0; r < n_rho; ++r) {
             last_cost[r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];
             lab[r] += last_cost[r];
           }
@@ -66,7 +67,7 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
         }
         if (unsafe) {
           double remaining = (double)(n_total[b] - n_flown[b]);
-          for (int r = 0; r < N_RHO; ++r) lab[r] += last_cost[r] * remaining;
+          for (int r = 0; r < n_rho; ++r) lab[r] += last_cost[r] * remaining;
           position_error[b] += last_pos * remaining;
           crashed[b] = 1;
           break;
