@@ -11,4 +11,12 @@ from .errors import InputError
 from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
 
 __version__ = "0.1.0"
-__all__ = ["Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]
+__all__ = ["Dataset", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]
+
+
+def __getattr__(name):  # Dataset lives in learned/, imported only when asked for
+    if name == "Dataset":
+        from .learned.dataset import Dataset
+
+        return Dataset
+    raise AttributeError(f"module 'dragaware' has no attribute {name!r}")

@@ -6,6 +6,8 @@ import argparse
 import math
 import sys
 
+import numpy as np
+
 from .errors import InputError
 
 
@@ -49,6 +51,19 @@ def _build_parser() -> argparse.ArgumentParser:
     si.add_argument("--out", required=True, help="LOG.csv to write")
     si.add_argument("--summary", default=None, help="SUMMARY.json to write")
 
+    co = sub.add_parser("collect", help="Monte Carlo dataset of (coefficients, tracking-cost labels); resumable")
+    co.add_argument("--n", type=int, required=True, help="number of flights")
+    co.add_argument("--seed", type=int, default=0)
+    co.add_argument("--out", required=True, help="dataset folder")
+    co.add_argument("--rho-bar", default="0,0.1,0.5,1", help="comma-separated effort weights to label")
+    co.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
+    co.add_argument("--test-set", action="store_true", help="the paper's evaluation distribution (yaw keyframes zero)")
+    co.add_argument("--workers", type=int, default=1, help="worker processes")
+    co.add_argument("--shard-size", type=int, default=5000, help="flights per shard")
+    co.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
+    co.add_argument("--controller", choices=CONTROLLERS, default="se3")
+    co.add_argument("--quiet", action="store_true", help="no progress bar")
+
     de = sub.add_parser("demo", help="plan the bundled keyframes, fly them with both controllers, write a report")
     de.add_argument("--out", default="out/demo")
     return p
@@ -77,6 +92,32 @@ def _simulate(args) -> None:
     print(f"{args.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
 
 
+def _collect(args) -> None:
+    from .learned.collect import CollectConfig, collect
+    from .learned.sampling import SamplerConfig
+    from .vehicle import get_vehicle
+
+    try:
+        rho = tuple(_finite_float(r) for r in args.rho_bar.split(","))
+    except argparse.ArgumentTypeError as exc:
+        raise InputError(f"--rho-bar: {exc}") from None
+    if args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    if not 1 <= len(rho) <= 16 or min(rho) < 0:
+        raise InputError("--rho-bar takes 1 to 16 non-negative numbers")
+    try:
+        config = CollectConfig(
+            n=args.n, seed=args.seed, shard_size=args.shard_size, vehicle=get_vehicle(args.vehicle),
+            controller=args.controller, rho_bars=rho, motor_noise=args.motor_noise,
+            sampler=SamplerConfig.test_set() if args.test_set else SamplerConfig(),
+        )
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    data = collect(config, args.out, workers=args.workers, progress=not args.quiet)
+    print(f"{len(data)} flights in {args.out}: {data.crashed.mean():.2%} crashed, "
+          f"{(data.saturated_fraction > 0).mean():.1%} saturating, median cost(0) {np.median(data.cost(rho[0])):.4g}")
+
+
 def main(argv=None) -> int:
     try:
         args = _build_parser().parse_args(argv)
@@ -87,6 +128,8 @@ def main(argv=None) -> int:
             _plan(args)
         elif args.command == "simulate":
             _simulate(args)
+        elif args.command == "collect":
+            _collect(args)
         elif args.command == "demo":
             from .demo import run_demo
 

@@ -1,0 +1,1 @@
+"""Learning the tracking penalty: sampling keyframes, collecting labelled flights, datasets."""

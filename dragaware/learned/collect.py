@@ -1,0 +1,198 @@
+"""Monte Carlo collection of tracking-cost labels, shard by shard.
+
+``compute_shard(config, index)`` is a pure function of the configuration and the shard index: it
+samples the shard's flights (indices ``index * shard_size ...``), plans them with min-snap, flies
+them closed-loop and returns one structured array. Every flight's randomness derives from
+(seed, flight index) alone (:mod:`dragaware.learned.sampling`, :mod:`dragaware.layered.rollout`),
+so a dataset does not depend on the shard size, the worker count or the order shards finish in.
+
+``collect(config, folder)`` runs the shards (in this process or in ``workers`` processes) and
+writes them with :mod:`dragaware.learned.dataset`; it resumes an interrupted run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import spline
+from ..layered.rollout import RHO_BARS, rollout
+from ..vehicle import CRAZYFLIE_PAPER, Vehicle
+from ..errors import InputError
+from . import dataset as ds
+from .sampling import SamplerConfig, sample_plans
+
+FORMAT = "dragaware.dataset/1"
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """Everything that determines a dataset's bytes.
+
+    Attributes:
+        n: number of flights.
+        seed: the dataset's seed.
+        shard_size: flights per shard (the last shard may be shorter).
+        vehicle: the vehicle flown.
+        controller: ``se3`` or ``se3-drag``.
+        rho_bars: effort weights labelled.
+        motor_noise: rotor-speed noise std, rad/s (default: the vehicle preset's).
+        sampler: the keyframe distribution.
+        degree: polynomial degree of the min-snap references.
+        substeps, integrator: the simulator's integration (see :mod:`dragaware.dynamics`).
+    """
+
+    n: int
+    seed: int = 0
+    shard_size: int = 5000
+    vehicle: Vehicle = CRAZYFLIE_PAPER
+    controller: str = "se3"
+    rho_bars: tuple[float, ...] = RHO_BARS
+    motor_noise: float | None = None
+    sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    degree: int = 7
+    substeps: int = 2
+    integrator: str = "rk4-exact-motor"
+
+    def __post_init__(self):
+        if self.n < 1 or self.shard_size < 1:
+            raise ValueError("n and shard_size must be positive")
+        if self.motor_noise is None:
+            object.__setattr__(self, "motor_noise", float(self.vehicle.motor_noise_std))
+        if not (math.isfinite(self.motor_noise) and self.motor_noise >= 0):
+            raise ValueError("motor noise must be finite and non-negative")
+        object.__setattr__(self, "rho_bars", tuple(float(r) for r in self.rho_bars))
+
+    @property
+    def n_shards(self) -> int:
+        return -(-self.n // self.shard_size)
+
+    def shard_range(self, index: int) -> range:
+        return range(index * self.shard_size, min((index + 1) * self.shard_size, self.n))
+
+    @property
+    def n_segments(self) -> int:
+        return self.sampler.n_keyframes - 1
+
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT, "n": self.n, "seed": self.seed, "shard_size": self.shard_size,
+            "vehicle": self.vehicle.to_dict(), "controller": self.controller, "rho_bars": list(self.rho_bars),
+            "motor_noise": self.motor_noise, "sampler": self.sampler.to_dict(), "segments": self.n_segments,
+            "degree": self.degree, "substeps": self.substeps, "integrator": self.integrator,
+            "dt": 0.01, "start": "hover at the first keyframe, heading its yaw",
+        }
+
+
+def shard_dtype(config: CollectConfig) -> np.dtype:
+    """One record per flight (see :class:`dragaware.learned.dataset.Dataset`)."""
+    m, nc, n = config.n_segments, config.degree + 1, config.sampler.n_keyframes
+    return np.dtype([
+        ("index", "<i8"),
+        ("vector", "<f8", (4 * m * nc,)),
+        ("durations", "<f8", (m,)),
+        ("keyframes", "<f8", (n, 4)),
+        ("labels", "<f8", (len(config.rho_bars),)),
+        ("position_error", "<f8"),
+        ("saturated_fraction", "<f8"),
+        ("crashed", "?"),
+    ])
+
+
+def compute_shard(config: CollectConfig, index: int, threads: int | None = None) -> np.ndarray:
+    """The records of shard ``index``: a pure function of (config, index)."""
+    flights = config.shard_range(index)
+    if len(flights) == 0:
+        raise ValueError(f"shard {index} is out of range (n_shards = {config.n_shards})")
+    points, yaw, durations, C = sample_plans(config.sampler, config.seed, flights, config.degree)
+    result = rollout(C, durations, config.vehicle, config.controller, config.motor_noise, config.seed,
+                     flight_index=np.asarray(flights), record=False, substeps=config.substeps,
+                     integrator=config.integrator, threads=threads, rho_bars=config.rho_bars)
+    out = np.zeros(len(flights), dtype=shard_dtype(config))
+    out["index"] = np.asarray(flights)
+    out["vector"] = spline.coefficients_to_vector(C)
+    out["durations"] = durations
+    out["keyframes"] = np.concatenate([points, yaw[..., None]], axis=-1)
+    out["labels"] = result.labels
+    out["position_error"] = result.position_error
+    out["saturated_fraction"] = result.saturated_fraction
+    out["crashed"] = result.crashed
+    for name in ("vector", "labels", "position_error", "saturated_fraction", "durations", "keyframes"):
+        if not np.isfinite(out[name]).all():
+            raise RuntimeError(f"shard {index}: non-finite {name} (a bug: labels are finite by construction)")
+    return out
+
+
+def threads_per_worker(workers: int) -> int:
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
+def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = True) -> "ds.Dataset":
+    """Collect (or finish collecting) a dataset into ``folder``; returns it.
+
+    A rerun into the same folder verifies the finished shards by sha256, recomputes corrupt or
+    missing ones and skips the rest; a folder holding another configuration is refused.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create dataset folder {str(folder)!r}: {exc}") from None
+    cfg = json.loads(json.dumps(config.to_dict()))
+    existing = ds.read_manifest(folder)
+    if existing is None and any(folder.glob("shard_*.npy")):
+        raise InputError(f"{str(folder)!r} holds shards but no manifest; use an empty folder")
+    if existing is not None and existing["configuration"] != cfg:
+        diff = sorted(k for k in set(cfg) | set(existing["configuration"]) if cfg.get(k) != existing["configuration"].get(k))
+        raise InputError(f"{str(folder)!r} holds a dataset of another configuration (differs in {', '.join(diff)}); use another folder")
+    ds.remove_stale_temporaries(folder)
+    done = ds.verified_shards(folder, existing) if existing else {}
+    ds.write_manifest(folder, ds.manifest(cfg, done, config.n_shards))
+    todo = [i for i in range(config.n_shards) if i not in done]
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.n, initial=sum(e["n"] for e in done.values()), unit="flight",
+                   desc="collecting", smoothing=0.1, dynamic_ncols=True)
+
+    def finish(index: int, records: np.ndarray) -> None:
+        done[index] = {"file": ds.shard_name(index), "sha256": ds.write_shard(folder, index, records), "n": len(records)}
+        ds.write_manifest(folder, ds.manifest(cfg, done, config.n_shards))
+        if bar is not None:
+            bar.update(len(records))
+
+    try:
+        if todo and workers <= 1:
+            for i in todo:
+                finish(i, compute_shard(config, i))
+        elif todo:
+            _warm_compile(config)
+            threads = threads_per_worker(workers)
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+                futures = {pool.submit(compute_shard, config, i, threads): i for i in todo}
+                for fut in as_completed(futures):
+                    finish(futures[fut], fut.result())
+    finally:
+        if bar is not None:
+            bar.close()
+    result = ds.Dataset(folder)
+    ds.write_report(result)
+    return result
+
+
+def _warm_compile(config: CollectConfig) -> None:
+    """Build the compiled simulator once here, so worker processes only load it from the cache."""
+    from ..layered.flyers import flyer
+    from ..vehicle import PAPER_GAINS
+
+    flyer(config.vehicle, config.controller, PAPER_GAINS, config.degree, config.substeps, config.integrator)

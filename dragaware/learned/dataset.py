@@ -1,0 +1,197 @@
+"""Dataset folders: shards of labelled flights and the manifest that describes them.
+
+Folder layout::
+
+    manifest.json        format, the full configuration, counts, and every finished shard's sha256
+    shard_00000.npy      one structured NumPy array per shard (fields: see collect.shard_dtype)
+    stats.json           crash and saturation fractions, label quantiles (written at the end)
+    labels_hist.png      histogram of log10 labels per rho_bar
+
+Shards are plain ``.npy`` files (read with ``allow_pickle=False``: loading never executes code),
+written to a temporary name and renamed. ``.npy`` bytes depend only on the array, so the same
+configuration gives byte-identical shards. The manifest is rewritten (atomically) after every
+finished shard; it holds nothing that depends on time or machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io as _io
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io import write_json
+
+MANIFEST = "manifest.json"
+
+
+def shard_name(index: int) -> str:
+    return f"shard_{index:05d}.npy"
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_shard(folder: Path, index: int, records: np.ndarray) -> str:
+    """Write one shard atomically; returns its sha256."""
+    buf = _io.BytesIO()
+    np.save(buf, records, allow_pickle=False)
+    data = buf.getvalue()
+    path = folder / shard_name(index)
+    tmp = folder / f".{shard_name(index)}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+    return hashlib.sha256(data).hexdigest()
+
+
+def read_manifest(folder: Path) -> dict | None:
+    path = Path(folder) / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        obj = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read {path}: {exc}") from None
+    if not isinstance(obj, dict) or "configuration" not in obj:
+        raise InputError(f"{path} is not a dragaware dataset manifest")
+    return obj
+
+
+def manifest(config_dict: dict, shards: dict[int, dict], n_shards: int) -> dict:
+    """The manifest for the finished shards ``{index: {"file", "sha256", "n"}}``."""
+    done = [shards[i] | {"index": i} for i in sorted(shards)]
+    return {
+        "format": config_dict["format"],
+        "configuration": config_dict,
+        "counts": {"flights": config_dict["n"], "shards": n_shards, "shards_done": len(done),
+                   "flights_done": int(sum(s["n"] for s in done))},
+        "complete": len(done) == n_shards,
+        "shards": done,
+    }
+
+
+def write_manifest(folder: Path, obj: dict) -> None:
+    write_json(Path(folder) / MANIFEST, obj)
+
+
+def verified_shards(folder: Path, existing: dict) -> dict[int, dict]:
+    """Shards listed in a manifest whose file exists with the recorded sha256."""
+    good = {}
+    for entry in existing.get("shards", []):
+        path = Path(folder) / entry["file"]
+        if path.exists() and sha256_file(path) == entry["sha256"]:
+            good[int(entry["index"])] = {k: entry[k] for k in ("file", "sha256", "n")}
+    return good
+
+
+def remove_stale_temporaries(folder: Path) -> None:
+    for tmp in Path(folder).glob(".shard_*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
+class Dataset:
+    """A collected dataset, read without executing code.
+
+    Attributes (n flights): ``vectors`` (n, 4 m (deg+1)) decision vectors ordered as
+    ``Plan.vector()``; ``durations`` (n, m) s; ``keyframes`` (n, m+1, 4) x, y, z (m), yaw (rad);
+    ``labels`` (n, len(rho_bars)); ``position_error`` (n,) m^2 s; ``saturated_fraction`` (n,);
+    ``crashed`` (n,) bool; ``index`` (n,) flight indices. ``configuration`` is the manifest's.
+    """
+
+    def __init__(self, path, verify: bool = True):
+        self.path = Path(path)
+        m = read_manifest(self.path)
+        if m is None:
+            raise InputError(f"{str(self.path)!r} holds no dataset ({MANIFEST} not found)")
+        if not m.get("complete"):
+            c = m.get("counts", {})
+            raise InputError(f"dataset {str(self.path)!r} is incomplete ({c.get('shards_done')} of {c.get('shards')} shards); rerun the same collect command")
+        self.manifest = m
+        self.configuration = m["configuration"]
+        parts = []
+        for entry in m["shards"]:
+            p = self.path / entry["file"]
+            if not p.exists():
+                raise InputError(f"dataset shard {entry['file']} is missing")
+            if verify and sha256_file(p) != entry["sha256"]:
+                raise InputError(f"dataset shard {entry['file']} does not match its sha256 in the manifest")
+            try:
+                parts.append(np.load(p, allow_pickle=False))
+            except ValueError as exc:
+                raise InputError(f"cannot read dataset shard {entry['file']}: {exc}") from None
+        data = np.concatenate(parts)
+        self.index = data["index"]
+        self.vectors = data["vector"]
+        self.durations = data["durations"]
+        self.keyframes = data["keyframes"]
+        self.labels = data["labels"]
+        self.position_error = data["position_error"]
+        self.saturated_fraction = data["saturated_fraction"]
+        self.crashed = data["crashed"]
+        self.rho_bars = tuple(self.configuration["rho_bars"])
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    @property
+    def sha256(self) -> str:
+        """Digest of the dataset: sha256 over its shards' digests, in order."""
+        return hashlib.sha256("".join(s["sha256"] for s in self.manifest["shards"]).encode()).hexdigest()
+
+    def cost(self, rho_bar: float) -> np.ndarray:
+        """Labels cost(rho_bar), (n,)."""
+        from ..layered.rollout import rho_index
+
+        try:
+            return self.labels[:, rho_index(self.rho_bars, rho_bar)]
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+
+
+def statistics(ds: Dataset) -> dict:
+    """Crash and saturation fractions and label quantiles per rho_bar."""
+    q = [0.0, 0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99, 1.0]
+    return {
+        "flights": len(ds),
+        "crashed_fraction": float(ds.crashed.mean()),
+        "saturating_flights_fraction": float((ds.saturated_fraction > 0).mean()),
+        "saturated_samples_fraction_mean": float(ds.saturated_fraction.mean()),
+        "quantile_levels": q,
+        "label_quantiles": {f"{r:g}": np.quantile(ds.cost(r), q).tolist() for r in ds.rho_bars},
+        "position_error_quantiles": np.quantile(ds.position_error, q).tolist(),
+    }
+
+
+def write_report(ds: Dataset) -> dict:
+    """stats.json and labels_hist.png in the dataset folder."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stats = statistics(ds)
+    write_json(ds.path / "stats.json", stats)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for r in ds.rho_bars:
+        ax.hist(np.log10(np.maximum(ds.cost(r), 1e-12)), bins=80, histtype="step", label=f"rho_bar = {r:g}")
+    ax.set_xlabel("log10 cost(rho_bar)")
+    ax.set_ylabel("flights")
+    ax.set_title(f"{len(ds)} flights, {stats['crashed_fraction']:.2%} crashed, "
+                 f"{stats['saturating_flights_fraction']:.1%} saturating")
+    ax.legend()
+    tmp = ds.path / ".labels_hist.tmp.png"
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, ds.path / "labels_hist.png")
+    return stats
+

@@ -1,0 +1,88 @@
+"""The paper's keyframe distribution, with one random stream per (seed, flight index).
+
+Keyframes: the first uniform in the box [-box, box]^3 m; each next one uniform in the box
+conditioned on lying ``spacing_m[0]`` to ``spacing_m[1]`` from its predecessor (rejection sampling
+from the box around the predecessor, clipped to the world box, candidates drawn 8 at a time). Yaw keyframes uniform in
+[-yaw_range, yaw_range] rad (training: pi/2; the test set: 0). Time by distance / v_avg; the
+reference is the min-snap spline through them (batched KKT solve).
+
+Flight i of seed s draws from ``numpy.random.default_rng([s, i, KEYFRAME_STREAM])``, so its keyframes
+depend on (s, i) alone, never on batch, shard or worker layout. (Motor noise uses the separate
+stream ``[s, i]``; see :mod:`dragaware.layered.rollout`.)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .. import spline
+from ..layered.minsnap import minsnap_coefficients
+
+KEYFRAME_STREAM = 1
+MAX_REJECTIONS = 10_000
+CANDIDATES = 8  # drawn at once; the first that fits is taken (same distribution as one at a time)
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """Distribution of keyframe sets; SI units (m, rad, m/s)."""
+
+    n_keyframes: int = 4
+    box_m: float = 10.0
+    spacing_m: tuple[float, float] = (1.0, 3.0)
+    yaw_range_rad: float = math.pi / 2
+    v_avg: float = 2.0
+
+    def __post_init__(self):
+        lo, hi = self.spacing_m
+        if self.n_keyframes < 2 or not (0 < lo <= hi) or self.box_m <= 0 or self.v_avg <= 0 or self.yaw_range_rad < 0:
+            raise ValueError("sampler needs >= 2 keyframes, 0 < min spacing <= max spacing, positive box and v_avg")
+        if lo > 2 * math.sqrt(3) * self.box_m:
+            raise ValueError("the minimum spacing does not fit in the box")
+
+    @classmethod
+    def test_set(cls, **kw) -> "SamplerConfig":
+        """The paper's evaluation distribution: yaw keyframes zero."""
+        return cls(yaw_range_rad=0.0, **kw)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["spacing_m"] = list(self.spacing_m)
+        return d
+
+
+def sample_keyframes(config: SamplerConfig, seed: int, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Keyframes of flight ``index``: points (n, 3) m and yaw (n,) rad."""
+    rng = np.random.default_rng([int(seed), int(index), KEYFRAME_STREAM])
+    lo, hi = config.spacing_m
+    b = config.box_m
+    points = np.empty((config.n_keyframes, 3))
+    points[0] = rng.uniform(-b, b, 3)
+    for k in range(1, config.n_keyframes):
+        low, high = np.maximum(points[k - 1] - hi, -b), np.minimum(points[k - 1] + hi, b)
+        for _ in range(MAX_REJECTIONS // CANDIDATES):
+            candidates = rng.uniform(low, high, size=(CANDIDATES, 3))
+            dist = np.sqrt(((candidates - points[k - 1]) ** 2).sum(axis=1))
+            ok = np.flatnonzero((dist >= lo) & (dist <= hi))
+            if ok.size:
+                break
+        else:  # pragma: no cover - only for spacings that barely fit the box
+            raise RuntimeError(f"could not place keyframe {k} of flight {index} after {MAX_REJECTIONS} draws")
+        points[k] = candidates[ok[0]]
+    yaw = rng.uniform(-config.yaw_range_rad, config.yaw_range_rad, config.n_keyframes)
+    return points, yaw
+
+
+def sample_plans(config: SamplerConfig, seed: int, indices, degree: int = 7):
+    """Keyframes and min-snap references of the flights ``indices``.
+
+    Returns points (B, n, 3), yaw (B, n), durations (B, n-1) and coefficients (B, n-1, 4, degree+1).
+    """
+    drawn = [sample_keyframes(config, seed, i) for i in indices]
+    points = np.stack([p for p, _ in drawn])
+    yaw = np.stack([y for _, y in drawn])
+    durations = spline.time_allocation(points, config.v_avg)
+    return points, yaw, durations, minsnap_coefficients(points, yaw, durations, degree)
