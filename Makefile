@@ -3,14 +3,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo clean bench
+.PHONY: venv test demo models clean bench
 
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn]"
 	@touch $(STAMP)
 
 test: venv
@@ -18,6 +18,10 @@ test: venv
 
 demo: venv
 	$(BIN)/dragaware demo --out out/demo
+
+# The long job: 200,000 flights, four networks at the paper's 1000 epochs, into dragaware/data/models/.
+models: venv
+	$(BIN)/python -m dragaware.learned.bundle --n 200000 --epochs 1000 --workers 2 --work out/models
 
 bench: venv
 	$(BIN)/python benchmarks/rollout.py

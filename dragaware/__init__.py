@@ -11,12 +11,26 @@ from .errors import InputError
 from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
 
 __version__ = "0.1.0"
-__all__ = ["Dataset", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]
+__all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]
 
 
-def __getattr__(name):  # Dataset lives in learned/, imported only when asked for
+def __getattr__(name):  # the learning parts load only when asked for
     if name == "Dataset":
         from .learned.dataset import Dataset
 
         return Dataset
+    if name == "TrackingCostModel":
+        from .learned.model import TrackingCostModel
+
+        return TrackingCostModel
     raise AttributeError(f"module 'dragaware' has no attribute {name!r}")
+
+
+def bundled_model(rho_bar: float = 0.0):
+    """Path of the model shipped with the package for rho_bar in (0, 0.1, 0.5, 1), trained by ``make models``."""
+    from .learned.bundle import bundled_dir, model_dirname
+
+    path = bundled_dir() / model_dirname(float(rho_bar))
+    if not (path / "model.json").exists():
+        raise InputError(f"no bundled model for rho_bar = {rho_bar:g} (bundled: 0, 0.1, 0.5, 1; rebuild with make models)")
+    return path

@@ -64,6 +64,16 @@ def _build_parser() -> argparse.ArgumentParser:
     co.add_argument("--controller", choices=CONTROLLERS, default="se3")
     co.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    tr = sub.add_parser("train", help="fit the tracking-cost network to a dataset")
+    tr.add_argument("dataset", help="dataset folder (from dragaware collect)")
+    tr.add_argument("--rho-bar", type=_finite_float, required=True, help="which label to fit")
+    tr.add_argument("--epochs", type=int, default=1000)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--hidden", default="100,100,20", help="hidden layer sizes, comma-separated")
+    tr.add_argument("--activation", default="relu", help="relu, softplus or tanh")
+    tr.add_argument("--out", required=True, help="model folder to write")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+
     de = sub.add_parser("demo", help="plan the bundled keyframes, fly them with both controllers, write a report")
     de.add_argument("--out", default="out/demo")
     return p
@@ -118,6 +128,39 @@ def _collect(args) -> None:
           f"{(data.saturated_fraction > 0).mean():.1%} saturating, median cost(0) {np.median(data.cost(rho[0])):.4g}")
 
 
+def _train(args) -> None:
+    import os
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from .learned.dataset import Dataset
+    from .learned.training import TrainConfig, train
+
+    try:
+        hidden = tuple(int(h) for h in args.hidden.split(","))
+    except ValueError:
+        raise InputError(f"--hidden takes comma-separated integers, got {args.hidden!r}") from None
+    config = TrainConfig(hidden=hidden, activation=args.activation, epochs=args.epochs, seed=args.seed)
+    data = Dataset(args.dataset)
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        raise InputError(f"model folder {str(out)!r} exists and is not empty")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(f"output folder {str(parent)!r} does not exist")
+    with tempfile.TemporaryDirectory(dir=parent, prefix=f".{out.name}.") as tmp:
+        model = train(data, args.rho_bar, config, progress=not args.quiet, loss_plot=os.path.join(tmp, "loss.png"))
+        model.save(tmp)
+        if out.exists():
+            out.rmdir()
+        shutil.move(tmp, out)
+        os.makedirs(tmp)  # let TemporaryDirectory clean up the name it made
+    m = model.meta["metrics"]
+    print(f"rho_bar {args.rho_bar:g}: validation R^2 of log cost {m['validation_r2_log_cost']:.3f}, "
+          f"RMSE {m['validation_rmse_log_cost']:.3f}, {model.meta['training']['seconds']:.0f} s -> {out}")
+
+
 def main(argv=None) -> int:
     try:
         args = _build_parser().parse_args(argv)
@@ -130,6 +173,8 @@ def main(argv=None) -> int:
             _simulate(args)
         elif args.command == "collect":
             _collect(args)
+        elif args.command == "train":
+            _train(args)
         elif args.command == "demo":
             from .demo import run_demo
 

@@ -130,14 +130,15 @@ class Dataset:
             except ValueError as exc:
                 raise InputError(f"cannot read dataset shard {entry['file']}: {exc}") from None
         data = np.concatenate(parts)
-        self.index = data["index"]
-        self.vectors = data["vector"]
-        self.durations = data["durations"]
-        self.keyframes = data["keyframes"]
-        self.labels = data["labels"]
-        self.position_error = data["position_error"]
-        self.saturated_fraction = data["saturated_fraction"]
-        self.crashed = data["crashed"]
+        field = lambda name: np.ascontiguousarray(data[name])  # noqa: E731  (plain arrays, not record views)
+        self.index = field("index")
+        self.vectors = field("vector")
+        self.durations = field("durations")
+        self.keyframes = field("keyframes")
+        self.labels = field("labels")
+        self.position_error = field("position_error")
+        self.saturated_fraction = field("saturated_fraction")
+        self.crashed = field("crashed")
         self.rho_bars = tuple(self.configuration["rho_bars"])
 
     def __len__(self) -> int:

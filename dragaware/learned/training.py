@@ -1,0 +1,174 @@
+"""Training the tracking-cost network in PyTorch, as the paper trained it (in Flax).
+
+Defaults are the paper's: MLP 96 -> 100 -> 100 -> 20 -> 1 with ReLU, SGD with momentum 0.9,
+learning rate 1e-3, batch 256, 1000 epochs, 80/20 train/validation split drawn from the seed. The
+target is the standardised log cost (labels span orders of magnitude); the loss is mean squared
+error. Everything runs in float64 on one CPU thread with torch's deterministic algorithms, so the
+same dataset, seed and settings give the same weights.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .dataset import Dataset
+from .model import ACTIVATIONS, TrackingCostModel
+
+MIN_STD = 1e-12  # inputs with a smaller spread (constant coefficients) are only centred
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training settings (the paper's by default)."""
+
+    hidden: tuple[int, ...] = (100, 100, 20)
+    activation: str = "relu"
+    epochs: int = 1000
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    momentum: float = 0.9
+    validation_fraction: float = 0.2
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.activation not in ACTIVATIONS:
+            raise InputError(f"unknown activation {self.activation!r}; use one of {', '.join(ACTIVATIONS)}")
+        if self.epochs < 1 or self.batch_size < 1 or not self.hidden or min(self.hidden) < 1:
+            raise InputError("epochs, batch size and hidden layer sizes must be positive")
+        if not 0 < self.validation_fraction < 1:
+            raise InputError("the validation fraction must lie strictly between 0 and 1")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        d["optimizer"] = "SGD with momentum"
+        d["loss"] = "mean squared error of standardised log cost"
+        return d
+
+
+def _network(torch, sizes, activation):
+    act = {"relu": torch.nn.ReLU, "softplus": torch.nn.Softplus, "tanh": torch.nn.Tanh}[activation]
+    layers = []
+    for k in range(len(sizes) - 1):
+        layers.append(torch.nn.Linear(sizes[k], sizes[k + 1]))
+        if k < len(sizes) - 2:
+            layers.append(act())
+    return torch.nn.Sequential(*layers).double()
+
+
+def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(), progress: bool = True,
+          loss_plot: str | None = None) -> TrackingCostModel:
+    """Fit log cost(rho_bar) of a dataset; returns the model with its metrics in ``meta``."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is in the 'learn' extra
+        raise InputError("training needs torch: pip install 'dragaware[learn]' -c constraints.txt") from None
+
+    y_all = np.log(dataset.cost(rho_bar))
+    X_all = dataset.vectors
+    n = len(y_all)
+    if n < 10:
+        raise InputError(f"the dataset has {n} flights; training needs at least 10")
+    rng = np.random.default_rng(config.seed)
+    perm = rng.permutation(n)
+    n_val = max(1, int(round(config.validation_fraction * n)))
+    val_idx, train_idx = np.sort(perm[:n_val]), np.sort(perm[n_val:])
+    mean = X_all[train_idx].mean(axis=0)
+    std = X_all[train_idx].std(axis=0)
+    std = np.where(std < MIN_STD, 1.0, std)
+    y_mean, y_std = float(y_all[train_idx].mean()), float(y_all[train_idx].std()) or 1.0
+
+    threads = torch.get_num_threads()
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(1)
+    torch.use_deterministic_algorithms(True)
+    try:
+        torch.manual_seed(config.seed)
+        sizes = [X_all.shape[1], *config.hidden, 1]
+        net = _network(torch, sizes, config.activation)
+        X = torch.from_numpy((X_all - mean) / std)
+        Y = torch.from_numpy((y_all - y_mean) / y_std)[:, None]
+        tr, va = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
+        opt = torch.optim.SGD(net.parameters(), lr=config.learning_rate, momentum=config.momentum)
+        gen = torch.Generator().manual_seed(config.seed)
+        history = {"train_loss": [], "validation_loss": []}
+        epochs = range(config.epochs)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = epochs = tqdm(epochs, desc=f"training rho_bar={rho_bar:g}", unit="epoch", dynamic_ncols=True)
+        t0 = time.perf_counter()
+        for _ in epochs:
+            order = tr[torch.randperm(len(tr), generator=gen)]
+            net.train()
+            total = 0.0
+            for s in range(0, len(order), config.batch_size):
+                idx = order[s:s + config.batch_size]
+                opt.zero_grad(set_to_none=True)
+                loss = torch.nn.functional.mse_loss(net(X[idx]), Y[idx])
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(idx)
+            with torch.no_grad():
+                val = float(torch.nn.functional.mse_loss(net(X[va]), Y[va]))
+            if not np.isfinite(total) or not np.isfinite(val):
+                raise InputError("training diverged (non-finite loss); lower the learning rate")
+            history["train_loss"].append(total / len(order))
+            history["validation_loss"].append(val)
+            if bar is not None:
+                bar.set_postfix(train=f"{history['train_loss'][-1]:.4f}", val=f"{val:.4f}")
+        elapsed = time.perf_counter() - t0
+        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+        weights = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic)
+
+    cfg = dataset.configuration
+    model = TrackingCostModel(weights, mean, std, y_mean, y_std, config.activation)
+    pred_val = model.predict_log(X_all[val_idx])
+    resid = pred_val - y_all[val_idx]
+    model.meta = {
+        "rho_bar": float(rho_bar),
+        "vehicle": cfg["vehicle"],
+        "controller": cfg["controller"],
+        "segments": cfg["segments"],
+        "degree": cfg["degree"],
+        "time_allocation": {"rule": "duration_i = |w_{i+1} - w_i| / v_avg", "v_avg": cfg["sampler"]["v_avg"]},
+        "motor_noise": cfg["motor_noise"],
+        "dataset": {"sha256": dataset.sha256, "flights": n, "seed": cfg["seed"], "sampler": cfg["sampler"]},
+        "training": config.to_dict() | {"train_flights": len(train_idx), "validation_flights": len(val_idx),
+                                        "seconds": elapsed, "torch": torch.__version__},
+        "metrics": {
+            "final_train_loss": history["train_loss"][-1],
+            "final_validation_loss": history["validation_loss"][-1],
+            "validation_rmse_log_cost": float(np.sqrt(np.mean(resid**2))),
+            "validation_r2_log_cost": float(1 - np.sum(resid**2) / np.sum((y_all[val_idx] - y_all[val_idx].mean()) ** 2)),
+            "history": history,
+        },
+    }
+    if loss_plot:
+        plot_losses(history, loss_plot, f"rho_bar = {rho_bar:g}")
+    return model
+
+
+def plot_losses(history: dict, path, title: str = "") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.semilogy(history["train_loss"], label="train")
+    ax.semilogy(history["validation_loss"], label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE of standardised log cost")
+    ax.set_title(title)
+    ax.legend()
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
