@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -17,7 +18,9 @@ from .layered.rollout import FlightBatch, rho_index, rollout
 from .layered.se3 import CONTROLLERS
 from .vehicle import get_vehicle
 
-PLANNERS = ("minsnap",)
+PLANNERS = ("minsnap", "pgd", "ipopt")
+DEFAULT_WEIGHT = 1.0  # the paper's w; see planner_evaluation for the sweep
+_MODELS: dict = {}
 
 
 @dataclass
@@ -103,24 +106,117 @@ class Plan:
         return cls.from_dict(io.read_json(path, "plan"), f"plan file {str(path)!r}")
 
 
-def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False) -> Plan:
-    """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s)."""
+def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False,
+         iterations: int | None = None, form: str = "reduced", hessian: str = "exact") -> Plan:
+    """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
+
+    planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
+    A c = b with g the learned penalty ``model`` (a model folder, a TrackingCostModel, or None for
+    the bundled rho_bar = 0 model). ``verify`` flies the candidate and min-snap (nominal vehicle, no
+    noise) and returns the one with the lower true objective c'Hc + weight * cost(rho_bar).
+    ``iterations``: PGD iterations (default 30) or IPOPT's iteration limit (default 100).
+    """
     if planner not in PLANNERS:
         raise InputError(f"unknown planner {planner!r}; available: {', '.join(PLANNERS)}")
-    if model is not None or weight is not None or verify:
-        raise InputError("the min-snap planner takes no model, weight or verification")
     kf = validate_keyframes(points, yaw, v_avg)
-    t0 = time.perf_counter()
     d = spline.time_allocation(kf.points, kf.v_avg)
-    C = minsnap_coefficients(kf.points, kf.yaw, d)
-    elapsed = time.perf_counter() - t0
-    c = spline.coefficients_to_vector(C)
-    snap = float(c @ spline.snap_cost_matrix(d) @ c)
+    if planner == "minsnap":
+        if model is not None or weight is not None or verify:
+            raise InputError("the min-snap planner takes no model, weight or verification")
+        t0 = time.perf_counter()
+        C = minsnap_coefficients(kf.points, kf.yaw, d)
+        elapsed = time.perf_counter() - t0
+        c = spline.coefficients_to_vector(C)
+        snap = float(c @ spline.snap_cost_matrix(d) @ c)
+        return Plan(
+            planner, kf.points, kf.yaw, d, C,
+            objective={"snap": snap, "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
+            status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
+        )
+    return _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian)
+
+
+def load_model(model=None):
+    """A TrackingCostModel from a folder, an instance, or None (the bundled rho_bar = 0 model); cached."""
+    from . import bundled_model
+    from .learned.model import TrackingCostModel
+
+    if isinstance(model, TrackingCostModel):
+        return model
+    path = Path(bundled_model(0.0) if model is None else model).resolve()
+    key = (str(path), (path / "weights.npz").stat().st_mtime_ns if (path / "weights.npz").exists() else None)
+    if key not in _MODELS:
+        _MODELS[key] = TrackingCostModel.load(path)
+        _MODELS[key].meta.setdefault("path", str(path))
+    return _MODELS[key]
+
+
+def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian) -> Plan:
+    from .layered import planner as pl
+
+    model = load_model(model)
+    m = len(d)
+    model.check_fits(segments=m, degree=7)
+    w = DEFAULT_WEIGHT if weight is None else weight
+    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
+        raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
+    w = float(w)
+    problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
+    if planner == "pgd":
+        C, info = pl.solve_pgd(problem, model.value_and_grad, w, iterations or pl.PGD_ITERATIONS)
+    else:
+        solver = pl.ipopt_planner(model_casadi(model), m, 7, form, hessian, iterations or 100)
+        C, info = solver.solve(problem, model.value_and_grad, w)
+    C, statuses = pl.finalize(problem, model.value_and_grad, w, C, info)
+    status = statuses[0]
+    coefficients = spline.vector_to_coefficients(C[0], m)
+    if verify:
+        coefficients, status = _verify(model, problem, coefficients, status, w)
+    chosen = spline.coefficients_to_vector(coefficients)
+    snap = float(problem.snap(chosen[None])[0])
+    predicted = float(model.predict(chosen[None])[0])
+    meta = model.meta
     return Plan(
-        planner, kf.points, kf.yaw, d, C,
-        objective={"snap": snap, "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
-        status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
+        planner, kf.points, kf.yaw, d, coefficients,
+        objective={"snap": snap, "tracking_cost_predicted": predicted, "weight": w},
+        status=status,
+        model={"path": meta.get("path"), "sha256": meta.get("weights_sha256"), "rho_bar": model.rho_bar},
     )
+
+
+def model_casadi(model):
+    """The model's CasADi function, built once per model object (so solvers built on it are reused)."""
+    g = getattr(model, "_casadi_function", None)
+    if g is None:
+        g = model.to_casadi()
+        model._casadi_function = g
+    return g
+
+
+def _verify(model, problem, coefficients, status, weight):
+    """Fly candidate and min-snap (nominal vehicle, no noise); keep the lower true objective."""
+    meta = model.meta
+    vehicle = get_vehicle(meta.get("vehicle", {}).get("name", "crazyflie-paper"))
+    controller = meta.get("controller", "se3")
+    C0 = spline.vector_to_coefficients(problem.c0[0], problem.m)
+    both = np.stack([coefficients, C0])
+    runs = rollout(both, np.repeat(problem.durations, 2, axis=0), vehicle, controller, 0.0, record=False,
+                   rho_bars=(model.rho_bar,))
+    snaps = np.einsum("bi,ij,bj->b", spline.coefficients_to_vector(both), problem.H[0], spline.coefficients_to_vector(both))
+    true = snaps + weight * runs.labels[:, 0]
+    keep_candidate = bool(true[0] < true[1])
+    status = dict(status)
+    status["verify"] = {
+        "candidate_true_cost": float(runs.labels[0, 0]), "minsnap_true_cost": float(runs.labels[1, 0]),
+        "candidate_true_objective": float(true[0]), "minsnap_true_objective": float(true[1]),
+        "candidate_position_error": float(runs.position_error[0]), "minsnap_position_error": float(runs.position_error[1]),
+        "kept": "candidate" if keep_candidate else "minsnap",
+        "vehicle": vehicle.name, "controller": controller, "rho_bar": model.rho_bar,
+    }
+    if not keep_candidate and not status["fallback"]:
+        status["fallback"] = True
+        status["message"] = "verification: min-snap flies with a lower true objective; returned min-snap"
+    return (coefficients if keep_candidate else C0), status
 
 
 class Rollout:

@@ -38,6 +38,9 @@ def _build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plan", help="plan a reference through keyframes")
     pl.add_argument("keyframes", help="KEYFRAMES.json")
     pl.add_argument("--planner", choices=PLANNERS, default="minsnap")
+    pl.add_argument("--model", default=None, help="model folder of the learned penalty (default: the bundled rho_bar = 0 model)")
+    pl.add_argument("--weight", type=_finite_float, default=None, help="weight w of the learned penalty")
+    pl.add_argument("--verify", action="store_true", help="fly candidate and min-snap; keep the better")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
     pl.add_argument("--out", required=True, help="PLAN.json to write")
     pl.add_argument("--crazyflie-csv", default=None, help="also write the Crazyflie polynomial CSV")
@@ -84,9 +87,16 @@ def _plan(args) -> None:
 
     kf = io.read_keyframes(args.keyframes)
     v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
-    result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg)
+    extra = {}
+    if args.planner != "minsnap":
+        extra = {"model": args.model, "weight": args.weight, "verify": args.verify}
+    elif args.model or args.weight is not None or args.verify:
+        raise InputError("--model, --weight and --verify need a drag-aware planner (pgd or ipopt)")
+    result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg, **extra)
     result.save(args.out, crazyflie_csv=args.crazyflie_csv)
-    print(f"{result.planner}: {len(result.durations)} segments, {result.duration:.3f} s, snap {result.objective['snap']:.4g} -> {args.out}")
+    note = " (fallback: min-snap)" if result.status.get("fallback") else ""
+    print(f"{result.planner}{note}: {len(result.durations)} segments, {result.duration:.3f} s, "
+          f"snap {result.objective['snap']:.4g} -> {args.out}")
 
 
 def _simulate(args) -> None:

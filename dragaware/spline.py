@@ -67,10 +67,11 @@ def snap_cost_matrix(durations, degree: int = 7) -> np.ndarray:
     per_var = np.zeros(durations.shape[:-1] + (m * nc, m * nc))
     for i in range(m):
         per_var[..., i * nc:(i + 1) * nc, i * nc:(i + 1) * nc] = blocks[..., i, :, :]
-    return _block_diag_vars(per_var)
+    return block_diag_vars(per_var)
 
 
-def _block_diag_vars(per_var: np.ndarray) -> np.ndarray:
+def block_diag_vars(per_var: np.ndarray) -> np.ndarray:
+    """Block-diagonal matrix with one copy of per_var (..., r, c) per variable (x, y, z, yaw)."""
     r, c = per_var.shape[-2:]
     out = np.zeros(per_var.shape[:-2] + (N_VARS * r, N_VARS * c))
     for v in range(N_VARS):
@@ -122,7 +123,7 @@ def constraint_system(points, yaw, durations, degree: int = 7) -> tuple[np.ndarr
 
     points (..., m+1, 3) in m, yaw (..., m+1) in rad, durations (..., m) in s.
     """
-    A = _block_diag_vars(constraint_matrix_per_var(durations, degree))
+    A = block_diag_vars(constraint_matrix_per_var(durations, degree))
     values = np.concatenate([np.asarray(points, float), np.asarray(yaw, float)[..., None]], axis=-1)
     b = np.concatenate([constraint_rhs_per_var(values[..., v]) for v in range(N_VARS)], axis=-1)
     return A, b

@@ -46,6 +46,17 @@ def activation_numpy(name: str, z: np.ndarray) -> np.ndarray:
     raise ValueError(f"unknown activation {name!r}; use one of {', '.join(ACTIVATIONS)}")
 
 
+def activation_derivative(name: str, z: np.ndarray) -> np.ndarray:
+    """d act / dz, with the convention of torch and CasADi at the kinks (relu'(0) = 0)."""
+    if name == "relu":
+        return (z > 0).astype(np.float64)
+    if name == "softplus":
+        return np.where(z > SOFTPLUS_THRESHOLD, 1.0, 1.0 / (1.0 + np.exp(-np.minimum(z, SOFTPLUS_THRESHOLD))))
+    if name == "tanh":
+        return 1.0 - np.tanh(z) ** 2
+    raise ValueError(f"unknown activation {name!r}")
+
+
 @dataclass
 class TrackingCostModel:
     """Weights (W_k (out, in), b_k (out,)), normalisation and the metadata of model.json."""
@@ -82,6 +93,22 @@ class TrackingCostModel:
     def predict(self, C) -> np.ndarray:
         """Predicted cost(rho_bar) (n,) for decision vectors C (n, 4 m (n+1)) ordered as Plan.vector()."""
         return np.exp(self.predict_log(C))
+
+    def value_and_grad(self, C) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted cost (n,) and its gradient with respect to C (n, n_inputs), by backpropagation."""
+        C = self._inputs(C)
+        z = (C - self.input_mean) / self.input_std
+        pre = []
+        for W, b in self.weights[:-1]:
+            a = z @ W.T + b
+            pre.append(a)
+            z = activation_numpy(self.activation, a)
+        W, b = self.weights[-1]
+        cost = np.exp((z @ W.T + b)[:, 0] * self.output_std + self.output_mean)
+        delta = np.broadcast_to(W, (len(C), W.shape[1])) * (cost * self.output_std)[:, None]
+        for (W, _), a in zip(reversed(self.weights[:-1]), reversed(pre)):
+            delta = (delta * activation_derivative(self.activation, a)) @ W
+        return cost, delta / self.input_std
 
     def _inputs(self, C) -> np.ndarray:
         C = np.atleast_2d(np.asarray(C, dtype=np.float64))

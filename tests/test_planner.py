@@ -1,0 +1,113 @@
+"""Drag-aware planning: constraints, objective, fallbacks, verification, export."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dragaware as da
+from dragaware import spline
+from dragaware.cli import main
+from dragaware.layered import planner as pl
+from dragaware.learned.collect import CollectConfig, collect
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.learned.training import TrainConfig, train
+
+KF = [[4.0, 0.0, 1.5], [1.5, 0.0, 0.7], [0.1, 0.6, 2.5], [-0.2, 0.9, 0.2]]
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    data = collect(CollectConfig(n=800, seed=8, shard_size=400), tmp_path_factory.mktemp("ds") / "d", progress=False)
+    model = train(data, 0.0, TrainConfig(epochs=8, activation="softplus"), progress=False)
+    folder = tmp_path_factory.mktemp("model") / "m"
+    model.save(folder)
+    return folder
+
+
+def _feasible(plan):
+    c = plan.vector()
+    A, b = spline.constraint_system(plan.waypoints, plan.yaw, plan.durations)
+    scale = np.abs(A) @ np.abs(c) + np.abs(b) + max(1.0, np.abs(b).max())
+    return bool((np.abs(A @ c - b) <= 1e-9 * scale).all())
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), planner=st.sampled_from(["pgd", "ipopt"]), weight=st.sampled_from([1.0, 100.0, 1000.0]))
+def test_every_drag_aware_plan_meets_the_constraints(model_dir, seed, planner, weight):
+    pts, yaw = sample_keyframes(SamplerConfig(), seed, 0)
+    plan = da.plan(pts, yaw, planner=planner, model=model_dir, weight=weight)
+    assert _feasible(plan)
+    assert plan.status["objective"] <= plan.status["minsnap_objective"] * (1 + 1e-12)
+
+
+def test_ipopt_not_above_minsnap_and_close_to_pgd(model_dir):
+    worse = []
+    for i in range(6):
+        pts, yaw = sample_keyframes(SamplerConfig.test_set(), 21, i)
+        a = da.plan(pts, yaw, planner="ipopt", model=model_dir, weight=100.0)
+        b = da.plan(pts, yaw, planner="pgd", model=model_dir, weight=100.0)
+        m = da.plan(pts, yaw)
+        j_min = a.status["minsnap_objective"]
+        assert a.status["objective"] <= j_min and b.status["objective"] <= j_min
+        worse.append(a.status["objective"] / b.status["objective"])
+        assert m.objective["snap"] <= a.objective["snap"] + 1e-9 * m.objective["snap"]
+    assert max(worse) <= 1.01, worse
+
+
+def test_failed_solves_fall_back_to_minsnap():
+    pts, yaw = sample_keyframes(SamplerConfig(), 3, 0)
+    d = spline.time_allocation(pts, 2.0)
+    problem = pl.planning_problem(pts[None], yaw[None], d[None])
+
+    def broken(C):
+        return np.full(len(C), np.nan), np.full(C.shape, np.nan)
+
+    C, info = pl.solve_pgd(problem, broken, 1.0, iterations=3)
+    C, status = pl.finalize(problem, lambda C: (np.ones(len(C)), np.zeros(C.shape)), 1.0, C, info)
+    assert status[0]["fallback"] and "min-snap" in status[0]["message"]
+    np.testing.assert_array_equal(C[0], problem.c0[0])
+    info = {"success": np.array([True]), "iterations": np.array([1]), "solve_time_s": np.array([0.0]), "message": np.array([""], dtype=object)}
+    worse = problem.c0 + 0.01 * problem.N[:, :, 0]  # feasible but with more snap
+    C, status = pl.finalize(problem, lambda C: (np.ones(len(C)), np.zeros(C.shape)), 1.0, worse, info)
+    assert status[0]["fallback"] and "did not lower" in status[0]["message"]
+
+
+def test_verify_reports_both_true_costs(model_dir):
+    plan = da.plan(KF, planner="pgd", model=model_dir, weight=100.0, verify=True)
+    v = plan.status["verify"]
+    assert v["kept"] in ("candidate", "minsnap") and v["minsnap_true_cost"] > 0 and v["candidate_true_cost"] > 0
+    minsnap = da.simulate(da.plan(KF), motor_noise=0.0)
+    assert v["minsnap_true_cost"] == pytest.approx(minsnap.cost(0.0), rel=1e-9)
+    if v["kept"] == "minsnap":
+        np.testing.assert_allclose(plan.coefficients, da.plan(KF).coefficients, rtol=1e-12)
+
+
+@pytest.mark.parametrize("planner", ["minsnap", "pgd", "ipopt"])
+def test_cli_plans_and_crazyflie_export(planner, model_dir, tmp_path):
+    kf = tmp_path / "kf.json"
+    kf.write_text(json.dumps({"points": KF}))
+    extra = [] if planner == "minsnap" else ["--model", str(model_dir), "--weight", "100"]
+    out, cf = tmp_path / "p.json", tmp_path / "p.csv"
+    assert main(["plan", str(kf), "--planner", planner, *extra, "--out", str(out), "--crazyflie-csv", str(cf)]) == 0
+    plan = da.Plan.load(out)
+    rows = list(csv.reader(cf.open()))[1:]
+    back = np.array([[float(v) for v in r] for r in rows])
+    np.testing.assert_array_equal(back[:, 0], plan.durations)
+    np.testing.assert_array_equal(back[:, 1:].reshape(3, 4, 8), plan.coefficients)
+    if planner != "minsnap":
+        assert plan.model["rho_bar"] == 0.0 and plan.objective["weight"] == 100.0
+
+
+def test_models_that_do_not_fit_are_refused(model_dir, tmp_path, capsys):
+    kf = tmp_path / "kf.json"
+    kf.write_text(json.dumps({"points": KF + [[1.0, 1.0, 1.0]]}))
+    code = main(["plan", str(kf), "--planner", "ipopt", "--model", str(model_dir), "--out", str(tmp_path / "p.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "segments" in err and err.count("\n") == 1 and not (tmp_path / "p.json").exists()
+    with pytest.raises(da.InputError):
+        da.plan(KF, planner="pgd", model=model_dir, weight=-1.0)
+    assert main(["plan", str(kf), "--weight", "3", "--out", str(tmp_path / "q.json")]) == 2
