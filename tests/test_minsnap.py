@@ -41,7 +41,8 @@ def _kkt_ok(pts, yaw, v_avg):
     # stationarity: the gradient 2 H c has no component in the null space of A (KKT); checked in
     # each segment's normalised time (c_k = T^-k c^_k), where A is well conditioned
     S = np.tile((d[:, None] ** -np.arange(8.0)).ravel(), 4)
-    _, s, vt = np.linalg.svd(A * S)
+    AS = A * S
+    _, s, vt = np.linalg.svd(AS / np.abs(AS).max(axis=1, keepdims=True))  # rows equilibrated too
     null = vt[np.sum(s > 1e-10 * s[0]):].T
     assert null.shape[1] == 4 * (2 * (len(pts) - 1) - 2)
     if null.shape[1]:
