@@ -111,3 +111,19 @@ def test_models_that_do_not_fit_are_refused(model_dir, tmp_path, capsys):
     with pytest.raises(da.InputError):
         da.plan(KF, planner="pgd", model=model_dir, weight=-1.0)
     assert main(["plan", str(kf), "--weight", "3", "--out", str(tmp_path / "q.json")]) == 2
+
+
+def test_planner_evaluation_experiment_runs(model_dir, tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+    from planner_evaluation import planner_evaluation
+
+    res = planner_evaluation(n=6, weights=(100.0,), models={0.0: model_dir}, out=tmp_path / "pe", rotorpy_sample=1,
+                             progress=False)
+    names = [r["method"] for r in res["rows"]]
+    assert names == ["minsnap", "minsnap+drag", "pgd rho_bar=0 w=100", "ipopt rho_bar=0 w=100"]
+    assert res["rows"][0]["median_ratio"] == 1.0
+    assert res["rotorpy_check"]["max_relative_difference_position_error"] < 1e-3
+    assert {"results.json", "table.md", "table.csv", "boxplot.png"} <= {p.name for p in (tmp_path / "pe").iterdir()}

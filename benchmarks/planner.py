@@ -1,0 +1,76 @@
+"""Time per plan of the drag-aware planners, side by side in one run (after warm-up).
+
+Prints one JSON line: median seconds per plan for IPOPT (each form and Hessian option, one plan at
+a time) and for PGD at the paper's 30 and at 100 iterations, both one plan at a time (B = 1) and
+batched over all sets (time / B); plus the objective relative to min-snap.
+
+    .venv/bin/python benchmarks/planner.py [--model DIR] [--n 50] [--weight W]
+"""
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+import dragaware as da
+from dragaware import spline
+from dragaware.api import load_model, model_casadi
+from dragaware.layered import planner as pl
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--weight", type=float, default=da.api.DEFAULT_WEIGHT)
+    args = ap.parse_args()
+    model = load_model(args.model)
+    g = model_casadi(model)
+    kf = [sample_keyframes(SamplerConfig.test_set(), 4242, i) for i in range(args.n)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    d = spline.time_allocation(pts, 2.0)
+    problem = pl.planning_problem(pts, yaw, d)
+    single = [pl.planning_problem(pts[i:i + 1], yaw[i:i + 1], d[i:i + 1]) for i in range(args.n)]
+    out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores", "n_sets": args.n, "weight": args.weight,
+           "model": str(model.meta.get("path")), "median_s_per_plan": {}, "median_objective_over_minsnap": {},
+           "fallback_fraction": {}}
+
+    def record(name, times, C, info, prob=problem):
+        C, st = pl.finalize(prob, model.value_and_grad, args.weight, C, info)
+        out["median_s_per_plan"][name] = float(np.median(times))
+        out["median_objective_over_minsnap"][name] = float(np.median([s["objective"] / s["minsnap_objective"] for s in st]))
+        out["fallback_fraction"][name] = float(np.mean([s["fallback"] for s in st]))
+        return np.array([s["objective"] for s in st])
+
+    objs = {}
+    for form in pl.IPOPT_FORMS:
+        for hess in pl.HESSIANS:
+            solver = pl.ipopt_planner(g, 3, 7, form, hess)
+            solver.solve(single[0], model.value_and_grad, args.weight)  # warm-up
+            C, info = solver.solve(problem, model.value_and_grad, args.weight)
+            objs[f"ipopt/{form}/{hess}"] = record(f"ipopt/{form}/{hess}", info["solve_time_s"], C, info)
+    for iters in (30, 100):
+        pl.solve_pgd(single[0], model.value_and_grad, args.weight, iters)  # warm-up
+        times, Cs = [], []
+        for p in single:
+            t0 = time.perf_counter()
+            C, info = pl.solve_pgd(p, model.value_and_grad, args.weight, iters)
+            times.append(time.perf_counter() - t0)
+            Cs.append(C[0])
+        info = {"success": np.ones(args.n, bool), "iterations": np.full(args.n, iters), "solve_time_s": np.array(times),
+                "message": np.full(args.n, "", dtype=object)}
+        objs[f"pgd{iters}/B=1"] = record(f"pgd{iters}/B=1", times, np.array(Cs), info)
+        t0 = time.perf_counter()
+        C, info = pl.solve_pgd(problem, model.value_and_grad, args.weight, iters)
+        record(f"pgd{iters}/batched", [(time.perf_counter() - t0) / args.n], C, info)
+    ref = objs["pgd30/B=1"]
+    out["max_objective_over_pgd30"] = {k: float(np.max(v / ref)) for k, v in objs.items() if k.startswith("ipopt")}
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
