@@ -40,7 +40,7 @@ def main():
            "fallback_fraction": {}}
 
     def record(name, times, C, info, prob=problem):
-        C, st = pl.finalize(prob, model.value_and_grad, args.weight, C, info)
+        C, st = pl.finalize(prob, model, args.weight, C, info)
         out["median_s_per_plan"][name] = float(np.median(times))
         out["median_objective_over_minsnap"][name] = float(np.median([s["objective"] / s["minsnap_objective"] for s in st]))
         out["fallback_fraction"][name] = float(np.mean([s["fallback"] for s in st]))
@@ -50,22 +50,22 @@ def main():
     for form in pl.IPOPT_FORMS:
         for hess in pl.HESSIANS:
             solver = pl.ipopt_planner(g, 3, 7, form, hess)
-            solver.solve(single[0], model.value_and_grad, args.weight)  # warm-up
-            C, info = solver.solve(problem, model.value_and_grad, args.weight)
+            solver.solve(single[0], model, args.weight)  # warm-up
+            C, info = solver.solve(problem, model, args.weight)
             objs[f"ipopt/{form}/{hess}"] = record(f"ipopt/{form}/{hess}", info["solve_time_s"], C, info)
     for iters in (30, 100):
-        pl.solve_pgd(single[0], model.value_and_grad, args.weight, iters)  # warm-up
+        pl.solve_pgd(single[0], model, args.weight, iters)  # warm-up
         times, Cs = [], []
         for p in single:
             t0 = time.perf_counter()
-            C, info = pl.solve_pgd(p, model.value_and_grad, args.weight, iters)
+            C, info = pl.solve_pgd(p, model, args.weight, iters)
             times.append(time.perf_counter() - t0)
             Cs.append(C[0])
         info = {"success": np.ones(args.n, bool), "iterations": np.full(args.n, iters), "solve_time_s": np.array(times),
                 "message": np.full(args.n, "", dtype=object)}
         objs[f"pgd{iters}/B=1"] = record(f"pgd{iters}/B=1", times, np.array(Cs), info)
         t0 = time.perf_counter()
-        C, info = pl.solve_pgd(problem, model.value_and_grad, args.weight, iters)
+        C, info = pl.solve_pgd(problem, model, args.weight, iters)
         record(f"pgd{iters}/batched", [(time.perf_counter() - t0) / args.n], C, info)
     ref = objs["pgd30/B=1"]
     out["max_objective_over_pgd30"] = {k: float(np.max(v / ref)) for k, v in objs.items() if k.startswith("ipopt")}

@@ -163,11 +163,11 @@ def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, he
     w = float(w)
     problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
     if planner == "pgd":
-        C, info = pl.solve_pgd(problem, model.value_and_grad, w, iterations or pl.PGD_ITERATIONS)
+        C, info = pl.solve_pgd(problem, model, w, iterations or pl.PGD_ITERATIONS)
     else:
         solver = pl.ipopt_planner(model_casadi(model), m, 7, form, hessian, iterations or 100)
-        C, info = solver.solve(problem, model.value_and_grad, w)
-    C, statuses = pl.finalize(problem, model.value_and_grad, w, C, info)
+        C, info = solver.solve(problem, model, w)
+    C, statuses = pl.finalize(problem, model, w, C, info)
     status = statuses[0]
     coefficients = spline.vector_to_coefficients(C[0], m)
     if verify:

@@ -88,11 +88,11 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
         model = load_model(models[r])
         t0 = time.perf_counter()
         if planner == "pgd":
-            C, info = pl.solve_pgd(problem, model.value_and_grad, w)
+            C, info = pl.solve_pgd(problem, model, w)
             info["solve_time_s"] = np.full(n, (time.perf_counter() - t0) / n)
         else:
-            C, info = pl.ipopt_planner(model_casadi(model), 3).solve(problem, model.value_and_grad, w)
-        C, status = pl.finalize(problem, model.value_and_grad, w, C, info)
+            C, info = pl.ipopt_planner(model_casadi(model), 3).solve(problem, model, w)
+        C, status = pl.finalize(problem, model, w, C, info)
         name = f"{planner} rho_bar={r:g} w={w:g}"
         flown = _fly(C, d, "se3", noise, seed)
         rows.append(_summary(name, *flown, base[0], base[1], [s["fallback"] for s in status], info["solve_time_s"]))

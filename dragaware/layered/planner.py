@@ -53,6 +53,7 @@ class PlanningProblem:
     c0: np.ndarray  # (B, n_c) min-snap
     N: np.ndarray  # (B, n_c, n_free) null-space basis (orthonormal in normalised time)
     P: np.ndarray  # (B, n_c, n_c) Euclidean projector onto null(A)
+    A_pinv: np.ndarray  # (B, n_c, n_eq) pseudo-inverse of A, for the exact projection onto A c = b
 
     @property
     def B(self) -> int:
@@ -79,11 +80,13 @@ def planning_problem(points, yaw, durations, degree: int = 7) -> PlanningProblem
     n_eq = A_axis.shape[1]
     _, _, vt = np.linalg.svd(A_axis * scale[:, None, :])
     N_axis = scale[:, :, None] * np.swapaxes(vt[:, n_eq:], 1, 2)
-    _, _, vt = np.linalg.svd(A_axis)
+    u, sv, vt = np.linalg.svd(A_axis)
     E_axis = np.swapaxes(vt[:, n_eq:], 1, 2)
     N = spline.block_diag_vars(N_axis)
     P = spline.block_diag_vars(E_axis @ np.swapaxes(E_axis, 1, 2))
-    return PlanningProblem(points, yaw, durations, degree, H, A, b, c0, N, P)
+    pinv_axis = np.swapaxes(vt[:, :n_eq], 1, 2) @ (np.swapaxes(u, 1, 2) / sv[:, :, None])
+    A_pinv = spline.block_diag_vars(pinv_axis)
+    return PlanningProblem(points, yaw, durations, degree, H, A, b, c0, N, P, A_pinv)
 
 
 class _BatchedG:
@@ -123,6 +126,10 @@ class _CallableG:
         return self.fn(C)
 
 
+def _is_batched_object(g) -> bool:
+    return callable(getattr(g, "value", None)) and callable(getattr(g, "value_and_grad", None))
+
+
 _G_CACHE: dict[int, tuple] = {}
 
 
@@ -130,7 +137,8 @@ def _batched(g) -> "_BatchedG | _CallableG":
     """A batched evaluator of g: a casadi.Function (mapped) or a batched value-and-gradient callable."""
     hit = _G_CACHE.get(id(g))
     if hit is None or hit[0] is not g:
-        hit = _G_CACHE[id(g)] = (g, _BatchedG(g) if isinstance(g, ca.Function) else _CallableG(g))
+        evaluator = _BatchedG(g) if isinstance(g, ca.Function) else (g if _is_batched_object(g) else _CallableG(g))
+        hit = _G_CACHE[id(g)] = (g, evaluator)
     return hit[1]
 
 
@@ -144,12 +152,15 @@ def objective(problem: PlanningProblem, g, weight: float, C: np.ndarray):
 def solve_pgd(problem: PlanningProblem, g, weight: float = 1.0, iterations: int = PGD_ITERATIONS):
     """Projected gradient descent (see module doc). Returns (C (B, n_c), info dict of arrays).
 
-    g: a casadi.Function of c, or (faster) a batched callable C (B, n) -> (g (B,), grad g (B, n)).
+    g: a casadi.Function of c; or (faster) an object with batched ``value(C) -> (B,)`` and
+    ``value_and_grad(C) -> ((B,), (B, n))`` (a TrackingCostModel is one); or a callable returning both.
     """
     t0 = time.perf_counter()
     bg = _batched(g)
     C = problem.c0.copy()
-    lam = np.linalg.eigvalsh(problem.P @ problem.H @ problem.P)[:, -1]
+    nc = problem.H.shape[1] // 4  # P and H are block-diagonal with 4 equal blocks
+    Pa, Ha = problem.P[:, :nc, :nc], problem.H[:, :nc, :nc]
+    lam = np.linalg.eigvalsh(Pa @ Ha @ Pa)[:, -1]
     step = 1.0 / (2.0 * np.maximum(lam, 1e-300))
     gv, gg = bg.value_and_grad(C)
     J = problem.snap(C) + weight * gv
@@ -171,7 +182,7 @@ def solve_pgd(problem: PlanningProblem, g, weight: float = 1.0, iterations: int 
             t = np.where(accepted, t, 0.5 * t)
         C, J = C_new, J_new
         gv, gg = bg.value_and_grad(C)
-    C = C - np.einsum("bij,bj->bi", np.linalg.pinv(problem.A), np.einsum("bij,bj->bi", problem.A, C) - problem.b)
+    C = C - np.einsum("bij,bj->bi", problem.A_pinv, np.einsum("bij,bj->bi", problem.A, C) - problem.b)
     elapsed = time.perf_counter() - t0
     return C, {"success": np.isfinite(C).all(axis=1), "iterations": np.full(problem.B, iterations),
                "solve_time_s": np.full(problem.B, elapsed / problem.B), "message": np.full(problem.B, "", dtype=object)}

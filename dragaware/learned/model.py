@@ -94,6 +94,10 @@ class TrackingCostModel:
         """Predicted cost(rho_bar) (n,) for decision vectors C (n, 4 m (n+1)) ordered as Plan.vector()."""
         return np.exp(self.predict_log(C))
 
+    def value(self, C) -> np.ndarray:
+        """Same as :meth:`predict` (the name the planners look for)."""
+        return self.predict(C)
+
     def value_and_grad(self, C) -> tuple[np.ndarray, np.ndarray]:
         """Predicted cost (n,) and its gradient with respect to C (n, n_inputs), by backpropagation."""
         C = self._inputs(C)
