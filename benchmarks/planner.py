@@ -27,6 +27,7 @@ def main():
     ap.add_argument("--model", default=None)
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--weight", type=float, default=da.api.DEFAULT_WEIGHT)
+    ap.add_argument("--ipopt-iterations", type=int, default=pl.IPOPT_MAX_ITER)
     args = ap.parse_args()
     model = load_model(args.model)
     g = model_casadi(model)
@@ -49,7 +50,7 @@ def main():
     objs = {}
     for form in pl.IPOPT_FORMS:
         for hess in pl.HESSIANS:
-            solver = pl.ipopt_planner(g, 3, 7, form, hess)
+            solver = pl.ipopt_planner(g, 3, 7, form, hess, args.ipopt_iterations)
             solver.solve(single[0], model, args.weight)  # warm-up
             C, info = solver.solve(problem, model, args.weight)
             objs[f"ipopt/{form}/{hess}"] = record(f"ipopt/{form}/{hess}", info["solve_time_s"], C, info)

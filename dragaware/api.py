@@ -107,14 +107,15 @@ class Plan:
 
 
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False,
-         iterations: int | None = None, form: str = "reduced", hessian: str = "exact") -> Plan:
+         iterations: int | None = None, form: str | None = None, hessian: str | None = None) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
     A c = b with g the learned penalty ``model`` (a model folder, a TrackingCostModel, or None for
     the bundled rho_bar = 0 model). ``verify`` flies the candidate and min-snap (nominal vehicle, no
     noise) and returns the one with the lower true objective c'Hc + weight * cost(rho_bar).
-    ``iterations``: PGD iterations (default 30) or IPOPT's iteration limit (default 100).
+    ``iterations``: PGD iterations (default 30) or IPOPT's iteration limit (default 30); ``form``
+    (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant.
     """
     if planner not in PLANNERS:
         raise InputError(f"unknown planner {planner!r}; available: {', '.join(PLANNERS)}")
@@ -165,7 +166,8 @@ def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, he
     if planner == "pgd":
         C, info = pl.solve_pgd(problem, model, w, iterations or pl.PGD_ITERATIONS)
     else:
-        solver = pl.ipopt_planner(model_casadi(model), m, 7, form, hessian, iterations or 100)
+        solver = pl.ipopt_planner(model_casadi(model), m, 7, form or pl.IPOPT_FORM, hessian or pl.IPOPT_HESSIAN,
+                                  iterations or pl.IPOPT_MAX_ITER)
         C, info = solver.solve(problem, model, w)
     C, statuses = pl.finalize(problem, model, w, C, info)
     status = statuses[0]

@@ -36,6 +36,10 @@ from .minsnap import minsnap_coefficients
 PGD_ITERATIONS = 30
 IPOPT_FORMS = ("reduced", "full")
 HESSIANS = ("exact", "limited-memory")
+# Defaults chosen by measurement (benchmarks/planner.py, the bundled ReLU models): on the non-smooth
+# ReLU network IPOPT rarely meets its tolerance and runs to its iteration limit; with 30 iterations
+# the limited-memory Hessian gave the lowest objectives per millisecond.
+IPOPT_FORM, IPOPT_HESSIAN, IPOPT_MAX_ITER = "reduced", "limited-memory", 30
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
 
 
@@ -191,8 +195,8 @@ def solve_pgd(problem: PlanningProblem, g, weight: float = 1.0, iterations: int 
 class IpoptPlanner:
     """IPOPT on the drag-aware NLP, built once and reused for any keyframes of this segment count."""
 
-    def __init__(self, g: ca.Function, m: int, degree: int = 7, form: str = "reduced", hessian: str = "exact",
-                 max_iter: int = 100, tol: float = 1e-6):
+    def __init__(self, g: ca.Function, m: int, degree: int = 7, form: str = IPOPT_FORM, hessian: str = IPOPT_HESSIAN,
+                 max_iter: int = IPOPT_MAX_ITER, tol: float = 1e-6):
         if form not in IPOPT_FORMS:
             raise ValueError(f"form must be one of {IPOPT_FORMS}")
         if hessian not in HESSIANS:
@@ -257,8 +261,8 @@ class IpoptPlanner:
 _IPOPT_CACHE: dict = {}
 
 
-def ipopt_planner(g: ca.Function, m: int, degree: int = 7, form: str = "reduced", hessian: str = "exact",
-                  max_iter: int = 100) -> IpoptPlanner:
+def ipopt_planner(g: ca.Function, m: int, degree: int = 7, form: str = IPOPT_FORM, hessian: str = IPOPT_HESSIAN,
+                  max_iter: int = IPOPT_MAX_ITER) -> IpoptPlanner:
     """The IPOPT planner for (g, m, degree, form, hessian, max_iter), built on first use and then reused."""
     key = (id(g), m, degree, form, hessian, max_iter)
     hit = _IPOPT_CACHE.get(key)
