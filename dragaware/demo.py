@@ -1,5 +1,6 @@
-"""``make demo``: plan the bundled keyframes with min-snap, fly them with ``se3`` and ``se3-drag``,
-print a comparison table and write figures and a report to the output folder.
+"""``make demo``: plan the bundled keyframes with min-snap and with the drag-aware planner (bundled
+model), fly min-snap with ``se3`` and ``se3-drag`` and the drag-aware plan with ``se3``, print a
+comparison table and write figures and a report to the output folder.
 
 The bundled keyframes (``data/example_keyframes.json``) climb and dive 2 m between keyframes 1.5
 to 3 m apart at 2 m/s: the paper's Crazyflie saturates its rotors on the min-snap reference.
@@ -16,6 +17,7 @@ from . import api, io
 from .errors import InputError
 
 EXAMPLE = "example_keyframes.json"
+DEMO_PLANNER = "pgd"
 
 
 def example_keyframes_path() -> Path:
@@ -37,15 +39,18 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     kf = io.read_keyframes(example_keyframes_path())
     plan = api.plan(kf.points, kf.yaw, v_avg=kf.v_avg)
     plan.save(out / "plan_minsnap.json", crazyflie_csv=out / "plan_minsnap_crazyflie.csv")
+    ours = api.plan(kf.points, kf.yaw, planner=DEMO_PLANNER, v_avg=kf.v_avg)
+    ours.save(out / f"plan_{DEMO_PLANNER}.json", crazyflie_csv=out / f"plan_{DEMO_PLANNER}_crazyflie.csv")
     runs = {c: api.simulate(plan, controller=c, motor_noise=None, seed=seed) for c in ("se3", "se3-drag")}
+    runs[f"{DEMO_PLANNER} (drag-aware) + se3"] = api.simulate(ours, controller="se3", motor_noise=None, seed=seed)
     summaries = {c: r.summary() for c, r in runs.items()}
     io.write_json(out / "summary.json", summaries)
 
-    rows = [("controller", "position error (m^2)", "saturated", "crashed")]
+    rows = [("plan + controller", "position error (m^2)", "saturated", "crashed")]
     rows += [(c, f"{r.position_error:.3f}", f"{r.saturated_fraction:.1%}", str(r.crashed)) for c, r in runs.items()]
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     table = "\n".join("  ".join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows)
-    print(f"min-snap through {len(kf.points)} keyframes, {plan.duration:.2f} s, vehicle crazyflie-paper, "
+    print(f"min-snap and {DEMO_PLANNER} (bundled rho_bar = 0 model, w = {ours.objective['weight']:g}) through {len(kf.points)} keyframes, {plan.duration:.2f} s, vehicle crazyflie-paper, "
           f"motor noise {runs['se3'].motor_noise:g} rad/s, seed {seed}")
     print(table)
 
@@ -53,6 +58,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*ref[:, :3].T, "k:", label="reference (min-snap)")
+    ax.plot(*ours.evaluate(np.arange(0, ours.duration + 1e-9, 0.01))[:, :3].T, "g:", label=f"reference ({DEMO_PLANNER})")
     for c, r in runs.items():
         ax.plot(*r.states[:, :3].T, label=f"flown, {c}")
     ax.scatter(*kf.points.T, c="r", marker="o", label="keyframes")
@@ -75,7 +81,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     fig.savefig(out / "position_error.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig, axes = plt.subplots(len(runs), 1, figsize=(7, 2.5 * len(runs)), sharex=True)
     for ax, (c, r) in zip(axes, runs.items()):
         ax.plot(r.t, r.states[:, 13:17], lw=0.8)
         ax.axhline(r.vehicle.rotor_speed_max, color="r", ls="--", label=f"limit {r.vehicle.rotor_speed_max:g} rad/s")
@@ -88,7 +94,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
 
     report = [
         "# dragaware demo", "",
-        f"Min-snap through the bundled keyframes ({plan.duration:.2f} s), flown by the paper's Crazyflie "
+        f"Min-snap and {DEMO_PLANNER} (bundled model, w = {ours.objective['weight']:g}) through the bundled keyframes ({plan.duration:.2f} s), flown by the paper's Crazyflie "
         f"with motor noise {runs['se3'].motor_noise:g} rad/s (seed {seed}).", "",
         "| " + " | ".join(rows[0]) + " |", "|" + "---|" * 4,
         *["| " + " | ".join(r) + " |" for r in rows[1:]], "",

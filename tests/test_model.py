@@ -138,3 +138,12 @@ def test_model_quality_experiment_runs(small_model, tmp_path):
     q = res["per_rho_bar"]["0.1"]
     assert res["test_flights"] == 60 and -1 <= q["spearman"] <= 1 and np.isfinite(q["r2_log_cost"])
     assert (tmp_path / "mq" / "scatter.png").exists()
+def test_bundled_models_load_and_fit_the_paper_problem():
+    for r in (0, 0.1, 0.5, 1):
+        model = da.TrackingCostModel.load(da.bundled_model(r))
+        model.check_fits(segments=3, degree=7, vehicle="crazyflie-paper", controller="se3")
+        assert model.rho_bar == r and model.layer_sizes == [96, 100, 100, 20, 1]
+    with pytest.raises(da.InputError):
+        da.bundled_model(0.3)
+
+
