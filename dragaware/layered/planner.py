@@ -177,7 +177,8 @@ def solve_pgd(problem: PlanningProblem, g, weight: float = 1.0, iterations: int 
         C_new, J_new = C.copy(), J.copy()
         for _ls in range(15):
             trial = C + t[:, None] * d
-            Jt = problem.snap(trial) + weight * bg.value(trial)
+            with np.errstate(over="ignore", invalid="ignore"):  # a trial step far out may overflow: rejected below
+                Jt = problem.snap(trial) + weight * bg.value(trial)
             ok = ~accepted & np.isfinite(Jt) & (Jt <= J - 1e-4 * t * dd)
             C_new[ok], J_new[ok], step[ok] = trial[ok], Jt[ok], t[ok]
             accepted |= ok
