@@ -224,7 +224,7 @@ class IpoptPlanner:
         f = (snap + w * g(c)) / J0
         opts = {"ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": tol,
                           "acceptable_tol": 1e-4, "acceptable_iter": 3, "hessian_approximation": hessian},
-                "print_time": False, "error_on_fail": False}
+                "print_time": False, "error_on_fail": False, "show_eval_warnings": False}
         self.solver = ca.nlpsol("drag_aware", "ipopt", {"x": x, "p": ca.vertcat(*params), "f": f, "g": g_con}, opts)
         self.c_of = ca.Function("c_of", [x, ca.vertcat(*params)], [c])
 
