@@ -19,7 +19,12 @@ from .layered.se3 import CONTROLLERS
 from .vehicle import get_vehicle
 
 PLANNERS = ("minsnap", "pgd", "ipopt")
-DEFAULT_WEIGHT = 1.0  # the paper's w; see planner_evaluation for the sweep
+# w chosen by experiments/planner_evaluation.py (1,000 test sets, experiments/results/): with the
+# default bundled model (rho_bar = 0) the paper's w = 1 leaves the plan at min-snap (median ratio
+# 1.000); w = 1000 is the largest weight that still improves at least 70% of the sets (PGD: median
+# position-error ratio 0.920, 71.8% improved, no crash); w = 10000 lowers the median to 0.892 but
+# improves only 65%.
+DEFAULT_WEIGHT = 1000.0
 _MODELS: dict = {}
 
 

@@ -45,7 +45,7 @@ def model_quality(n: int = 2000, seed: int = 1000, out: str | Path = "out/experi
         lp, lt = np.log(pred), np.log(true)
         r2 = 1 - np.sum((lp - lt) ** 2) / np.sum((lt - lt.mean()) ** 2)
         results["per_rho_bar"][f"{r:g}"] = {"spearman": float(spearmanr(pred, true).statistic), "r2_log_cost": float(r2),
-                                           "rmse_log_cost": float(np.sqrt(np.mean((lp - lt) ** 2))), "model": str(path)}
+                                           "rmse_log_cost": float(np.sqrt(np.mean((lp - lt) ** 2))), "model": Path(path).name}
         ax.loglog(true, pred, ".", ms=2, alpha=0.5)
         lim = [min(true.min(), pred.min()), max(true.max(), pred.max())]
         ax.plot(lim, lim, "k--", lw=0.8)

@@ -131,6 +131,49 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
     return results
 
 
+def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000, out="out/experiments/planner_evaluation"):
+    """Ratio to min-snap against min-snap's own position error, for one configuration (a figure and
+    the median ratio per quartile of min-snap's error): where does the method help, where not?"""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    noise = CRAZYFLIE_PAPER.motor_noise_std
+    pts, yaw, d = _test_sets(n, seed)
+    problem = pl.planning_problem(pts, yaw, d)
+    base_err, base_crash, base_sat = _fly(problem.c0, d, "se3", noise, seed)
+    model = load_model(da.bundled_model(rho_bar))
+    if planner == "pgd":
+        C, info = pl.solve_pgd(problem, model, weight)
+    else:
+        C, info = pl.ipopt_planner(model_casadi(model), 3).solve(problem, model, weight)
+    C, _ = pl.finalize(problem, model, weight, C, info)
+    err, _, _ = _fly(C, d, "se3", noise, seed)
+    ratio = err / base_err
+    edges = np.quantile(base_err, [0, 0.25, 0.5, 0.75, 1.0])
+    quart = np.clip(np.searchsorted(edges, base_err, side="right") - 1, 0, 3)
+    res = {"method": f"{planner} rho_bar={rho_bar:g} w={weight:g}",
+           "minsnap_error_quartile_edges_m2": edges.tolist(),
+           "median_ratio_by_minsnap_error_quartile": [float(np.median(ratio[quart == q])) for q in range(4)],
+           "fraction_improved_by_quartile": [float(np.mean(ratio[quart == q] < 1)) for q in range(4)],
+           "median_ratio_saturating_minsnap": float(np.median(ratio[base_sat > 0])) if (base_sat > 0).any() else None,
+           "median_ratio_non_saturating_minsnap": float(np.median(ratio[base_sat == 0])) if (base_sat == 0).any() else None,
+           "fraction_of_sets_where_minsnap_saturates": float(np.mean(base_sat > 0))}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.semilogx(base_err, ratio, ".", ms=3, alpha=0.6)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("min-snap position error (m^2 s)")
+    ax.set_ylabel("ours / min-snap")
+    ax.set_title(res["method"])
+    fig.savefig(out / "ratio_vs_minsnap_error.png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    write_json(out / "where_it_helps.json", res)
+    return res
+
+
 def _rotorpy_check(C, d):
     """Our noiseless position error against RotorPy's (tight RK45) on the same plans."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -158,7 +201,13 @@ def main():
     ap.add_argument("--planners", default="pgd,ipopt")
     ap.add_argument("--rotorpy-sample", type=int, default=50)
     ap.add_argument("--out", default="out/experiments/planner_evaluation")
+    ap.add_argument("--where", default=None, metavar="PLANNER,RHO_BAR,W",
+                    help="only the where-it-helps analysis of one configuration, e.g. pgd,0.1,10000")
     args = ap.parse_args()
+    if args.where:
+        planner, rho, w = args.where.split(",")
+        print(json.dumps(where_it_helps(planner, float(rho), float(w), args.n, args.seed, args.out)))
+        return
     res = planner_evaluation(args.n, args.seed, tuple(float(w) for w in args.weights.split(",")),
                              planners=tuple(args.planners.split(",")), out=args.out, rotorpy_sample=args.rotorpy_sample)
     print(json.dumps({"best": res["best"], "rotorpy_check": res.get("rotorpy_check")}))
