@@ -41,7 +41,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     plan.save(out / "plan_minsnap.json", crazyflie_csv=out / "plan_minsnap_crazyflie.csv")
     ours = api.plan(kf.points, kf.yaw, planner=DEMO_PLANNER, v_avg=kf.v_avg)
     ours.save(out / f"plan_{DEMO_PLANNER}.json", crazyflie_csv=out / f"plan_{DEMO_PLANNER}_crazyflie.csv")
-    runs = {c: api.simulate(plan, controller=c, motor_noise=None, seed=seed) for c in ("se3", "se3-drag")}
+    runs = {f"min-snap + {c}": api.simulate(plan, controller=c, motor_noise=None, seed=seed) for c in ("se3", "se3-drag")}
     runs[f"{DEMO_PLANNER} (drag-aware) + se3"] = api.simulate(ours, controller="se3", motor_noise=None, seed=seed)
     summaries = {c: r.summary() for c, r in runs.items()}
     io.write_json(out / "summary.json", summaries)
@@ -51,7 +51,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     table = "\n".join("  ".join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows)
     print(f"min-snap and {DEMO_PLANNER} (bundled rho_bar = 0 model, w = {ours.objective['weight']:g}) through {len(kf.points)} keyframes, {plan.duration:.2f} s, vehicle crazyflie-paper, "
-          f"motor noise {runs['se3'].motor_noise:g} rad/s, seed {seed}")
+          f"motor noise {runs['min-snap + se3'].motor_noise:g} rad/s, seed {seed}")
     print(table)
 
     ref = plan.evaluate(np.arange(0, plan.duration + 1e-9, 0.01))
@@ -95,7 +95,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     report = [
         "# dragaware demo", "",
         f"Min-snap and {DEMO_PLANNER} (bundled model, w = {ours.objective['weight']:g}) through the bundled keyframes ({plan.duration:.2f} s), flown by the paper's Crazyflie "
-        f"with motor noise {runs['se3'].motor_noise:g} rad/s (seed {seed}).", "",
+        f"with motor noise {runs['min-snap + se3'].motor_noise:g} rad/s (seed {seed}).", "",
         "| " + " | ".join(rows[0]) + " |", "|" + "---|" * 4,
         *["| " + " | ".join(r) + " |" for r in rows[1:]], "",
         "![path](path_3d.png)", "", "![error](position_error.png)", "", "![rotors](rotor_speeds.png)", "",

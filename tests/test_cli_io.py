@@ -141,6 +141,6 @@ def test_demo_writes_report(tmp_path, capsys):
     s = run_demo(tmp_path / "demo")
     names = set(os.listdir(tmp_path / "demo"))
     assert {"path_3d.png", "position_error.png", "rotor_speeds.png", "report.md", "summary.json"} <= names
-    assert s["se3"]["saturated_fraction"] > 0.05  # the bundled keyframes saturate the rotors
+    assert s["min-snap + se3"]["saturated_fraction"] > 0.05  # the bundled keyframes saturate the rotors
     assert "se3-drag" in capsys.readouterr().out
     assert len(s) == 3 and (tmp_path / "demo" / "plan_pgd.json").exists()
