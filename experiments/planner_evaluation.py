@@ -153,6 +153,12 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
     C, _ = pl.finalize(problem, model, weight, C, info)
     err, _, _ = _fly(C, d, "se3", noise, seed)
     ratio = err / base_err
+    # verify-before-commit, batched: the noiseless true objective decides between candidate and min-snap
+    cand = rollout(spline.vector_to_coefficients(C, 3), d, CRAZYFLIE_PAPER, "se3", 0.0, record=False, rho_bars=(rho_bar,))
+    mins = rollout(spline.vector_to_coefficients(problem.c0, 3), d, CRAZYFLIE_PAPER, "se3", 0.0, record=False, rho_bars=(rho_bar,))
+    keep = problem.snap(C) + weight * cand.labels[:, 0] < problem.snap(problem.c0) + weight * mins.labels[:, 0]
+    verified = np.where(keep[:, None], C, problem.c0)
+    v_ratio = _fly(verified, d, "se3", noise, seed)[0] / base_err
     edges = np.quantile(base_err, [0, 0.25, 0.5, 0.75, 1.0])
     quart = np.clip(np.searchsorted(edges, base_err, side="right") - 1, 0, 3)
     res = {"method": f"{planner} rho_bar={rho_bar:g} w={weight:g}",
@@ -161,9 +167,16 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
            "fraction_improved_by_quartile": [float(np.mean(ratio[quart == q] < 1)) for q in range(4)],
            "median_ratio_saturating_minsnap": float(np.median(ratio[base_sat > 0])) if (base_sat > 0).any() else None,
            "median_ratio_non_saturating_minsnap": float(np.median(ratio[base_sat == 0])) if (base_sat == 0).any() else None,
-           "fraction_of_sets_where_minsnap_saturates": float(np.mean(base_sat > 0))}
+           "fraction_of_sets_where_minsnap_saturates": float(np.mean(base_sat > 0)),
+           "fraction_ratio_above_2": float(np.mean(ratio > 2)), "max_ratio": float(ratio.max()),
+           "with_verify": {"median_ratio": float(np.median(v_ratio)), "q25_ratio": float(np.quantile(v_ratio, 0.25)),
+                           "q75_ratio": float(np.quantile(v_ratio, 0.75)), "fraction_improved": float(np.mean(v_ratio < 1)),
+                           "fraction_ratio_above_2": float(np.mean(v_ratio > 2)), "max_ratio": float(v_ratio.max()),
+                           "fraction_kept_candidate": float(np.mean(keep))}}
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogx(base_err, ratio, ".", ms=3, alpha=0.6)
+    ax.loglog(base_err, ratio, ".", ms=3, alpha=0.6, label="planner")
+    ax.loglog(base_err, v_ratio, ".", ms=3, alpha=0.6, label="planner + verify")
+    ax.legend()
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("min-snap position error (m^2 s)")
     ax.set_ylabel("ours / min-snap")
