@@ -47,6 +47,29 @@ def _fly(C, d, controller, noise, seed):
     return r.position_error, r.crashed, r.saturated_fraction
 
 
+def _setup(n, seed, out):
+    """Output folder, motor noise, durations and the planning problem of the test sets."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    pts, yaw, d = _test_sets(n, seed)
+    return out, CRAZYFLIE_PAPER.motor_noise_std, d, pl.planning_problem(pts, yaw, d)
+
+
+def _solve(planner, model, problem, weight):
+    """Plans of one configuration after the safety rules: (C, statuses, info)."""
+    t0 = time.perf_counter()
+    if planner == "pgd":
+        C, info = pl.solve_pgd(problem, model, weight)
+        info["solve_time_s"] = np.full(problem.B, (time.perf_counter() - t0) / problem.B)
+    else:
+        C, info = pl.ipopt_planner(model_casadi(model), problem.m).solve(problem, model, weight)
+    C, status = pl.finalize(problem, model, weight, C, info)
+    return C, status, info
+
+
 def _summary(name, err, crashed, sat, base_err, base_crashed, fallback=None, times=None):
     ratio = err / base_err
     q25, q50, q75 = np.quantile(ratio, [0.25, 0.5, 0.75])
@@ -62,16 +85,9 @@ def _summary(name, err, crashed, sat, base_err, base_crashed, fallback=None, tim
 def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rho_bars=RHO_BARS,
                        planners=("pgd", "ipopt"), out="out/experiments/planner_evaluation", rotorpy_sample=50,
                        models=None, progress=True):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    noise = CRAZYFLIE_PAPER.motor_noise_std
-    pts, yaw, d = _test_sets(n, seed)
-    problem = pl.planning_problem(pts, yaw, d)
+    out, noise, d, problem = _setup(n, seed, out)
     base = _fly(problem.c0, d, "se3", noise, seed)
     drag = _fly(problem.c0, d, "se3-drag", noise, seed)
     rows = [_summary("minsnap", *base, base[0], base[1]), _summary("minsnap+drag", *drag, base[0], base[1])]
@@ -85,14 +101,7 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
 
         bar = tqdm(total=len(configs), desc="planner configurations", unit="config")
     for planner, r, w in configs:
-        model = load_model(models[r])
-        t0 = time.perf_counter()
-        if planner == "pgd":
-            C, info = pl.solve_pgd(problem, model, w)
-            info["solve_time_s"] = np.full(n, (time.perf_counter() - t0) / n)
-        else:
-            C, info = pl.ipopt_planner(model_casadi(model), 3).solve(problem, model, w)
-        C, status = pl.finalize(problem, model, w, C, info)
+        C, status, info = _solve(planner, load_model(models[r]), problem, w)
         name = f"{planner} rho_bar={r:g} w={w:g}"
         flown = _fly(C, d, "se3", noise, seed)
         rows.append(_summary(name, *flown, base[0], base[1], [s["fallback"] for s in status], info["solve_time_s"]))
@@ -134,23 +143,11 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
 def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000, out="out/experiments/planner_evaluation"):
     """Ratio to min-snap against min-snap's own position error, for one configuration (a figure and
     the median ratio per quartile of min-snap's error): where does the method help, where not?"""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    noise = CRAZYFLIE_PAPER.motor_noise_std
-    pts, yaw, d = _test_sets(n, seed)
-    problem = pl.planning_problem(pts, yaw, d)
+    out, noise, d, problem = _setup(n, seed, out)
     base_err, base_crash, base_sat = _fly(problem.c0, d, "se3", noise, seed)
-    model = load_model(da.bundled_model(rho_bar))
-    if planner == "pgd":
-        C, info = pl.solve_pgd(problem, model, weight)
-    else:
-        C, info = pl.ipopt_planner(model_casadi(model), 3).solve(problem, model, weight)
-    C, _ = pl.finalize(problem, model, weight, C, info)
+    C, _, _ = _solve(planner, load_model(da.bundled_model(rho_bar)), problem, weight)
     err, _, _ = _fly(C, d, "se3", noise, seed)
     ratio = err / base_err
     # verify-before-commit, batched: the noiseless true objective decides between candidate and min-snap
