@@ -46,6 +46,16 @@ def quat_derivative(q, w):
     return ca.vertcat(0.5 * (qw * w + ca.cross(qv, w)), -0.5 * ca.dot(qv, w))
 
 
+def norm_with_zero_derivative_at_zero(v):
+    """|v|, written so that automatic differentiation gives 0 rather than NaN at v = 0.
+
+    The drag terms use |v| v, which is continuously differentiable with derivative 0 at v = 0
+    (the hover state every flight starts in); CasADi's norm_2 would give 0 * inf = NaN there.
+    """
+    vv = ca.sumsqr(v)
+    return ca.if_else(vv > 0, ca.sqrt(vv), 0)
+
+
 def clip_rotor_command(vehicle: Vehicle, eta_cmd):
     """Commanded rotor speeds as the motors accept them, rad/s."""
     return ca.fmin(ca.fmax(eta_cmd, vehicle.rotor_speed_min), vehicle.rotor_speed_max)
@@ -55,7 +65,7 @@ def body_wrench(vehicle: Vehicle, R, v, w, eta):
     """Force and moment on the body (body frame, N and N m) at rotor speeds eta (rad/s)."""
     v_body = R.T @ v
     drag_c = ca.DM(vehicle.parasitic_drag)
-    force = -ca.norm_2(v_body) * (drag_c * v_body)
+    force = -norm_with_zero_derivative_at_zero(v_body) * (drag_c * v_body)
     moment = ca.DM.zeros(3)
     for i, (r_i, direction) in enumerate(zip(vehicle.rotor_positions_m, vehicle.rotor_directions)):
         r_i = ca.DM(r_i)

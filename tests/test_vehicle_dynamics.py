@@ -61,3 +61,25 @@ def test_hover_is_an_equilibrium():
         x = dynamics.hover_state(vehicle, (1, 2, 3), 0.4)
         xdot = np.array(dynamics.ode_function(vehicle)(x, x[13:])).ravel()
         assert np.abs(xdot).max() < 1e-12
+
+
+def test_jacobians_are_finite_at_hover():
+    """|v| v is C1 at v = 0 with derivative 0; the model's AD must not give NaN there (OCP and exact planner start at hover)."""
+    import casadi as ca
+
+    from dragaware.layered.se3 import controller_function
+
+    for vehicle in PRESETS.values():
+        x, u = ca.SX.sym("x", 17), ca.SX.sym("u", 4)
+        jac = ca.Function("J", [x, u], [ca.jacobian(dynamics.state_derivative(vehicle, x, u), x)])
+        x0 = dynamics.hover_state(vehicle)
+        J = np.array(jac(x0, x0[13:]))
+        assert np.isfinite(J).all()
+        h = 1e-6
+        fd = np.array([(np.array(dynamics.ode_function(vehicle)(x0 + h * e, x0[13:])).ravel()
+                        - np.array(dynamics.ode_function(vehicle)(x0 - h * e, x0[13:])).ravel()) / (2 * h) for e in np.eye(17)]).T
+        np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-6 * np.abs(J).max())
+        ref = ca.SX.sym("r", 11)
+        f = controller_function(vehicle, "se3-drag")
+        Jc = ca.Function("Jc", [x, ref], [ca.jacobian(f(x, ref)[0], x)])
+        assert np.isfinite(np.array(Jc(x0, np.zeros(11)))).all()

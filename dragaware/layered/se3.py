@@ -21,7 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..dynamics import ETA, Q, V, W, P, quat_to_rotmat
+from ..dynamics import ETA, Q, V, W, P, norm_with_zero_derivative_at_zero, quat_to_rotmat
 from ..vehicle import PAPER_GAINS, SE3Gains, Vehicle
 
 CONTROLLERS = ("se3", "se3-drag")
@@ -80,7 +80,7 @@ def se3_command(vehicle: Vehicle, x, ref, controller: str = "se3", gains: SE3Gai
     thrust = ca.dot(force, R[:, 2])
     tilt_target = force
     if controller == "se3-drag":
-        tilt_target = force + vehicle.k_d * ca.sum1(eta) * v + ca.norm_2(v) * (ca.DM(vehicle.parasitic_drag) * v)
+        tilt_target = force + vehicle.k_d * ca.sum1(eta) * v + norm_with_zero_derivative_at_zero(v) * (ca.DM(vehicle.parasitic_drag) * v)
     b3_des = tilt_target / ca.fmax(ca.norm_2(tilt_target), 1e-12)
     R_des = hopf_tilt(b3_des) @ rotz(yaw_ref)
 
