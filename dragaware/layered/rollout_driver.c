@@ -1,6 +1,6 @@
 /* Closed-loop rollout driver: flies each flight through all its samples with the generated step
  * function STEP_FN(x, coef, tau, noise) -> (x_next, sample). The bookkeeping mirrors
- * dragaware/layered/rollout.py::_fly_python line for line; the tests check the two agree.
+ * dragaware/layered/flyers.py::PythonFlyer step for step; the tests check the two agree.
  * Flights are independent, so the outer loop runs in parallel (OpenMP); each flight's state stays
  * in cache for its whole flight. Prepended at build time: the generated STEP_FN and the #defines
  * N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, IDX_SATURATED, SZ_ARG, SZ_RES,
