@@ -87,6 +87,8 @@ def test_kill_minus_nine_then_rerun_equals_uninterrupted(tmp_path):
         except (FileNotFoundError, json.JSONDecodeError, KeyError):
             pass
         time.sleep(0.02)
+    children = _children(proc.pid)
+    assert children, "the run should have started worker processes"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     partial = json.loads(manifest.read_text())
@@ -94,6 +96,30 @@ def test_kill_minus_nine_then_rerun_equals_uninterrupted(tmp_path):
     subprocess.run([DRAGAWARE, *args, "--out", str(tmp_path / "cut")], check=True, capture_output=True)
     assert _files(tmp_path / "cut") == _files(tmp_path / "full")
     assert not list((tmp_path / "cut").glob(".*tmp*"))
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(p) for p in children):
+        time.sleep(0.1)
+    assert not [p for p in children if _alive(p)], "workers outlived the killed collector"
+
+
+def _children(pid):
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid):
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return False
+    return fields[0] != "Z"
 
 
 def test_diverging_flights_get_finite_labels():

@@ -16,6 +16,8 @@ import json
 import math
 import multiprocessing
 import os
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,7 +180,7 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
             _warm_compile(config)
             threads = threads_per_worker(workers)
             context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_exit_with_parent) as pool:
                 futures = {pool.submit(compute_shard, config, i, threads): i for i in todo}
                 for fut in as_completed(futures):
                     finish(futures[fut], fut.result())
@@ -188,6 +190,18 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
     result = ds.Dataset(folder)
     ds.write_report(result)
     return result
+
+
+def _exit_with_parent() -> None:
+    """Worker initializer: end this worker when the collecting process dies (even by kill -9)."""
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
 
 
 def _warm_compile(config: CollectConfig) -> None:
