@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..io import write_json
 from ..layered.rollout import RHO_BARS
-from .collect import CollectConfig, collect
+from .collect import CollectConfig, _exit_with_parent, collect
 from .dataset import Dataset
 from .training import TrainConfig, train
 
@@ -56,7 +56,7 @@ def main(argv=None) -> None:
     print(f"collected {len(data)} flights in {t_collect:.0f} s")
     t1 = time.perf_counter()
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx, initializer=_exit_with_parent) as pool:
         futures = {r: pool.submit(_train_one, str(work / "train"), r, args.epochs, str(work / model_dirname(r))) for r in RHO_BARS}
         seconds = {f"{r:g}": f.result() for r, f in futures.items()}
     t_train = time.perf_counter() - t1
