@@ -209,7 +209,8 @@ def _verify(model, problem, coefficients, status, weight):
     both = np.stack([coefficients, C0])
     runs = rollout(both, np.repeat(problem.durations, 2, axis=0), vehicle, controller, 0.0, record=False,
                    rho_bars=(model.rho_bar,))
-    snaps = np.einsum("bi,ij,bj->b", spline.coefficients_to_vector(both), problem.H[0], spline.coefficients_to_vector(both))
+    vectors = spline.coefficients_to_vector(both)
+    snaps = np.einsum("bi,ij,bj->b", vectors, problem.H[0], vectors)
     true = snaps + weight * runs.labels[:, 0]
     keep_candidate = bool(true[0] < true[1])
     status = dict(status)

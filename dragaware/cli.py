@@ -104,11 +104,9 @@ def _simulate(args) -> None:
 
     plan = api.Plan.load(args.plan)
     run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle)
-    summary = run.summary()
-    text = io.csv_text(io.LOG_COLUMNS, run.log_rows())
     if args.summary:
-        io.write_json(args.summary, summary)
-    io.write_atomic(args.out, text)
+        io.write_json(args.summary, run.summary())
+    run.save_log(args.out)
     print(f"{args.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
 
 

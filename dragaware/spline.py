@@ -59,15 +59,27 @@ def snap_cost_block(duration, degree: int = 7) -> np.ndarray:
     return np.where(ok, np.outer(f, f) * T ** np.where(ok, e, 1) / np.where(ok, e, 1), 0.0)
 
 
-def snap_cost_matrix(durations, degree: int = 7) -> np.ndarray:
-    """H for the full decision vector (4 m (n+1) square), block-diagonal over variables and segments."""
+def snap_cost_matrix_per_var(durations, degree: int = 7) -> np.ndarray:
+    """H of one variable (m (n+1) square), block-diagonal over segments; the four variables share it."""
     durations = np.asarray(durations, dtype=float)
     m, nc = durations.shape[-1], degree + 1
     blocks = snap_cost_block(durations, degree)  # (..., m, nc, nc)
     per_var = np.zeros(durations.shape[:-1] + (m * nc, m * nc))
     for i in range(m):
         per_var[..., i * nc:(i + 1) * nc, i * nc:(i + 1) * nc] = blocks[..., i, :, :]
-    return block_diag_vars(per_var)
+    return per_var
+
+
+def snap_cost_matrix(durations, degree: int = 7) -> np.ndarray:
+    """H for the full decision vector (4 m (n+1) square), block-diagonal over variables and segments."""
+    return block_diag_vars(snap_cost_matrix_per_var(durations, degree))
+
+
+def normalised_time_scale(durations, degree: int = 7) -> np.ndarray:
+    """Column scaling T_i^-k (..., m (n+1)) of one variable: c_k = T_i^-k c^_k, with c^ the
+    coefficients in segment i's normalised time tau / T_i (well scaled for any duration)."""
+    d = np.asarray(durations, dtype=float)
+    return (d[..., :, None] ** -np.arange(degree + 1.0)).reshape(d.shape[:-1] + (-1,))
 
 
 def block_diag_vars(per_var: np.ndarray) -> np.ndarray:

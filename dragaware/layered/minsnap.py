@@ -50,12 +50,9 @@ def _kkt_systems(durations: np.ndarray, values: np.ndarray, degree: int):
     """
     B, m = durations.shape
     nc = m * (degree + 1)
-    H = np.zeros((B, nc, nc))
-    blocks = spline.snap_cost_block(durations, degree)
-    for i in range(m):
-        H[:, i * (degree + 1):(i + 1) * (degree + 1), i * (degree + 1):(i + 1) * (degree + 1)] = blocks[:, i]
+    H = spline.snap_cost_matrix_per_var(durations, degree)
     A = spline.constraint_matrix_per_var(durations, degree)
-    scale = (durations[:, :, None] ** -np.arange(degree + 1.0)).reshape(B, nc)
+    scale = spline.normalised_time_scale(durations, degree)
     H = H * scale[:, :, None] * scale[:, None, :]
     A = A * scale[:, None, :]
     row = np.abs(A).max(axis=2)

@@ -80,7 +80,7 @@ def planning_problem(points, yaw, durations, degree: int = 7) -> PlanningProblem
     H = spline.snap_cost_matrix(durations, degree)
     # A is block-diagonal with one block per variable (shared durations): null spaces per block
     A_axis = spline.constraint_matrix_per_var(durations, degree)
-    scale = (durations[:, :, None] ** -np.arange(degree + 1.0)).reshape(len(c0), -1)
+    scale = spline.normalised_time_scale(durations, degree)
     n_eq = A_axis.shape[1]
     _, _, vt = np.linalg.svd(A_axis * scale[:, None, :])
     N_axis = scale[:, :, None] * np.swapaxes(vt[:, n_eq:], 1, 2)
