@@ -1,7 +1,8 @@
 """Time per plan of the drag-aware planners, side by side in one run (after warm-up).
 
-Prints one JSON line: median seconds per plan for IPOPT (each form and Hessian option, one plan at
-a time) and for PGD at the paper's 30 and at 100 iterations, both one plan at a time (B = 1) and
+Prints one JSON line: median seconds per plan for IPOPT (each form and Hessian option on the network
+as trained from min-snap; the reduced form on the ReLU-smoothed network from min-snap and from PGD;
+one plan at a time) and for PGD at the paper's 30 and at 100 iterations, both one plan at a time (B = 1) and
 batched over all sets (time / B); plus the objective relative to min-snap.
 
     .venv/bin/python benchmarks/planner.py [--model DIR] [--n 50] [--weight W]
@@ -30,7 +31,6 @@ def main():
     ap.add_argument("--ipopt-iterations", type=int, default=pl.IPOPT_MAX_ITER)
     args = ap.parse_args()
     model = load_model(args.model)
-    g = model_casadi(model)
     kf = [sample_keyframes(SamplerConfig.test_set(), 4242, i) for i in range(args.n)]
     pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
     d = spline.time_allocation(pts, 2.0)
@@ -48,12 +48,21 @@ def main():
         return np.array([s["objective"] for s in st])
 
     objs = {}
-    for form in pl.IPOPT_FORMS:
-        for hess in pl.HESSIANS:
-            solver = pl.ipopt_planner(g, 3, 7, form, hess, args.ipopt_iterations)
-            solver.solve(single[0], model, args.weight)  # warm-up
-            C, info = solver.solve(problem, model, args.weight)
-            objs[f"ipopt/{form}/{hess}"] = record(f"ipopt/{form}/{hess}", info["solve_time_s"], C, info)
+    beta = pl.IPOPT_SMOOTHING
+    variants = [(f"ipopt/{form}/{hess}/relu/from-minsnap", form, hess, None, "minsnap")
+                for form in pl.IPOPT_FORMS for hess in pl.HESSIANS]
+    variants += [(f"ipopt/reduced/{hess}/softplus{beta:g}/from-{start}", "reduced", hess, beta, start)
+                 for start in pl.IPOPT_STARTS for hess in pl.HESSIANS]
+    for name, form, hess, smoothing, start in variants:
+        solver = pl.ipopt_planner(model_casadi(model, smoothing), 3, 7, form, hess, args.ipopt_iterations)
+        pl.solve_ipopt(single[0], model, args.weight, solver, start)  # warm-up
+        times, Cs, infos = [], [], []
+        for p in single:  # one plan at a time, PGD start included
+            C, info = pl.solve_ipopt(p, model, args.weight, solver, start)
+            Cs.append(C[0])
+            infos.append(info)
+        info = {k: np.concatenate([i[k] for i in infos]) for k in infos[0]}
+        objs[name] = record(name, info["solve_time_s"], np.array(Cs), info)
     for iters in (30, 100):
         pl.solve_pgd(single[0], model, args.weight, iters)  # warm-up
         times, Cs = [], []
@@ -69,6 +78,7 @@ def main():
         C, info = pl.solve_pgd(problem, model, args.weight, iters)
         record(f"pgd{iters}/batched", [(time.perf_counter() - t0) / args.n], C, info)
     ref = objs["pgd30/B=1"]
+    out["default_ipopt"] = (f"ipopt/{pl.IPOPT_FORM}/{pl.IPOPT_HESSIAN}/softplus{beta:g}/from-{pl.IPOPT_START}")
     out["max_objective_over_pgd30"] = {k: float(np.max(v / ref)) for k, v in objs.items() if k.startswith("ipopt")}
     print(json.dumps(out))
 

@@ -112,7 +112,8 @@ class Plan:
 
 
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False,
-         iterations: int | None = None, form: str | None = None, hessian: str | None = None) -> Plan:
+         iterations: int | None = None, form: str | None = None, hessian: str | None = None,
+         start: str | None = None, smoothing="default") -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
@@ -120,7 +121,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     the bundled rho_bar = 0 model). ``verify`` flies the candidate and min-snap (nominal vehicle, no
     noise) and returns the one with the lower true objective c'Hc + weight * cost(rho_bar).
     ``iterations``: PGD iterations (default 30) or IPOPT's iteration limit (default 30); ``form``
-    (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant.
+    (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant,
+    ``start`` its start (``pgd``, the default, or ``minsnap``) and ``smoothing`` the softplus beta that
+    smooths the network's ReLU for IPOPT (None: as trained); the result is judged by the network as
+    trained (layered/planner.py).
     """
     if planner not in PLANNERS:
         raise InputError(f"unknown planner {planner!r}; available: {', '.join(PLANNERS)}")
@@ -139,7 +143,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
             objective={"snap": snap, "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
             status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
         )
-    return _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian)
+    return _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian, start, smoothing)
 
 
 def load_model(model=None):
@@ -157,7 +161,7 @@ def load_model(model=None):
     return _MODELS[key]
 
 
-def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian) -> Plan:
+def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian, start, smoothing) -> Plan:
     from .layered import planner as pl
 
     model = load_model(model)
@@ -167,13 +171,16 @@ def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, he
     if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
         raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
     w = float(w)
+    if start is not None and start not in pl.IPOPT_STARTS:
+        raise InputError(f"unknown IPOPT start {start!r}; available: {', '.join(pl.IPOPT_STARTS)}")
     problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
     if planner == "pgd":
         C, info = pl.solve_pgd(problem, model, w, iterations or pl.PGD_ITERATIONS)
     else:
-        solver = pl.ipopt_planner(model_casadi(model), m, 7, form or pl.IPOPT_FORM, hessian or pl.IPOPT_HESSIAN,
+        g = model_casadi(model, pl.IPOPT_SMOOTHING if smoothing == "default" else smoothing)
+        solver = pl.ipopt_planner(g, m, 7, form or pl.IPOPT_FORM, hessian or pl.IPOPT_HESSIAN,
                                   iterations or pl.IPOPT_MAX_ITER)
-        C, info = solver.solve(problem, model, w)
+        C, info = pl.solve_ipopt(problem, model, w, solver, start or pl.IPOPT_START)
     C, statuses = pl.finalize(problem, model, w, C, info)
     status = statuses[0]
     coefficients = spline.vector_to_coefficients(C[0], m)
@@ -191,13 +198,13 @@ def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, he
     )
 
 
-def model_casadi(model):
-    """The model's CasADi function, built once per model object (so solvers built on it are reused)."""
-    g = getattr(model, "_casadi_function", None)
-    if g is None:
-        g = model.to_casadi()
-        model._casadi_function = g
-    return g
+def model_casadi(model, smoothing: float | None = None):
+    """The model's CasADi function (optionally ReLU-smoothed), built once per model object and smoothing
+    (so solvers built on it are reused)."""
+    cache = model.__dict__.setdefault("_casadi_functions", {})
+    if smoothing not in cache:
+        cache[smoothing] = model.to_casadi(smoothing=smoothing)
+    return cache[smoothing]
 
 
 def _verify(model, problem, coefficients, status, weight):

@@ -65,7 +65,8 @@ def _solve(planner, model, problem, weight):
         C, info = pl.solve_pgd(problem, model, weight)
         info["solve_time_s"] = np.full(problem.B, (time.perf_counter() - t0) / problem.B)
     else:
-        C, info = pl.ipopt_planner(model_casadi(model), problem.m).solve(problem, model, weight)
+        solver = pl.ipopt_planner(model_casadi(model, pl.IPOPT_SMOOTHING), problem.m)
+        C, info = pl.solve_ipopt(problem, model, weight, solver)  # its time includes the batched PGD start
     C, status = pl.finalize(problem, model, weight, C, info)
     return C, status, info
 

@@ -30,9 +30,11 @@ def small_model(request, small_dataset, tmp_path_factory):
     return TrackingCostModel.load(folder), folder
 
 
-def _torch_cost(model, C):
-    """The model rebuilt as a torch network from its stored weights: the oracle for the CasADi graph."""
-    act = {"relu": torch.nn.ReLU(), "softplus": torch.nn.Softplus(), "tanh": torch.nn.Tanh()}[model.activation]
+def _torch_cost(model, C, smoothing=None):
+    """The model rebuilt as a torch network from its stored weights: the oracle for the CasADi graph
+    (smoothing: ReLU replaced by torch's softplus with that beta)."""
+    act = {"relu": torch.nn.ReLU() if smoothing is None else torch.nn.Softplus(beta=smoothing),
+           "softplus": torch.nn.Softplus(), "tanh": torch.nn.Tanh()}[model.activation]
     z = (torch.from_numpy(C) - torch.from_numpy(model.input_mean)) / torch.from_numpy(model.input_std)
     for k, (W, b) in enumerate(model.weights):
         z = torch.nn.functional.linear(z, torch.from_numpy(W), torch.from_numpy(b))
@@ -51,6 +53,23 @@ def test_casadi_graph_equals_torch(small_model, small_dataset):
             got = np.array(model.to_casadi(kind).map(len(C))(C.T)).ravel()
             np.testing.assert_allclose(got, expect, rtol=1e-12)
         np.testing.assert_allclose(model.predict(C), expect, rtol=1e-12)
+
+
+@pytest.mark.parametrize("beta", [20.0, 100.0])
+def test_smoothed_relu_graph_equals_torch_softplus(small_model, small_dataset, beta):
+    model, _ = small_model
+    if model.activation != "relu":
+        with pytest.raises(ValueError, match="smoothing"):
+            model.to_casadi(smoothing=-1.0)
+        return
+    C = small_dataset.vectors[:500]
+    got = np.array(model.to_casadi(smoothing=beta).map(len(C))(C.T)).ravel()
+    np.testing.assert_allclose(got, _torch_cost(model, C, smoothing=beta), rtol=1e-9)
+    # and it approaches the network as trained as beta grows
+    gap = np.abs(np.log(got) - np.log(model.predict(C))).max()
+    gap_sharper = np.abs(np.log(np.array(model.to_casadi(smoothing=10 * beta).map(len(C))(C.T)).ravel())
+                         - np.log(model.predict(C))).max()
+    assert gap_sharper < gap
 
 
 def test_gradient_matches_finite_differences_and_hessian_is_finite(small_model, small_dataset):

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 import dragaware as da
 from dragaware import spline
 from dragaware.cli import main
+from dragaware.errors import InputError
 from dragaware.layered import planner as pl
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
@@ -44,12 +45,13 @@ def test_every_drag_aware_plan_meets_the_constraints(model_dir, seed, planner, w
     assert plan.status["objective"] <= plan.status["minsnap_objective"] * (1 + 1e-12)
 
 
-def test_ipopt_not_above_minsnap_and_close_to_pgd(model_dir):
+@pytest.mark.parametrize("weight", [100.0, 1000.0])
+def test_ipopt_not_above_minsnap_and_close_to_pgd(model_dir, weight):
     worse = []
-    for i in range(6):
+    for i in range(12):
         pts, yaw = sample_keyframes(SamplerConfig.test_set(), 21, i)
-        a = da.plan(pts, yaw, planner="ipopt", model=model_dir, weight=100.0)
-        b = da.plan(pts, yaw, planner="pgd", model=model_dir, weight=100.0)
+        a = da.plan(pts, yaw, planner="ipopt", model=model_dir, weight=weight)
+        b = da.plan(pts, yaw, planner="pgd", model=model_dir, weight=weight)
         m = da.plan(pts, yaw)
         j_min = a.status["minsnap_objective"]
         assert a.status["objective"] <= j_min and b.status["objective"] <= j_min
@@ -127,3 +129,12 @@ def test_planner_evaluation_experiment_runs(model_dir, tmp_path):
     assert res["rows"][0]["median_ratio"] == 1.0
     assert res["rotorpy_check"]["max_relative_difference_position_error"] < 1e-3
     assert {"results.json", "table.md", "table.csv", "boxplot.png"} <= {p.name for p in (tmp_path / "pe").iterdir()}
+
+
+def test_ipopt_from_minsnap_on_the_network_as_trained_is_available(model_dir):
+    pts, yaw = sample_keyframes(SamplerConfig.test_set(), 21, 0)
+    plan = da.plan(pts, yaw, planner="ipopt", model=model_dir, start="minsnap", smoothing=None,
+                   hessian="limited-memory")
+    assert _feasible(plan) and plan.status["objective"] <= plan.status["minsnap_objective"]
+    with pytest.raises(InputError, match="start"):
+        da.plan(pts, yaw, planner="ipopt", model=model_dir, start="somewhere")

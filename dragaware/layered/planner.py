@@ -16,6 +16,10 @@ g a CasADi function of the decision vector, the weight w) and two methods:
       in each segment's normalised time (so z is well scaled);
     - ``full``: the 96 coefficients with the 80 equalities A c = b.
   The objective is divided by its min-snap value so IPOPT sees O(1) numbers.
+  :func:`solve_ipopt` is the planner built on it: IPOPT on the same NLP with the network's ReLU
+  smoothed (softplus, beta = ``IPOPT_SMOOTHING``; see ``learned/to_casadi.py``), started from the
+  paper's PGD iterate (default) or from min-snap, and the true (unsmoothed) objective decides: a
+  result that does not lower it below the start's returns the start.
 
 Safety (:func:`finalize`): a solve that fails, returns non-finite numbers or does not lower the
 objective below min-snap's returns min-snap with ``fallback`` true and a message.
@@ -36,10 +40,17 @@ from .minsnap import minsnap_coefficients
 PGD_ITERATIONS = 30
 IPOPT_FORMS = ("reduced", "full")
 HESSIANS = ("exact", "limited-memory")
-# Defaults chosen by measurement (benchmarks/planner.py, the bundled ReLU models): on the non-smooth
-# ReLU network IPOPT rarely meets its tolerance and runs to its iteration limit; with 30 iterations
-# the limited-memory Hessian gave the lowest objectives per millisecond.
-IPOPT_FORM, IPOPT_HESSIAN, IPOPT_MAX_ITER = "reduced", "limited-memory", 30
+# Defaults chosen by measurement (benchmarks/planner.py, 50 test sets, bundled rho_bar = 0 model,
+# w = 1000). On the ReLU network as trained IPOPT rarely meets its tolerance (its Hessian is zero almost
+# everywhere) and ended up to 1.14x (limited-memory) or 1.78x (exact) above PGD's objective. With the
+# ReLU smoothed (beta = 100) the exact Hessian converges in about 10 iterations; from min-snap it still
+# lands in a worse local minimum than PGD on some sets (2 of 50 more than 1% above PGD), from PGD's
+# iterate it never did (max 1.0006 on the true objective before the keep-the-better rule). The full
+# form needs more than 30 iterations to become feasible and fell back to min-snap on every set.
+IPOPT_FORM, IPOPT_HESSIAN, IPOPT_MAX_ITER = "reduced", "exact", 30
+IPOPT_SMOOTHING = 100.0
+IPOPT_STARTS = ("pgd", "minsnap")
+IPOPT_START = "pgd"
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
 
 
@@ -228,8 +239,11 @@ class IpoptPlanner:
         self.solver = ca.nlpsol("drag_aware", "ipopt", {"x": x, "p": ca.vertcat(*params), "f": f, "g": g_con}, opts)
         self.c_of = ca.Function("c_of", [x, ca.vertcat(*params)], [c])
 
-    def solve(self, problem: PlanningProblem, g, weight: float):
-        """Solve every set of the problem in turn. Returns (C (B, n_c), info dict of arrays)."""
+    def solve(self, problem: PlanningProblem, g, weight: float, C_start: np.ndarray | None = None):
+        """Solve every set of the problem in turn from C_start (B, n_c; feasible; default min-snap).
+
+        g (the model or its function) scales the objective by its min-snap value.
+        Returns (C (B, n_c), info dict of arrays)."""
         B, nc_axis = problem.B, self.m * (self.degree + 1)
         C = np.empty_like(problem.c0)
         info = {"success": np.zeros(B, bool), "iterations": np.zeros(B, int), "solve_time_s": np.zeros(B),
@@ -239,11 +253,12 @@ class IpoptPlanner:
             Hb = problem.H[i, :nc_axis, :nc_axis]
             if self.form == "reduced":
                 p = np.concatenate([problem.c0[i], problem.N[i].ravel(order="F"), Hb.ravel(order="F"), [weight, J0[i]]])
-                x0 = np.zeros(problem.N.shape[2])
+                x0 = (np.zeros(problem.N.shape[2]) if C_start is None
+                      else np.linalg.lstsq(problem.N[i], C_start[i] - problem.c0[i], rcond=None)[0])
                 kw = {}
             else:
                 p = np.concatenate([problem.A[i].ravel(order="F"), problem.b[i], Hb.ravel(order="F"), [weight, J0[i]]])
-                x0 = problem.c0[i]
+                x0 = problem.c0[i] if C_start is None else C_start[i]
                 kw = {"lbg": 0, "ubg": 0}
             t0 = time.perf_counter()
             sol = self.solver(x0=x0, p=p, **kw)
@@ -270,6 +285,37 @@ def ipopt_planner(g: ca.Function, m: int, degree: int = 7, form: str = IPOPT_FOR
     if hit is None or hit[0] is not g:
         hit = _IPOPT_CACHE[key] = (g, IpoptPlanner(g, m, degree, form, hessian, max_iter))
     return hit[1]
+
+
+def solve_ipopt(problem: PlanningProblem, model, weight: float, solver: IpoptPlanner, start: str = IPOPT_START):
+    """The IPOPT planner (module doc): ``solver`` built on the (smoothed) network, ``model`` the network
+    as trained (batched value and gradient, e.g. a TrackingCostModel), which judges the result.
+
+    start: ``pgd`` (the paper's 30 PGD iterations from min-snap, then IPOPT) or ``minsnap``.
+    Returns (C (B, n_c), info dict of arrays); solve times include the PGD start.
+    """
+    if start not in IPOPT_STARTS:
+        raise ValueError(f"start must be one of {IPOPT_STARTS}")
+    if start == "pgd":
+        C_start, info_start = solve_pgd(problem, model, weight)
+        C_start = np.where(np.isfinite(C_start).all(axis=1)[:, None], C_start, problem.c0)
+        t_start = info_start["solve_time_s"]
+    else:
+        C_start, t_start = problem.c0, np.zeros(problem.B)
+    C, info = solver.solve(problem, model, weight, C_start)
+    info["solve_time_s"] = info["solve_time_s"] + t_start
+    if start == "pgd":
+        J_start = objective(problem, model, weight, C_start)[0]
+        finite = np.isfinite(C).all(axis=1)
+        J = np.full(problem.B, np.inf)
+        if finite.any():
+            J[finite] = objective(problem, model, weight, C[finite])[0]
+        keep = ~(info["success"] & (J < J_start))
+        C[keep] = C_start[keep]
+        info["success"] = info["success"] | keep
+        info["message"] = np.where(keep, "IPOPT did not lower the objective below its PGD start; returned the start",
+                                   info["message"]).astype(object)
+    return C, info
 
 
 def finalize(problem: PlanningProblem, g, weight: float, C: np.ndarray, info: dict):

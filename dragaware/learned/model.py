@@ -122,11 +122,12 @@ class TrackingCostModel:
             raise InputError("decision vectors contain a non-finite number")
         return C
 
-    def to_casadi(self, kind: str = "mx"):
-        """``casadi.Function``: decision vector (n_inputs, 1) -> predicted cost (1, 1); see to_casadi.py."""
+    def to_casadi(self, kind: str = "mx", smoothing: float | None = None):
+        """``casadi.Function``: decision vector (n_inputs, 1) -> predicted cost (1, 1); see to_casadi.py
+        (``smoothing``: beta of the softplus that replaces ReLU, or None for the network as trained)."""
         from .to_casadi import model_function
 
-        return model_function(self, kind)
+        return model_function(self, kind, smoothing)
 
     def check_fits(self, segments: int, degree: int, vehicle: str | None = None, controller: str | None = None) -> None:
         """Refuse (InputError) a request this model was not trained for."""
