@@ -59,10 +59,7 @@ class Plan:
         return spline.evaluate(self.coefficients, self.t_keyframes, np.atleast_1d(t), order)
 
     def to_dict(self) -> dict:
-        segs = [
-            {"duration": float(d), **{v: seg[i].tolist() for i, v in enumerate(("x", "y", "z", "yaw"))}}
-            for d, seg in zip(self.durations, self.coefficients)
-        ]
+        segs = io.segments_json(self.durations, self.coefficients)
         return {
             "format": io.PLAN_FORMAT,
             "planner": self.planner,

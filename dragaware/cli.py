@@ -77,6 +77,18 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", required=True, help="model folder to write")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    oc = sub.add_parser("ocp", help="solve the full (or relaxed layered) nonlinear OCP through keyframes with IPOPT")
+    oc.add_argument("keyframes", help="KEYFRAMES.json")
+    oc.add_argument("--relaxed", action="store_true", help="the relaxed layered OCP (spline reference c, A c = b)")
+    oc.add_argument("--rho", type=_finite_float, default=None, help="weight of the reference gap (relaxed only; default 100)")
+    oc.add_argument("--guess", choices=("closed-loop", "plain"), default="closed-loop",
+                    help="initial guess: the SE(3) loop flying min-snap, or hover along straight lines")
+    oc.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
+    oc.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s")
+    oc.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
+    oc.add_argument("--quiet", action="store_true", help="no IPOPT iteration log")
+    oc.add_argument("--out", required=True, help="OCP.json to write")
+
     de = sub.add_parser("demo", help="plan the bundled keyframes, fly them with both controllers, write a report")
     de.add_argument("--out", default="out/demo")
     return p
@@ -169,6 +181,35 @@ def _train(args) -> None:
           f"RMSE {m['validation_rmse_log_cost']:.3f}, {model.meta['training']['seconds']:.0f} s -> {out}")
 
 
+def _ocp(args) -> None:
+    from . import io
+
+    kf = io.read_keyframes(args.keyframes)
+    v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
+    if args.max_iter < 1:
+        raise InputError("--max-iter must be at least 1")
+    common = {"vehicle": args.vehicle, "v_avg": v_avg, "guess": args.guess, "max_iter": args.max_iter,
+              "verbose": not args.quiet}
+    if args.relaxed:
+        from .ocp.relaxed import solve_relaxed
+
+        rho = 100.0 if args.rho is None else args.rho
+        if rho <= 0:
+            raise InputError("--rho must be positive")
+        solution = solve_relaxed(kf.points, kf.yaw, rho, **common)
+    else:
+        if args.rho is not None:
+            raise InputError("--rho needs --relaxed")
+        from .ocp.full import solve_full
+
+        solution = solve_full(kf.points, kf.yaw, **common)
+    solution.save(args.out)
+    st = solution.status
+    verdict = "converged" if st["success"] else f"NOT converged ({st['message']})"
+    print(f"{solution.kind} OCP {verdict} in {st['iterations']} iterations, {st['solve_time_s']:.1f} s: "
+          f"objective {solution.objective['objective']:.6g}, keyframe miss {st['keyframe_miss_m']:.2e} m -> {args.out}")
+
+
 def main(argv=None) -> int:
     try:
         args = _build_parser().parse_args(argv)
@@ -183,6 +224,8 @@ def main(argv=None) -> int:
             _collect(args)
         elif args.command == "train":
             _train(args)
+        elif args.command == "ocp":
+            _ocp(args)
         elif args.command == "demo":
             from .demo import run_demo
 

@@ -89,9 +89,9 @@ def rigid_body_derivative(vehicle: Vehicle, x, eta):
     return ca.vertcat(v, v_dot, quat_derivative(q, w), w_dot)
 
 
-def state_derivative(vehicle: Vehicle, x, eta_cmd):
-    """Full 17-state derivative with first-order motor lag towards the clipped command."""
-    motor = (clip_rotor_command(vehicle, eta_cmd) - x[ETA]) / vehicle.tau_m_s
+def state_derivative(vehicle: Vehicle, x, eta_cmd, clip: bool = True):
+    """Full 17-state derivative with first-order motor lag towards the (clipped) command."""
+    motor = ((clip_rotor_command(vehicle, eta_cmd) if clip else eta_cmd) - x[ETA]) / vehicle.tau_m_s
     return ca.vertcat(rigid_body_derivative(vehicle, x, x[ETA]), motor)
 
 
@@ -109,8 +109,12 @@ def _rk4(f, x, h):
     return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: int = 2, method: str = "rk4-exact-motor"):
+def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: int = 2, method: str = "rk4-exact-motor",
+                           clip: bool = True):
     """State after ``dt`` seconds with the rotor command held, then the quaternion renormalised.
+
+    ``clip=False`` leaves out the motors' clipping of the command, for callers (the OCP) that bound
+    the command themselves and want derivatives without the kinks of min/max.
 
     Methods:
         ``rk4-exact-motor``: the motor lag is linear with a constant input, so the rotor speeds are
@@ -124,9 +128,9 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
     h = dt / substeps
     if method == "rk4":
         for _ in range(substeps):
-            x = _rk4(lambda s, _t: state_derivative(vehicle, s, eta_cmd), x, h)
+            x = _rk4(lambda s, _t: state_derivative(vehicle, s, eta_cmd, clip), x, h)
     elif method == "rk4-exact-motor":
-        target = clip_rotor_command(vehicle, eta_cmd)
+        target = clip_rotor_command(vehicle, eta_cmd) if clip else eta_cmd
         body, eta0 = x[0:13], x[ETA]
         for j in range(substeps):
             t0 = j * h
@@ -144,10 +148,11 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
     return ca.vertcat(x[0:6], q, x[10:17])
 
 
-def step_function(vehicle: Vehicle, dt: float = 0.01, substeps: int = 2, method: str = "rk4-exact-motor") -> ca.Function:
+def step_function(vehicle: Vehicle, dt: float = 0.01, substeps: int = 2, method: str = "rk4-exact-motor",
+                  clip: bool = True) -> ca.Function:
     """``step(x[17], eta_cmd[4]) -> x_next[17]``: one held-command interval as a CasADi function."""
     x, u = ca.SX.sym("x", N_STATE), ca.SX.sym("eta_cmd", 4)
-    x_next = integrate_held_command(vehicle, x, u, dt, substeps, method)
+    x_next = integrate_held_command(vehicle, x, u, dt, substeps, method, clip)
     return ca.Function("step", [x, u], [x_next], ["x", "eta_cmd"], ["x_next"])
 
 

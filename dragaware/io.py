@@ -18,6 +18,7 @@ from .errors import InputError
 from .keyframes import Keyframes, validate_keyframes
 
 PLAN_FORMAT = "dragaware.plan/1"
+OCP_FORMAT = "dragaware.ocp/1"
 LOG_COLUMNS = (
     "t,x,y,z,vx,vy,vz,qx,qy,qz,qw,wx,wy,wz,eta1,eta2,eta3,eta4,x_ref,y_ref,z_ref,vx_ref,vy_ref,vz_ref,"
     "yaw_ref,yaw,yaw_cmd,thrust_cmd,mx_cmd,my_cmd,mz_cmd"
@@ -72,6 +73,14 @@ def read_keyframes(path) -> Keyframes:
     if unknown:
         raise InputError(f"keyframes file {str(path)!r} has unknown keys: {', '.join(sorted(unknown))}")
     return validate_keyframes(obj["points"], obj.get("yaw"), obj.get("v_avg", 2.0))
+
+
+def segments_json(durations, coefficients) -> list:
+    """PLAN.json ``segments``: per segment its duration (s) and ascending-power coefficient lists."""
+    return [
+        {"duration": float(d), **{v: np.asarray(seg[i]).tolist() for i, v in enumerate(("x", "y", "z", "yaw"))}}
+        for d, seg in zip(durations, coefficients)
+    ]
 
 
 def crazyflie_csv(durations: np.ndarray, coefficients: np.ndarray) -> str:

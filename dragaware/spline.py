@@ -183,3 +183,16 @@ def evaluate(C, t_knots, t, order: int = 0) -> np.ndarray:
     seg, tau = locate(t, t_knots)
     rows = basis_matrix(tau, order, C.shape[-1] - 1)  # (K, n+1)
     return np.einsum("kvn,kn->kv", C[seg], rows)
+
+
+def evaluation_matrix(durations, t, order: int = 0, degree: int = 7) -> np.ndarray:
+    """E (len(t), m (n+1)) of one variable with E @ c_var = the order-th derivative at times t (s);
+    block-diagonal over the variables like H, so ``block_diag_vars(E) @ c`` evaluates all four."""
+    durations = np.asarray(durations, float)
+    m, nc = len(durations), degree + 1
+    seg, tau = locate(t, knot_times(durations))
+    E = np.zeros((len(seg), m * nc))
+    rows = basis_matrix(tau, order, degree)
+    for k, i in enumerate(seg):
+        E[k, i * nc:(i + 1) * nc] = rows[k]
+    return E

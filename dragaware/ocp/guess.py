@@ -1,0 +1,78 @@
+"""Initial guesses for the OCPs, on the keyframe grid.
+
+* ``closed-loop`` (default): the SE(3) controller flying the min-snap reference (noiseless, the
+  OCP's integrator, one controller update per interval): the flown states, and the rotor commands
+  as the motors accept them (clipped to their range). Dynamically consistent, so IPOPT starts with
+  only the keyframe and end-state constraints to repair.
+* ``plain``: positions interpolated linearly between the keyframes, at hover everywhere else
+  (zero velocity and body rates, level attitude with the yaw interpolated, rotors and commands at
+  hover speed). Not dynamically consistent; for studying the OCP without the closed loop's help.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import dynamics
+from ..layered.closed_loop import SAMPLE, closed_loop_step
+from ..vehicle import Vehicle
+from .grid import KeyframeGrid
+from .transcription import SUBSTEPS
+
+GUESSES = ("closed-loop", "plain")
+
+
+def fly_on_grid(vehicle: Vehicle, grid: KeyframeGrid, coefficients: np.ndarray, controller: str = "se3",
+                substeps: int = SUBSTEPS):
+    """Fly spline ``coefficients`` (m, 4, n+1) closed loop on the grid from hover at its start.
+
+    Returns (X (17, N+1), U (4, N) commanded rotor speeds after the motors' clip, saturated (N,) bool).
+    """
+    C = np.asarray(coefficients, float)
+    degree = C.shape[2] - 1
+    yaw0 = float(C[0, 3, 0])
+    x = dynamics.hover_state(vehicle, C[0, 0:3, 0], yaw0)
+    X = np.empty((dynamics.N_STATE, grid.N + 1))
+    U = np.empty((4, grid.N))
+    saturated = np.zeros(grid.N, bool)
+    X[:, 0] = x
+    tau = grid.local_time()
+    eta_cmd = [SAMPLE[f"eta_cmd{j}"] for j in range(1, 5)]
+    k = 0
+    for i, (n_i, h_i) in enumerate(zip(grid.intervals, grid.segment_step)):
+        step = closed_loop_step(vehicle, controller, degree=degree, dt=float(h_i), substeps=substeps)
+        coef = C[i].ravel()
+        for _ in range(int(n_i)):
+            x_next, sample = step(x, coef, tau[k], np.zeros(4))
+            sample = np.asarray(sample).ravel()
+            raw = sample[eta_cmd]
+            U[:, k] = np.clip(raw, vehicle.rotor_speed_min, vehicle.rotor_speed_max)
+            saturated[k] = bool(sample[SAMPLE["saturated"]])
+            x = np.asarray(x_next).ravel()
+            X[:, k + 1] = x
+            k += 1
+    return X, U, saturated
+
+
+def plain_guess(vehicle: Vehicle, grid: KeyframeGrid, points: np.ndarray, yaw: np.ndarray):
+    """The ``plain`` guess (module doc): (X, U)."""
+    t_kf = np.concatenate([[0.0], np.cumsum(grid.durations)])
+    t = grid.t
+    X = np.tile(dynamics.hover_state(vehicle)[:, None], (1, grid.N + 1))
+    for a in range(3):
+        X[a] = np.interp(t, t_kf, points[:, a])
+    psi = np.interp(t, t_kf, yaw)
+    X[dynamics.Q] = np.stack([np.zeros_like(psi), np.zeros_like(psi), np.sin(psi / 2), np.cos(psi / 2)])
+    U = np.full((4, grid.N), vehicle.hover_rotor_speed)
+    return X, U
+
+
+def initial_guess(kind: str, vehicle: Vehicle, grid: KeyframeGrid, points, yaw, minsnap_coefficients,
+                  controller: str = "se3", substeps: int = SUBSTEPS):
+    """(X, U) of the guess ``kind`` (``closed-loop`` or ``plain``)."""
+    if kind == "closed-loop":
+        X, U, _ = fly_on_grid(vehicle, grid, minsnap_coefficients, controller, substeps)
+        return X, U
+    if kind == "plain":
+        return plain_guess(vehicle, grid, np.asarray(points, float), np.asarray(yaw, float))
+    raise ValueError(f"unknown initial guess {kind!r}; use one of {GUESSES}")

@@ -1,0 +1,126 @@
+"""Multiple shooting of the vehicle model on a keyframe grid, as a CasADi ``Opti`` problem.
+
+Decision variables: the state X_k (17: p, v, q, w, eta) at every grid point k = 0..N and the
+commanded rotor speeds U_k (4, rad/s) on every interval, bounded to the vehicle's
+[rotor_speed_min, rotor_speed_max]. Defects: X_{k+1} = F_h(X_k, U_k), where F_h is the
+simulator's own integrator (:func:`dragaware.dynamics.integrate_held_command`: exact motor lag,
+classical RK4 on the rigid body over ``substeps`` sub-steps, quaternion renormalised) with the
+command held for the interval length h; the motors' clipping is left out because the bounds keep
+U inside it. Rotor speeds are scaled by rotor_speed_max in the decision vector (so every variable
+and defect is O(1) for IPOPT); ``X`` and ``U`` below are in physical units.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .. import dynamics
+from ..vehicle import Vehicle
+from .grid import KeyframeGrid
+
+SUBSTEPS = 2  # RK4 sub-steps per interval, as the simulator; the defects against RotorPy's tight RK45 are tested
+THREADS = max(1, min(os.cpu_count() or 1, 8))  # the interval maps evaluate in parallel threads
+
+
+@dataclass
+class Transcription:
+    opti: ca.Opti
+    vehicle: Vehicle
+    grid: KeyframeGrid
+    X: ca.MX  # (17, N+1), physical units
+    U: ca.MX  # (4, N), rad/s
+    Xs: ca.MX  # scaled decision variables
+    Us: ca.MX
+    x_scale: np.ndarray  # (17,)
+    u_scale: float
+
+    def set_initial(self, X: np.ndarray, U: np.ndarray) -> None:
+        self.opti.set_initial(self.Xs, np.asarray(X, float) / self.x_scale[:, None])
+        self.opti.set_initial(self.Us, np.asarray(U, float) / self.u_scale)
+
+    def values(self, sol) -> tuple[np.ndarray, np.ndarray]:
+        """(X, U) in physical units from a solution (or ``opti.debug``)."""
+        X = np.asarray(sol.value(self.Xs)).reshape(dynamics.N_STATE, -1) * self.x_scale[:, None]
+        U = np.asarray(sol.value(self.Us)).reshape(4, -1) * self.u_scale
+        return X, U
+
+
+def state_scale(vehicle: Vehicle) -> np.ndarray:
+    s = np.ones(dynamics.N_STATE)
+    s[dynamics.ETA] = vehicle.rotor_speed_max
+    return s
+
+
+def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBSTEPS) -> Transcription:
+    """Variables, dynamics defects and command bounds on ``grid`` (module doc)."""
+    opti = ca.Opti()
+    N = grid.N
+    x_scale, u_scale = state_scale(vehicle), float(vehicle.rotor_speed_max)
+    Xs = opti.variable(dynamics.N_STATE, N + 1)
+    Us = opti.variable(4, N)
+    X = ca.repmat(ca.DM(x_scale), 1, N + 1) * Xs
+    U = u_scale * Us
+    k0 = 0
+    for i, (n_i, h_i) in enumerate(zip(grid.intervals, grid.segment_step)):
+        step = dynamics.step_function(vehicle, float(h_i), substeps, clip=False).map(int(n_i), "thread", THREADS)
+        k1 = k0 + int(n_i)
+        defect = step(X[:, k0:k1], U[:, k0:k1]) - X[:, k0 + 1:k1 + 1]
+        opti.subject_to(ca.vec(defect * ca.repmat(ca.DM(1.0 / x_scale), 1, int(n_i))) == 0)
+        k0 = k1
+    opti.subject_to(opti.bounded(vehicle.rotor_speed_min / u_scale, Us, vehicle.rotor_speed_max / u_scale))
+    return Transcription(opti, vehicle, grid, X, U, Xs, Us, x_scale, u_scale)
+
+
+def lifted_objective_variables(tr: Transcription):
+    """Accelerations A (3, N+1) and yaw (1, N+1) as variables tied to the states by equalities, so the
+    paper's objective is quadratic in them (see objective.objective_terms). Returns (A, yaw)."""
+    from .objective import grid_accelerations, grid_yaw
+
+    opti, N = tr.opti, tr.grid.N
+    A = opti.variable(3, N + 1)
+    yaw = opti.variable(1, N + 1)
+    opti.subject_to(ca.vec(A - grid_accelerations(tr.vehicle, tr.X)) == 0)
+    opti.subject_to(ca.vec(yaw - grid_yaw(tr.X)) == 0)
+    return A, yaw
+
+
+def set_lifted_initial(tr: Transcription, A, yaw, X: np.ndarray) -> None:
+    from .objective import grid_accelerations, grid_yaw
+
+    tr.opti.set_initial(A, np.asarray(grid_accelerations(tr.vehicle, ca.DM(X))))
+    tr.opti.set_initial(yaw, np.asarray(grid_yaw(ca.DM(X))))
+
+
+IPOPT_OPTIONS = {"tol": 1e-8, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-6, "acceptable_constr_viol_tol": 1e-8,
+                 "acceptable_iter": 10, "mu_strategy": "adaptive", "bound_relax_factor": 0.0}  # commands never leave their bounds
+
+
+def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int = 3000, verbose: bool = False,
+                     ipopt_options: dict | None = None):
+    """Minimise ``objective / scale`` (scale: a positive number of the objective's size, so IPOPT sees
+    O(1)); returns (solution or ``opti.debug`` when IPOPT stopped early, status dict).
+
+    ``status``: success (IPOPT's own verdict), iterations, solve_time_s (wall clock), message (IPOPT's
+    return status). A run that did not converge still returns its last iterate, marked unsuccessful.
+    """
+    import time
+
+    opti = tr.opti
+    opti.minimize(objective / scale)
+    opts = dict(IPOPT_OPTIONS, max_iter=max_iter, print_level=5 if verbose else 0, sb="yes")
+    opts.update(ipopt_options or {})
+    opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True}, opts)
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+    except RuntimeError:  # kept for older CasADi that raise on failure despite error_on_fail=False
+        sol = opti.debug
+    elapsed = time.perf_counter() - t0
+    stats = opti.stats()
+    status = {"success": bool(stats.get("success", False)), "iterations": int(stats.get("iter_count", -1)),
+              "solve_time_s": elapsed, "message": str(stats.get("return_status", ""))}
+    return sol, status

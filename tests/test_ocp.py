@@ -1,0 +1,103 @@
+"""The full and relaxed OCPs: dynamics defects against RotorPy, constraints, the rho sweep, OCP.json."""
+
+import json
+
+import numpy as np
+import pytest
+from rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
+
+from dragaware import dynamics, spline
+from dragaware.cli import main
+from dragaware.ocp.full import solve_full
+from dragaware.ocp.grid import keyframe_grid
+from dragaware.ocp.objective import paper_objective
+from dragaware.ocp.relaxed import rho_sweep
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+POINTS = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.3], [1.5, 0.8, 0.3]])  # 1 m apart: 100 intervals
+YAW = np.zeros(3)
+
+
+@pytest.fixture(scope="module")
+def full():
+    return solve_full(POINTS, YAW)
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    return rho_sweep(POINTS, YAW, (1.0, 100.0, 1e4))
+
+
+def _worst_defects(solution, every=1):
+    quad = multirotor(CRAZYFLIE_PAPER)
+    X, U, h = solution.X, solution.U, solution.grid.h
+    worst = np.zeros(3)
+    for k in range(0, solution.grid.N, every):
+        nxt = from_rotorpy_state(quad.step(to_rotorpy_state(X[:, k]), {"cmd_motor_speeds": U[:, k]}, h[k]))
+        err = np.abs(nxt - X[:, k + 1])
+        worst = np.maximum(worst, [err[dynamics.P].max(), err[dynamics.V].max(), err[dynamics.ETA].max()])
+    return worst
+
+
+def test_grid_puts_every_keyframe_on_a_grid_point():
+    d = np.array([0.504, 0.75, 1.0])
+    g = keyframe_grid(d)
+    assert g.intervals.tolist() == [50, 75, 100]
+    np.testing.assert_allclose(g.t[g.keyframe_index], spline.knot_times(d), atol=1e-12)
+    np.testing.assert_allclose(np.diff(g.t), g.h, atol=1e-12)
+
+
+def test_objective_of_hovering_is_the_effort_of_its_thrust():
+    g = keyframe_grid([0.3, 0.2])
+    x = dynamics.hover_state(CRAZYFLIE_PAPER, (1.0, 2.0, 3.0), 0.4)
+    X = np.tile(x[:, None], (1, g.N + 1))
+    U = np.full((4, g.N), CRAZYFLIE_PAPER.hover_rotor_speed)
+    out = paper_objective(CRAZYFLIE_PAPER, g, X, U)
+    thrust = CRAZYFLIE_PAPER.mass_kg * CRAZYFLIE_PAPER.gravity
+    assert out["snap"] < 1e-12 and out["yaw_rate"] < 1e-20
+    assert out["effort"] == pytest.approx(g.N * thrust**2, rel=1e-9)
+
+
+def test_full_ocp_converges_meets_keyframes_and_bounds(full):
+    assert full.status["success"], full.status
+    assert full.keyframe_miss() <= 1e-6
+    assert full.U.min() >= CRAZYFLIE_PAPER.rotor_speed_min - 1e-9
+    assert full.U.max() <= CRAZYFLIE_PAPER.rotor_speed_max + 1e-9
+    np.testing.assert_allclose(full.X[dynamics.V, -1], 0, atol=1e-8)
+    np.testing.assert_allclose(full.X[:, 0], dynamics.hover_state(CRAZYFLIE_PAPER, POINTS[0], 0.0), atol=1e-8)
+
+
+def test_full_ocp_states_follow_rotorpy(full):
+    pos, vel, eta = _worst_defects(full)
+    assert pos <= 1e-5 and vel <= 1e-4 and eta <= 1.0, (pos, vel, eta)
+
+
+def test_relaxed_ocp_sweep(sweep, full):
+    A, b = spline.constraint_system(POINTS[None], YAW[None], spline.time_allocation(POINTS, 2.0)[None])
+    gaps = []
+    for s in sweep:
+        assert s.status["success"], s.status
+        c = spline.coefficients_to_vector(s.coefficients)
+        assert np.abs(A[0] @ c - b[0]).max() <= 1e-9 * (np.abs(b[0]).max() + 1)
+        gaps.append(s.objective["relaxed"]["position_gap"])
+    assert gaps[0] > gaps[1] > gaps[2], gaps
+    pos, vel, eta = _worst_defects(sweep[-1], every=3)
+    assert pos <= 1e-5 and vel <= 1e-4 and eta <= 1.0, (pos, vel, eta)
+
+
+def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsys):
+    kf = tmp_path / "kf.json"
+    kf.write_text(json.dumps({"points": POINTS.tolist()}))
+    out = tmp_path / "ocp.json"
+    assert main(["ocp", str(kf), "--max-iter", "3", "--quiet", "--out", str(out)]) == 0
+    assert "NOT converged" in capsys.readouterr().out
+    obj = json.loads(out.read_text())
+    assert obj["format"] == "dragaware.ocp/1" and obj["kind"] == "full"
+    assert obj["status"]["success"] is False and obj["status"]["message"] == "Maximum_Iterations_Exceeded"
+    N = len(obj["control"]["eta_cmd"])
+    assert len(obj["t"]) == N + 1 and all(len(obj["state"][k]) == N + 1 for k in ("x", "v", "q", "w", "eta"))
+    assert main(["ocp", str(kf), "--relaxed", "--rho", "10", "--max-iter", "2", "--quiet", "--out", str(out)]) == 0
+    rel = json.loads(out.read_text())
+    assert rel["kind"] == "relaxed" and rel["rho"] == 10 and len(rel["segments"]) == 2
+    assert main(["ocp", str(kf), "--rho", "10", "--out", str(out)]) == 2
+    assert "error: --rho needs --relaxed" in capsys.readouterr().err
