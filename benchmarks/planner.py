@@ -3,7 +3,8 @@
 Prints one JSON line: median seconds per plan for IPOPT (each form and Hessian option on the network
 as trained from min-snap; the reduced form on the ReLU-smoothed network from min-snap and from PGD;
 one plan at a time) and for PGD at the paper's 30 and at 100 iterations, both one plan at a time (B = 1) and
-batched over all sets (time / B); plus the objective relative to min-snap.
+batched over all sets (time / B); the exact planner (layered/exact.py) on the first --exact-n sets;
+plus the objective relative to min-snap.
 
     .venv/bin/python benchmarks/planner.py [--model DIR] [--n 50] [--weight W]
 """
@@ -29,6 +30,7 @@ def main():
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--weight", type=float, default=da.api.DEFAULT_WEIGHT)
     ap.add_argument("--ipopt-iterations", type=int, default=pl.IPOPT_MAX_ITER)
+    ap.add_argument("--exact-n", type=int, default=10, help="sets for the (slow) exact planner's row")
     args = ap.parse_args()
     model = load_model(args.model)
     kf = [sample_keyframes(SamplerConfig.test_set(), 4242, i) for i in range(args.n)]
@@ -77,6 +79,19 @@ def main():
         t0 = time.perf_counter()
         C, info = pl.solve_pgd(problem, model, args.weight, iters)
         record(f"pgd{iters}/batched", [(time.perf_counter() - t0) / args.n], C, info)
+    from dragaware.layered.exact import TrueCost, solve_exact
+    from dragaware.vehicle import CRAZYFLIE_PAPER
+
+    times, ratios = [], []
+    for p in single[:args.exact_n]:  # the exact planner: the simulated flight differentiated, judged by the simulator
+        C, info = solve_exact(p, args.weight, CRAZYFLIE_PAPER)
+        judge = TrueCost(CRAZYFLIE_PAPER, "se3", 0.0, p.durations)
+        _, st = pl.finalize(p, judge, args.weight, C, info)
+        times.append(info["solve_time_s"][0])
+        ratios.append(st[0]["objective"] / st[0]["minsnap_objective"])
+    out["median_s_per_plan"]["exact"] = float(np.median(times))
+    out["median_objective_over_minsnap"]["exact (true objective)"] = float(np.median(ratios))
+    out["exact_n_sets"] = min(args.exact_n, args.n)
     ref = objs["pgd30/B=1"]
     out["default_ipopt"] = (f"ipopt/{pl.IPOPT_FORM}/{pl.IPOPT_HESSIAN}/softplus{beta:g}/from-{pl.IPOPT_START}")
     out["max_objective_over_pgd30"] = {k: float(np.max(v / ref)) for k, v in objs.items() if k.startswith("ipopt")}

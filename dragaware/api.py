@@ -18,7 +18,7 @@ from .layered.rollout import FlightBatch, rho_index, rollout
 from .layered.se3 import CONTROLLERS
 from .vehicle import get_vehicle
 
-PLANNERS = ("minsnap", "pgd", "ipopt")
+PLANNERS = ("minsnap", "pgd", "ipopt", "exact")
 # w chosen by experiments/planner_evaluation.py (1,000 test sets, experiments/results/): with the
 # default bundled model (rho_bar = 0) the paper's w = 1 leaves the plan at min-snap (median ratio
 # 1.000); w = 1000 is the largest weight that still improves at least 70% of the sets (PGD: median
@@ -115,7 +115,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
     A c = b with g the learned penalty ``model`` (a model folder, a TrackingCostModel, or None for
-    the bundled rho_bar = 0 model). ``verify`` flies the candidate and min-snap (nominal vehicle, no
+    the bundled rho_bar = 0 model); or ``exact``, which puts the simulated noiseless flight's own
+    cost(rho_bar) in place of g (layered/exact.py; ``model`` then only picks rho_bar, vehicle and
+    controller, default 0, crazyflie-paper, se3). ``verify`` flies the candidate and min-snap (nominal vehicle, no
     noise) and returns the one with the lower true objective c'Hc + weight * cost(rho_bar).
     ``iterations``: PGD iterations (default 30) or IPOPT's iteration limit (default 30); ``form``
     (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant,
@@ -140,6 +142,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
             objective={"snap": snap, "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
             status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
         )
+    if planner == "exact":
+        return _plan_exact(kf, d, model, weight, verify, iterations)
     return _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian, start, smoothing)
 
 
@@ -158,16 +162,55 @@ def load_model(model=None):
     return _MODELS[key]
 
 
+def _weight(weight) -> float:
+    w = DEFAULT_WEIGHT if weight is None else weight
+    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
+        raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
+    return float(w)
+
+
+def _plan_exact(kf, d, model, weight, verify, iterations) -> Plan:
+    """The exact planner: the tracking cost of the simulated flight itself, differentiated (layered/exact.py).
+    ``model``, if given, only chooses rho_bar, vehicle and controller (its network is not used)."""
+    from .layered import planner as pl
+    from .layered.exact import EXACT_MAX_ITER, TrueCost, solve_exact
+
+    rho_bar, vehicle, controller = 0.0, get_vehicle("crazyflie-paper"), "se3"
+    if model is not None:
+        meta = load_model(model).meta
+        rho_bar = float(meta["rho_bar"])
+        vehicle = get_vehicle(meta.get("vehicle", {}).get("name", "crazyflie-paper"))
+        controller = meta.get("controller", "se3")
+    w = _weight(weight)
+    m = len(d)
+    problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
+    C, info = solve_exact(problem, w, vehicle, controller, rho_bar, iterations or EXACT_MAX_ITER)
+    judge = TrueCost(vehicle, controller, rho_bar, problem.durations)
+    C, statuses = pl.finalize(problem, judge, w, C, info)
+    status = statuses[0]
+    status["tracking_cost_true"] = status.pop("tracking_cost_predicted")
+    if verify:  # the fallback rule has already compared true (noiseless, nominal) objectives
+        status["verify"] = {"candidate_true_objective": status["objective"],
+                            "minsnap_true_objective": status["minsnap_objective"],
+                            "kept": "minsnap" if status["fallback"] else "candidate"}
+    coefficients = spline.vector_to_coefficients(C[0], m)
+    return Plan(
+        "exact", kf.points, kf.yaw, d, coefficients,
+        objective={"snap": status["snap"], "tracking_cost_predicted": None, "tracking_cost_true": status["tracking_cost_true"],
+                   "weight": w},
+        status=status,
+        model={"path": None, "sha256": None, "rho_bar": rho_bar, "exact": True,
+               "vehicle": vehicle.name, "controller": controller},
+    )
+
+
 def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian, start, smoothing) -> Plan:
     from .layered import planner as pl
 
     model = load_model(model)
     m = len(d)
     model.check_fits(segments=m, degree=7)
-    w = DEFAULT_WEIGHT if weight is None else weight
-    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
-        raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
-    w = float(w)
+    w = _weight(weight)
     if start is not None and start not in pl.IPOPT_STARTS:
         raise InputError(f"unknown IPOPT start {start!r}; available: {', '.join(pl.IPOPT_STARTS)}")
     problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])

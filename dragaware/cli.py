@@ -103,7 +103,7 @@ def _plan(args) -> None:
     if args.planner != "minsnap":
         extra = {"model": args.model, "weight": args.weight, "verify": args.verify}
     elif args.model or args.weight is not None or args.verify:
-        raise InputError("--model, --weight and --verify need a drag-aware planner (pgd or ipopt)")
+        raise InputError("--model, --weight and --verify need a drag-aware planner (pgd, ipopt or exact)")
     result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg, **extra)
     result.save(args.out, crazyflie_csv=args.crazyflie_csv)
     note = " (fallback: min-snap)" if result.status.get("fallback") else ""

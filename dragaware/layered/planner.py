@@ -150,6 +150,8 @@ _G_CACHE: dict[int, tuple] = {}
 
 def _batched(g) -> "_BatchedG | _CallableG":
     """A batched evaluator of g: a casadi.Function (mapped) or a batched value-and-gradient callable."""
+    if not isinstance(g, ca.Function) and _is_batched_object(g):
+        return g
     hit = _G_CACHE.get(id(g))
     if hit is None or hit[0] is not g:
         evaluator = _BatchedG(g) if isinstance(g, ca.Function) else (g if _is_batched_object(g) else _CallableG(g))

@@ -55,6 +55,19 @@ def state_scale(vehicle: Vehicle) -> np.ndarray:
     return s
 
 
+def state_bounds(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """Box (17,) on the state: position free, |v_i| <= 20 m/s and |w_i| <= 100 rad/s (the simulator's
+    crash limits), quaternion components in [-1, 1], rotor speeds in the rotors' range."""
+    from ..layered.flyers import RATE_LIMIT, SPEED_LIMIT
+
+    lo, hi = np.full(dynamics.N_STATE, -np.inf), np.full(dynamics.N_STATE, np.inf)
+    lo[dynamics.V], hi[dynamics.V] = -SPEED_LIMIT, SPEED_LIMIT
+    lo[dynamics.Q], hi[dynamics.Q] = -1.0, 1.0
+    lo[dynamics.W], hi[dynamics.W] = -RATE_LIMIT, RATE_LIMIT
+    lo[dynamics.ETA], hi[dynamics.ETA] = vehicle.rotor_speed_min, vehicle.rotor_speed_max
+    return lo, hi
+
+
 def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBSTEPS) -> Transcription:
     """Variables, dynamics defects and command bounds on ``grid`` (module doc)."""
     opti = ca.Opti()
@@ -72,6 +85,10 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
         opti.subject_to(ca.vec(defect * ca.repmat(ca.DM(1.0 / x_scale), 1, int(n_i))) == 0)
         k0 = k1
     opti.subject_to(opti.bounded(vehicle.rotor_speed_min / u_scale, Us, vehicle.rotor_speed_max / u_scale))
+    # the states stay inside the simulator's safety limits (a flight beyond them counts as crashed), the
+    # rotor speeds inside the range the bounded commands keep them in, the quaternion inside [-1, 1]
+    lo, hi = state_bounds(vehicle)
+    opti.subject_to(opti.bounded(ca.repmat(ca.DM(lo / x_scale), 1, N + 1), Xs, ca.repmat(ca.DM(hi / x_scale), 1, N + 1)))
     return Transcription(opti, vehicle, grid, X, U, Xs, Us, x_scale, u_scale)
 
 
@@ -95,8 +112,13 @@ def set_lifted_initial(tr: Transcription, A, yaw, X: np.ndarray) -> None:
     tr.opti.set_initial(yaw, np.asarray(grid_yaw(ca.DM(X))))
 
 
-IPOPT_OPTIONS = {"tol": 1e-8, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-6, "acceptable_constr_viol_tol": 1e-8,
-                 "acceptable_iter": 10, "mu_strategy": "adaptive", "bound_relax_factor": 0.0}  # commands never leave their bounds
+# Converged: the scaled KKT error below 1e-6 with constraints (keyframes, m; defects, state units) met
+# to 1e-9; or, the "acceptable" stop, for 10 iterations in a row constraints met to 1e-7 and the
+# objective changing by less than 1e-6 relatively (the nonconvex problem otherwise crawls for hundreds
+# of iterations at an objective that no longer moves).
+IPOPT_OPTIONS = {"tol": 1e-6, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-7,
+                 "acceptable_dual_inf_tol": 1e-2, "acceptable_obj_change_tol": 1e-6, "acceptable_iter": 10,
+                 "mu_strategy": "adaptive", "bound_relax_factor": 0.0}  # commands never leave their bounds
 
 
 def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int = 3000, verbose: bool = False,

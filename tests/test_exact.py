@@ -1,0 +1,82 @@
+"""The exact planner: the simulated flight as a CasADi function, its gradient, and the plans."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import dragaware as da
+from dragaware import spline
+from dragaware.layered import planner as pl
+from dragaware.layered.exact import flight_function
+from dragaware.layered.rollout import rollout
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+
+def _problem(seed, index, config=SamplerConfig.test_set()):
+    pts, yaw = sample_keyframes(config, seed, index)
+    d = spline.time_allocation(pts, 2.0)
+    return pl.planning_problem(pts[None], yaw[None], d[None])
+
+
+@pytest.mark.parametrize("controller", ["se3", "se3-drag"])
+def test_flight_function_equals_the_simulator(controller):
+    saturating = 0
+    for i in range(6):
+        prob = _problem(2000, i, SamplerConfig())  # training distribution: yaw too
+        C = spline.vector_to_coefficients(prob.c0, 3)
+        sim = rollout(C, prob.durations, CRAZYFLIE_PAPER, controller, 0.0, record=False, rho_bars=(0.0, 0.5))
+        if sim.crashed[0]:
+            continue
+        saturating += sim.saturated_fraction[0] > 0
+        labels, pos = flight_function(CRAZYFLIE_PAPER, prob.durations[0], controller, (0.0, 0.5))(prob.c0[0])
+        np.testing.assert_allclose(np.asarray(labels).ravel(), sim.labels[0], rtol=1e-9)
+        assert float(pos) == pytest.approx(sim.position_error[0], rel=1e-9)
+    assert saturating >= 1  # the clipping is exercised too
+
+
+def test_gradient_matches_central_differences_on_a_calm_flight():
+    pts = np.array([[0.0, 0.0, 0.0], [0.6, 0.3, 0.1], [1.0, 0.8, 0.2], [1.2, 1.4, 0.1]])
+    d = spline.time_allocation(pts, 1.0)
+    prob = pl.planning_problem(pts[None], np.zeros((1, 4)), d[None])
+    sim = rollout(spline.vector_to_coefficients(prob.c0, 3), d[None], CRAZYFLIE_PAPER, "se3", 0.0, record=False)
+    assert sim.saturated_fraction[0] == 0
+    f = flight_function(CRAZYFLIE_PAPER, d, "se3", (0.1,))
+    c = ca.MX.sym("c", prob.c0.shape[1])
+    grad = ca.Function("grad", [c], [ca.gradient(f(c)[0][0], c)])
+    g = np.asarray(grad(prob.c0[0])).ravel()
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        v = prob.N[0] @ rng.normal(size=prob.N.shape[2])  # feasible directions, normalised-time scaled
+        v /= np.abs(v).max()
+        h = 1e-5
+        fd = (float(f(prob.c0[0] + h * v)[0][0]) - float(f(prob.c0[0] - h * v)[0][0])) / (2 * h)
+        assert g @ v == pytest.approx(fd, rel=1e-5, abs=1e-8)
+
+
+def test_exact_plans_meet_the_constraints_and_lower_the_true_objective():
+    pts, yaw = sample_keyframes(SamplerConfig.test_set(), 2000, 3)
+    plan = da.plan(pts, yaw, planner="exact", iterations=15, verify=True)
+    A, b = spline.constraint_system(pts[None], yaw[None], plan.durations[None])
+    assert np.abs(A[0] @ plan.vector() - b[0]).max() <= 1e-9 * (np.abs(b[0]).max() + 1)
+    st = plan.status
+    assert st["objective"] < st["minsnap_objective"] and not st["fallback"]
+    assert st["verify"]["kept"] == "candidate" and plan.model["exact"] is True
+    true = rollout(plan.coefficients, plan.durations[None], CRAZYFLIE_PAPER, "se3", 0.0, record=False).cost(0.0)[0]
+    assert st["tracking_cost_true"] == pytest.approx(true, rel=1e-12)
+
+
+def test_learned_vs_exact_experiment_runs(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "learned_vs_exact.py"
+    spec = importlib.util.spec_from_file_location("learned_vs_exact", path)
+    exp = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(exp)
+    rows, table = exp.run(n=1, seed=9, out=tmp_path, noise_seeds=1, progress=False)
+    names = [r["method"] for r in rows]
+    assert names[0] == "minsnap" and "exact rho_bar=0" in names and len(names) == 13
+    assert all(np.isfinite(r["median_ratio"]) for r in rows)
+    for name in ("rows.csv", "table.md", "results.json", "boxplot.png"):
+        assert (tmp_path / name).stat().st_size > 0
