@@ -162,8 +162,13 @@ def load_model(model=None):
     return _MODELS[key]
 
 
-def _weight(weight) -> float:
-    w = DEFAULT_WEIGHT if weight is None else weight
+# The exact planner's default weight, chosen by experiments/learned_vs_exact.py (200 test sets, noiseless):
+# median position error / min-snap's 0.678 at w = 1000, 0.471 at w = 1e4, never above 1 at either.
+EXACT_DEFAULT_WEIGHT = 1e4
+
+
+def _weight(weight, default: float = DEFAULT_WEIGHT) -> float:
+    w = default if weight is None else weight
     if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
         raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
     return float(w)
@@ -181,7 +186,7 @@ def _plan_exact(kf, d, model, weight, verify, iterations) -> Plan:
         rho_bar = float(meta["rho_bar"])
         vehicle = get_vehicle(meta.get("vehicle", {}).get("name", "crazyflie-paper"))
         controller = meta.get("controller", "se3")
-    w = _weight(weight)
+    w = _weight(weight, EXACT_DEFAULT_WEIGHT)
     m = len(d)
     problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
     C, info = solve_exact(problem, w, vehicle, controller, rho_bar, iterations or EXACT_MAX_ITER)

@@ -12,7 +12,7 @@ the exact planner's median improvement it recovers, (1 - median ratio) / (1 - ex
 the same ratio under noise (per set, mean error over the seeds / min-snap's mean on the same seeds);
 plan time. Writes rows.csv, table.md, results.json and boxplot.png.
 
-    .venv/bin/python experiments/learned_vs_exact.py [--n 200] [--seed 4000] [--noise-seeds 20]
+    .venv/bin/python experiments/learned_vs_exact.py [--n 200] [--seed 4000] [--noise-seeds 20] [--workers 2]
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def planners():
             out.append((f"{planner} rho_bar={r:g}", {"planner": planner, "model": bundled_model(r)}))
     for planner in ("pgd", "ipopt"):  # the learned planners at the exact planner's second weight too
         out.append((f"{planner} rho_bar=0 w=1e4", {"planner": planner, "model": bundled_model(0.0), "weight": 1e4}))
-    out.append(("exact rho_bar=0", {"planner": "exact"}))
+    out.append(("exact rho_bar=0", {"planner": "exact", "weight": 1000.0}))  # the learned planners' default w
     out.append(("exact rho_bar=0 w=1e4", {"planner": "exact", "weight": 1e4}))
     return out
 
@@ -63,7 +63,8 @@ def _fly(C, d, noise, seed, index):
     return r.position_error, r.crashed
 
 
-def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", noise_seeds: int = 20, progress: bool = True):
+def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", noise_seeds: int = 20, progress: bool = True,
+        workers: int = 1):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -75,7 +76,15 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
     names = [p[0] for p in planners()]
     sets = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
     d = spline.time_allocation(np.stack([s[0] for s in sets]), 2.0)
-    plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
+    if workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            plans = list(tqdm(pool.map(plan_set, [p for p, _ in sets], [y for _, y in sets]), total=n, desc="planning",
+                              unit="set", disable=not progress))
+    else:
+        plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
     C = {k: np.stack([p[k][0] for p in plans]) for k in names}
     times = {k: np.array([p[k][1] for p in plans]) for k in names}
     fallback = {k: np.array([p[k][2] for p in plans]) for k in names}
@@ -129,9 +138,10 @@ def main():
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--seed", type=int, default=4000)
     ap.add_argument("--noise-seeds", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=1, help="processes that plan the sets (plan times then overlap)")
     ap.add_argument("--out", default="out/experiments/learned_vs_exact")
     args = ap.parse_args()
-    print(run(args.n, args.seed, args.out, args.noise_seeds)[1])
+    print(run(args.n, args.seed, args.out, args.noise_seeds, workers=args.workers)[1])
 
 
 if __name__ == "__main__":

@@ -16,8 +16,9 @@ relaxed objective for (e)), keyframe miss (largest distance at the keyframe time
 against the method's own reference (sum over grid points of |p - r|^2, m^2; none for the full OCP,
 which has no reference), saturated fraction (closed loop: intervals whose raw rotor command left
 [min, max]; OCPs: intervals with a command at a bound), solve or plan time, IPOPT's verdict.
-Writes rows.csv, table.md (per method: medians over the sets), objective_per_set.md and
-objective_vs_rho.png.
+Writes rows.csv, table.md (per method: medians over the sets), objective_per_set.md,
+checks.json (the acceptance figures per set) and objective_vs_rho.png. ``--from-rows DIR`` rebuilds
+the tables, checks and figure from an earlier run's rows.csv.
 
     .venv/bin/python experiments/ocp_comparison.py [--n 10] [--seed 3000] [--out DIR]
 """
@@ -47,7 +48,7 @@ from dragaware.vehicle import CRAZYFLIE_PAPER
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
 SPACING_M = (1.0, 2.0)
 COLUMNS = ("set", "method", "rho", "paper_objective", "relaxed_objective", "keyframe_miss_m", "position_error_m2",
-           "saturated_fraction", "time_s", "success", "iterations", "message")
+           "saturated_fraction", "time_s", "success", "iterations", "message", "constraint_residual")
 
 
 def keyframe_sets(n: int, seed: int):
@@ -61,7 +62,8 @@ def _flown_row(i, name, grid, pts, C, controller, plan_time):
     miss = np.linalg.norm(X[dynamics.P].T[grid.keyframe_index] - pts, axis=1).max()
     return {"set": i, "method": name, "rho": "", "paper_objective": paper_objective(CRAZYFLIE_PAPER, grid, X, U)["objective"],
             "relaxed_objective": "", "keyframe_miss_m": miss, "position_error_m2": float(np.sum((X[dynamics.P].T - ref) ** 2)),
-            "saturated_fraction": float(sat.mean()), "time_s": plan_time, "success": True, "iterations": "", "message": ""}
+            "saturated_fraction": float(sat.mean()), "time_s": plan_time, "success": True, "iterations": "", "message": "",
+            "constraint_residual": ""}
 
 
 def _at_bound_fraction(U):
@@ -76,7 +78,7 @@ def _ocp_row(i, name, s):
             "relaxed_objective": s.objective.get("relaxed", {}).get("relaxed_objective", ""),
             "keyframe_miss_m": s.keyframe_miss(), "position_error_m2": gap, "saturated_fraction": _at_bound_fraction(s.U),
             "time_s": s.status["solve_time_s"], "success": s.status["success"], "iterations": s.status["iterations"],
-            "message": s.status["message"]}
+            "message": s.status["message"], "constraint_residual": s.status.get("constraint_residual", "")}
 
 
 def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000):
@@ -104,6 +106,10 @@ def _csv(rows):
     return buf.getvalue()
 
 
+def _ok(row) -> bool:
+    return str(row["success"]) == "True"  # rows from memory hold bools, rows read back from CSV strings
+
+
 def _tables(rows):
     methods = list(dict.fromkeys(r["method"] for r in rows))
     sets = sorted({r["set"] for r in rows})
@@ -119,17 +125,47 @@ def _tables(rows):
         lines.append(f"| {m} | {med(r['paper_objective'] for r in rs)} | {med(r['relaxed_objective'] for r in rs)} | "
                      f"{max(float(r['keyframe_miss_m']) for r in rs):.2e} | {med(r['position_error_m2'] for r in rs)} | "
                      f"{med(r['saturated_fraction'] for r in rs)} | {med(r['time_s'] for r in rs)} | "
-                     f"{sum(bool(r['success']) for r in rs)}/{len(rs)} |")
+                     f"{sum(_ok(r) for r in rs)}/{len(rs)} |")
     per_set = ["| set | " + " | ".join(methods) + " | full lowest of (a)-(d), (f) |", "|---" * (len(methods) + 2) + "|"]
     for s in sets:
         by = {r["method"]: r for r in rows if r["set"] == s}
         layered = [float(by[m]["paper_objective"]) for m in ("minsnap", "minsnap+drag", "pgd", "ipopt")]
         full = by["full"]
         lowest = "yes" if float(full["paper_objective"]) < min(layered) else "NO"
-        if not full["success"]:
+        if not _ok(full):
             lowest += f" (full OCP not converged: {full['message']})"
         per_set.append(f"| {s} | " + " | ".join(f"{float(by[m]['paper_objective']):.4g}" for m in methods) + f" | {lowest} |")
     return "\n".join(lines) + "\n", "\n".join(per_set) + "\n"
+
+
+def checks(rows) -> dict:
+    """The issue's acceptance figures from the rows: full-OCP convergence, time and keyframe miss; the
+    relaxed reference gap along rho; relaxed objective / full objective per rho; full lowest of (a)-(d)."""
+    sets = sorted({int(r["set"]) for r in rows})
+    out = {"sets": len(sets), "per_set": []}
+    for s in sets:
+        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+        full = by["full"]
+        rel = sorted((float(r["rho"]), r) for m, r in by.items() if m.startswith("relaxed"))
+        gaps = {rho: float(r["position_error_m2"]) for rho, r in rel}
+        chain = [gaps[r] for r in (1.0, 100.0, 1e4) if r in gaps]
+        layered = min(float(by[m]["paper_objective"]) for m in ("minsnap", "minsnap+drag", "pgd", "ipopt"))
+        out["per_set"].append({
+            "set": s, "full_converged": _ok(full), "full_time_s": float(full["time_s"]),
+            "full_iterations": int(full["iterations"]), "full_keyframe_miss_m": float(full["keyframe_miss_m"]),
+            "full_objective": float(full["paper_objective"]), "best_layered_objective": layered,
+            "full_lowest": float(full["paper_objective"]) < layered,
+            "gap_strictly_decreasing_1_1e2_1e4": all(a > b for a, b in zip(chain, chain[1:])),
+            "relaxed_over_full_objective": {f"{rho:g}": float(r["relaxed_objective"]) / float(full["paper_objective"]) for rho, r in rel},
+            "relaxed_paper_objective_over_full": {f"{rho:g}": float(r["paper_objective"]) / float(full["paper_objective"]) for rho, r in rel},
+        })
+    ps = out["per_set"]
+    out["full_converged"] = sum(p["full_converged"] for p in ps)
+    out["full_max_time_s"] = max(p["full_time_s"] for p in ps)
+    out["full_max_keyframe_miss_m"] = max(p["full_keyframe_miss_m"] for p in ps if p["full_converged"]) if out["full_converged"] else None
+    out["full_lowest_where_converged"] = all(p["full_lowest"] for p in ps if p["full_converged"])
+    out["gap_decreasing_on_every_set"] = all(p["gap_strictly_decreasing_1_1e2_1e4"] for p in ps)
+    return out
 
 
 def _figure(rows, path):
@@ -181,6 +217,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     write_atomic(out / "objective_per_set.md", per_set)
     write_json(out / "config.json", {"n": n, "seed": seed, "rhos": list(rhos), "spacing_m": list(SPACING_M),
                                      "max_iter": max_iter, "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT})
+    write_json(out / "checks.json", checks(rows))
     _figure(rows, out / "objective_vs_rho.png")
     return rows, table, per_set
 
@@ -192,7 +229,21 @@ def main():
     ap.add_argument("--rhos", default=",".join(f"{r:g}" for r in RHOS))
     ap.add_argument("--max-iter", type=int, default=3000)
     ap.add_argument("--out", default="out/experiments/ocp_comparison")
+    ap.add_argument("--from-rows", default=None, help="rebuild tables, checks and figure from this run folder")
     args = ap.parse_args()
+    if args.from_rows:
+        with open(Path(args.from_rows) / "rows.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        table, per_set = _tables(rows)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(out / "table.md", table)
+        write_atomic(out / "objective_per_set.md", per_set)
+        write_json(out / "checks.json", checks(rows))
+        _figure(rows, out / "objective_vs_rho.png")
+        print(table)
+        print(per_set)
+        return
     _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter)
     print(table)
     print(per_set)

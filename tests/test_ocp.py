@@ -115,5 +115,5 @@ def test_ocp_comparison_experiment_runs(tmp_path):
     assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "relaxed rho=1", "full"]
     assert all(np.isfinite(float(r["paper_objective"])) for r in rows)
     assert "not converged" in per_set  # 3 IPOPT iterations: reported, not hidden
-    for name in ("rows.csv", "table.md", "objective_per_set.md", "objective_vs_rho.png", "config.json"):
+    for name in ("rows.csv", "table.md", "objective_per_set.md", "objective_vs_rho.png", "config.json", "checks.json"):
         assert (tmp_path / name).stat().st_size > 0
