@@ -39,7 +39,7 @@ def main():
     problem = pl.planning_problem(pts, yaw, d)
     single = [pl.planning_problem(pts[i:i + 1], yaw[i:i + 1], d[i:i + 1]) for i in range(args.n)]
     out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores", "n_sets": args.n, "weight": args.weight,
-           "model": str(model.meta.get("path")), "median_s_per_plan": {}, "median_objective_over_minsnap": {},
+           "model": ("bundled rho_bar = 0 model" if args.model is None else os.path.basename(os.path.normpath(args.model))), "median_s_per_plan": {}, "median_objective_over_minsnap": {},
            "fallback_fraction": {}}
 
     def record(name, times, C, info, prob=problem):
