@@ -29,6 +29,7 @@ def _finite_float(text: str) -> float:
 
 def _build_parser() -> argparse.ArgumentParser:
     from .api import PLANNERS
+    from .ocp.guess import GUESSES
     from .layered.se3 import CONTROLLERS
     from .vehicle import PRESETS
 
@@ -81,7 +82,7 @@ def _build_parser() -> argparse.ArgumentParser:
     oc.add_argument("keyframes", help="KEYFRAMES.json")
     oc.add_argument("--relaxed", action="store_true", help="the relaxed layered OCP (spline reference c, A c = b)")
     oc.add_argument("--rho", type=_finite_float, default=None, help="weight of the reference gap (relaxed only; default 100)")
-    oc.add_argument("--guess", choices=("closed-loop", "plain"), default="closed-loop",
+    oc.add_argument("--guess", choices=GUESSES, default="closed-loop",
                     help="initial guess: the SE(3) loop flying min-snap, or hover along straight lines")
     oc.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     oc.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s")

@@ -89,8 +89,9 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
     times = {k: np.array([p[k][1] for p in plans]) for k in names}
     fallback = {k: np.array([p[k][2] for p in plans]) for k in names}
     idx = np.arange(n)
-    err = {k: _fly(C[k], d, 0.0, 0, idx)[0] for k in names}
-    crashed = {k: _fly(C[k], d, 0.0, 0, idx)[1] for k in names}
+    noiseless = {k: _fly(C[k], d, 0.0, 0, idx) for k in names}
+    err = {k: v[0] for k, v in noiseless.items()}
+    crashed = {k: v[1] for k, v in noiseless.items()}
     noisy = {}
     for k in names:  # the same noise streams for every planner: flight index (set, seed) -> n * s + set
         e = np.stack([_fly(C[k], d, CRAZYFLIE_PAPER.motor_noise_std, seed, idx + n * (s + 1))[0] for s in range(noise_seeds)])

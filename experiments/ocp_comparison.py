@@ -212,14 +212,20 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     for i, (pts, yaw) in enumerate(tqdm(keyframe_sets(n, seed), desc="keyframe sets", unit="set", disable=not progress)):
         rows.extend(compare_one(i, pts, yaw, rhos, max_iter))
         write_atomic(out / "rows.csv", _csv(rows))  # partial results survive an interrupted run
+    write_json(out / "config.json", {"n": n, "seed": seed, "rhos": list(rhos), "spacing_m": list(SPACING_M),
+                                     "max_iter": max_iter, "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT})
+    table, per_set = write_summaries(rows, out)
+    return rows, table, per_set
+
+
+def write_summaries(rows, out: Path):
+    """table.md, objective_per_set.md, checks.json and the figure from the rows; returns the two tables."""
     table, per_set = _tables(rows)
     write_atomic(out / "table.md", table)
     write_atomic(out / "objective_per_set.md", per_set)
-    write_json(out / "config.json", {"n": n, "seed": seed, "rhos": list(rhos), "spacing_m": list(SPACING_M),
-                                     "max_iter": max_iter, "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT})
     write_json(out / "checks.json", checks(rows))
     _figure(rows, out / "objective_vs_rho.png")
-    return rows, table, per_set
+    return table, per_set
 
 
 def main():
@@ -234,13 +240,9 @@ def main():
     if args.from_rows:
         with open(Path(args.from_rows) / "rows.csv") as fh:
             rows = list(csv.DictReader(fh))
-        table, per_set = _tables(rows)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        write_atomic(out / "table.md", table)
-        write_atomic(out / "objective_per_set.md", per_set)
-        write_json(out / "checks.json", checks(rows))
-        _figure(rows, out / "objective_vs_rho.png")
+        table, per_set = write_summaries(rows, out)
         print(table)
         print(per_set)
         return

@@ -24,6 +24,7 @@ import numpy as np
 from .. import dynamics, spline
 from ..vehicle import PAPER_GAINS, Vehicle
 from .closed_loop import DT, SAMPLE, closed_loop_step
+from .planner import USABLE_STOPS
 from .rollout import n_samples
 
 EXACT_MAX_ITER = 50
@@ -97,9 +98,7 @@ def solve_exact(problem, weight: float, vehicle: Vehicle, controller: str = "se3
         info["iterations"][i] = int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", ""))
         info["message"][i] = status
-        info["success"][i] = bool(stats["success"]) or status in ("Maximum_Iterations_Exceeded",
-                                                                   "Search_Direction_Becomes_Too_Small",
-                                                                   "Solved_To_Acceptable_Level")
+        info["success"][i] = bool(stats["success"]) or status in USABLE_STOPS  # every iterate is feasible
     return C, info
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import dynamics
+from .. import dynamics, spline
 from ..layered.closed_loop import SAMPLE, closed_loop_step
 from ..vehicle import Vehicle
 from .grid import KeyframeGrid
@@ -56,7 +56,7 @@ def fly_on_grid(vehicle: Vehicle, grid: KeyframeGrid, coefficients: np.ndarray, 
 
 def plain_guess(vehicle: Vehicle, grid: KeyframeGrid, points: np.ndarray, yaw: np.ndarray):
     """The ``plain`` guess (module doc): (X, U)."""
-    t_kf = np.concatenate([[0.0], np.cumsum(grid.durations)])
+    t_kf = spline.knot_times(grid.durations)
     t = grid.t
     X = np.tile(dynamics.hover_state(vehicle)[:, None], (1, grid.N + 1))
     for a in range(3):

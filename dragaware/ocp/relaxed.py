@@ -32,13 +32,13 @@ from .transcription import SUBSTEPS, multiple_shooting, solve_with_ipopt
 DEGREE = 7
 
 
-def _relaxed_terms(vehicle, tr, c, R, yaw_ref, H):
+def _relaxed_terms(vehicle, tr, R, yaw_ref):
     gap = ca.sumsqr(R - tr.X[dynamics.P, :])
     yaw = grid_yaw(tr.X)
     dyaw = yaw_ref - yaw
     yaw_gap = ca.sumsqr(ca.atan2(ca.sin(dyaw), ca.cos(dyaw)))
     u = wrench_function(vehicle).map(tr.grid.N)(tr.U)
-    return {"reference_snap": ca.bilin(ca.DM(H), c, c), "effort": ca.sumsqr(u), "position_gap": gap, "yaw_gap": yaw_gap}
+    return {"effort": ca.sumsqr(u), "position_gap": gap, "yaw_gap": yaw_gap}
 
 
 def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
@@ -73,7 +73,7 @@ def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str =
     for v in range(3):
         opti.subject_to(R[v, :].T == ca.mtimes(ca.DM(E), c[v * per_var:(v + 1) * per_var]))
     opti.subject_to(yaw_ref.T == ca.mtimes(ca.DM(E), c[3 * per_var:4 * per_var]))
-    terms = _relaxed_terms(vehicle, tr, c, R, yaw_ref, H)
+    terms = _relaxed_terms(vehicle, tr, R, yaw_ref)
     c_ms = spline.coefficients_to_vector(minsnap_coefficients(kf.points[None], kf.yaw[None], d[None])[0])
     # On {A c = b}, c'Hc = c_ms'Hc_ms + (c - c_ms)'H(c - c_ms) exactly (c_ms is min-snap: H c_ms is in the
     # row space of A). IPOPT minimises the objective without that constant, which would otherwise dwarf
@@ -94,9 +94,7 @@ def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str =
     ref0 = np.stack([E @ c0[v * per_var:(v + 1) * per_var] for v in range(4)])
     opti.set_initial(R, ref0[:3])
     opti.set_initial(yaw_ref, ref0[3:4])
-    yaw0 = np.asarray(grid_yaw(ca.DM(X0))).ravel()
-    gap0 = float(np.sum((ref0[:3] - X0[dynamics.P]) ** 2) + np.sum(np.angle(np.exp(1j * (ref0[3] - yaw0))) ** 2))
-    scale = max(float((c0 - c_ms) @ H @ (c0 - c_ms)) + paper_objective(vehicle, grid, X0, U0)["effort"] + rho * gap0, 1.0)
+    scale = max(float(opti.value(J_var, opti.initial())), 1.0)
     sol, status = solve_with_ipopt(tr, J_var, scale, max_iter, verbose)
     X, U = tr.values(sol)
     c_opt = np.asarray(sol.value(c)).ravel()

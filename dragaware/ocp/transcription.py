@@ -6,7 +6,7 @@ commanded rotor speeds U_k (4, rad/s) on every interval, bounded to the vehicle'
 simulator's own integrator (:func:`dragaware.dynamics.integrate_held_command`: exact motor lag,
 classical RK4 on the rigid body over ``substeps`` sub-steps, quaternion renormalised) with the
 command held for the interval length h; the motors' clipping is left out because the bounds keep
-U inside it. Rotor speeds are scaled by rotor_speed_max in the decision vector (so every variable
+U inside it. The states are boxed by :func:`state_bounds` (the simulator's crash limits). Rotor speeds are scaled by rotor_speed_max in the decision vector (so every variable
 and defect is O(1) for IPOPT); ``X`` and ``U`` below are in physical units.
 """
 
@@ -20,7 +20,9 @@ import numpy as np
 
 from .. import dynamics
 from ..vehicle import Vehicle
+from ..layered.flyers import RATE_LIMIT, SPEED_LIMIT
 from .grid import KeyframeGrid
+from .objective import grid_accelerations, grid_yaw
 
 SUBSTEPS = 2  # RK4 sub-steps per interval, as the simulator; the defects against RotorPy's tight RK45 are tested
 THREADS = max(1, min(os.cpu_count() or 1, 8))  # the interval maps evaluate in parallel threads
@@ -58,8 +60,6 @@ def state_scale(vehicle: Vehicle) -> np.ndarray:
 def state_bounds(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     """Box (17,) on the state: position free, |v_i| <= 20 m/s and |w_i| <= 100 rad/s (the simulator's
     crash limits), quaternion components in [-1, 1], rotor speeds in the rotors' range."""
-    from ..layered.flyers import RATE_LIMIT, SPEED_LIMIT
-
     lo, hi = np.full(dynamics.N_STATE, -np.inf), np.full(dynamics.N_STATE, np.inf)
     lo[dynamics.V], hi[dynamics.V] = -SPEED_LIMIT, SPEED_LIMIT
     lo[dynamics.Q], hi[dynamics.Q] = -1.0, 1.0
@@ -69,7 +69,7 @@ def state_bounds(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
 
 
 def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBSTEPS) -> Transcription:
-    """Variables, dynamics defects and command bounds on ``grid`` (module doc)."""
+    """Variables, dynamics defects, command and state bounds on ``grid`` (module doc)."""
     opti = ca.Opti()
     N = grid.N
     x_scale, u_scale = state_scale(vehicle), float(vehicle.rotor_speed_max)
@@ -95,8 +95,6 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
 def lifted_objective_variables(tr: Transcription):
     """Accelerations A (3, N+1) and yaw (1, N+1) as variables tied to the states by equalities, so the
     paper's objective is quadratic in them (see objective.objective_terms). Returns (A, yaw)."""
-    from .objective import grid_accelerations, grid_yaw
-
     opti, N = tr.opti, tr.grid.N
     A = opti.variable(3, N + 1)
     yaw = opti.variable(1, N + 1)
@@ -106,8 +104,6 @@ def lifted_objective_variables(tr: Transcription):
 
 
 def set_lifted_initial(tr: Transcription, A, yaw, X: np.ndarray) -> None:
-    from .objective import grid_accelerations, grid_yaw
-
     tr.opti.set_initial(A, np.asarray(grid_accelerations(tr.vehicle, ca.DM(X))))
     tr.opti.set_initial(yaw, np.asarray(grid_yaw(ca.DM(X))))
 
