@@ -126,6 +126,7 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
     if substeps < 1:
         raise ValueError("substeps must be >= 1")
     h = dt / substeps
+    exp = math.exp if isinstance(dt, (int, float)) else ca.exp  # dt may be symbolic (the OCP's interval length)
     if method == "rk4":
         for _ in range(substeps):
             x = _rk4(lambda s, _t: state_derivative(vehicle, s, eta_cmd, clip), x, h)
@@ -136,11 +137,11 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
             t0 = j * h
 
             def f(s, t, t0=t0):
-                decay = math.exp(-(t0 + t) / vehicle.tau_m_s)
+                decay = exp(-(t0 + t) / vehicle.tau_m_s)
                 return rigid_body_derivative(vehicle, s, target + (eta0 - target) * decay)
 
             body = _rk4(f, body, h)
-        eta_end = target + (eta0 - target) * math.exp(-dt / vehicle.tau_m_s)
+        eta_end = target + (eta0 - target) * exp(-dt / vehicle.tau_m_s)
         x = ca.vertcat(body, eta_end)
     else:
         raise ValueError(f"unknown integrator {method!r}; use 'rk4-exact-motor' or 'rk4'")

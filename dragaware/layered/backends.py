@@ -47,21 +47,23 @@ def _cpu_tag() -> str:
     return platform.machine() + hashlib.sha256(flags.encode()).hexdigest()[:12]
 
 
-def generated_source(f: ca.Function) -> str:
-    """CasADi's C code for f (no header, double precision)."""
+def generated_source(*functions: ca.Function) -> str:
+    """CasADi's C code for the functions (no header, double precision), in one file."""
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("gen.c", {"with_header": False, "casadi_real": "double"})
-        gen.add(f)
+        for f in functions:
+            gen.add(f)
         gen.generate(tmp + os.sep)
         return (Path(tmp) / "gen.c").read_text()
 
 
-def compile_library(source: str, stem: str) -> ctypes.CDLL:
-    """Compile C source to a shared library in the cache (once per source, flags and CPU) and load it."""
+def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Path:
+    """Compile C source to a shared library in the cache (once per source, flags and CPU); its path."""
+    cflags = CFLAGS if cflags is None else cflags
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError("no C compiler found (set CC or install gcc)")
-    key = hashlib.sha256("\0".join([source, " ".join(CFLAGS), _cpu_tag(), ca.__version__]).encode()).hexdigest()[:20]
+    key = hashlib.sha256("\0".join([source, " ".join(cflags), _cpu_tag(), ca.__version__]).encode()).hexdigest()[:20]
     target = cache_dir() / f"{stem}_{key}.so"
     if not target.exists():
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -69,11 +71,16 @@ def compile_library(source: str, stem: str) -> ctypes.CDLL:
             src = Path(tmp) / f"{stem}.c"
             src.write_text(source)
             lib = Path(tmp) / f"{stem}.so"
-            proc = subprocess.run([compiler, *CFLAGS, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True)
+            proc = subprocess.run([compiler, *cflags, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True)
             if proc.returncode != 0:
                 raise RuntimeError(f"compiling {stem} failed: {proc.stderr.strip()[:2000]}")
             os.replace(lib, target)
-    return ctypes.CDLL(str(target))
+    return target
+
+
+def compile_library(source: str, stem: str) -> ctypes.CDLL:
+    """:func:`compiled_path` with the default flags, loaded with ctypes."""
+    return ctypes.CDLL(str(compiled_path(source, stem)))
 
 
 class EvaluatorBatch:

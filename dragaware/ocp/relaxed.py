@@ -25,16 +25,17 @@ from ..vehicle import Vehicle, get_vehicle
 from .full import constrain_start_and_end
 from .grid import keyframe_grid
 from .guess import initial_guess
-from .objective import acceleration_function, grid_yaw, paper_objective, wrench_function
+from .compiled import grid_point
+from .objective import acceleration_function, paper_objective, wrench_function
 from .solution import OCPSolution
-from .transcription import SUBSTEPS, multiple_shooting, solve_with_ipopt
+from .transcription import SUBSTEPS, THREADS, multiple_shooting, solve_with_ipopt
 
 DEGREE = 7
 
 
 def _relaxed_terms(vehicle, tr, R, yaw_ref):
     gap = ca.sumsqr(R - tr.X[dynamics.P, :])
-    yaw = grid_yaw(tr.X)
+    _, yaw = grid_point(vehicle).map(tr.grid.N + 1, "thread", THREADS)(tr.X)
     dyaw = yaw_ref - yaw
     yaw_gap = ca.sumsqr(ca.atan2(ca.sin(dyaw), ca.cos(dyaw)))
     u = wrench_function(vehicle).map(tr.grid.N)(tr.U)

@@ -2,12 +2,14 @@
 
 Decision variables: the state X_k (17: p, v, q, w, eta) at every grid point k = 0..N and the
 commanded rotor speeds U_k (4, rad/s) on every interval, bounded to the vehicle's
-[rotor_speed_min, rotor_speed_max]. Defects: X_{k+1} = F_h(X_k, U_k), where F_h is the
+[rotor_speed_min, rotor_speed_max]. Defects: X_{k+1} = F(X_k, U_k, h_k), where F is the
 simulator's own integrator (:func:`dragaware.dynamics.integrate_held_command`: exact motor lag,
 classical RK4 on the rigid body over ``substeps`` sub-steps, quaternion renormalised) with the
-command held for the interval length h; the motors' clipping is left out because the bounds keep
-U inside it. The states are boxed by :func:`state_bounds` (the simulator's crash limits). Rotor speeds are scaled by rotor_speed_max in the decision vector (so every variable
-and defect is O(1) for IPOPT); ``X`` and ``U`` below are in physical units.
+command held for the interval length h_k, compiled with its derivatives (.compiled); the
+motors' clipping is left out because the bounds keep U inside it. The states are boxed by
+:func:`state_bounds` (the simulator's crash limits). Rotor speeds are scaled by rotor_speed_max in
+the decision vector (so every variable and defect is O(1) for IPOPT); ``X`` and ``U`` below are in
+physical units.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from .. import dynamics
 from ..vehicle import Vehicle
 from ..layered.flyers import RATE_LIMIT, SPEED_LIMIT
 from .grid import KeyframeGrid
+from .compiled import grid_point, interval_step
 from .objective import grid_accelerations, grid_yaw
 
 SUBSTEPS = 2  # RK4 sub-steps per interval, as the simulator; the defects against RotorPy's tight RK45 are tested
@@ -68,8 +71,9 @@ def state_bounds(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBSTEPS) -> Transcription:
-    """Variables, dynamics defects, command and state bounds on ``grid`` (module doc)."""
+def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBSTEPS, compiled="auto") -> Transcription:
+    """Variables, dynamics defects, command and state bounds on ``grid`` (module doc); ``compiled``: see
+    :func:`.compiled.with_derivatives`."""
     opti = ca.Opti()
     N = grid.N
     x_scale, u_scale = state_scale(vehicle), float(vehicle.rotor_speed_max)
@@ -77,13 +81,9 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
     Us = opti.variable(4, N)
     X = ca.repmat(ca.DM(x_scale), 1, N + 1) * Xs
     U = u_scale * Us
-    k0 = 0
-    for i, (n_i, h_i) in enumerate(zip(grid.intervals, grid.segment_step)):
-        step = dynamics.step_function(vehicle, float(h_i), substeps, clip=False).map(int(n_i), "thread", THREADS)
-        k1 = k0 + int(n_i)
-        defect = step(X[:, k0:k1], U[:, k0:k1]) - X[:, k0 + 1:k1 + 1]
-        opti.subject_to(ca.vec(defect * ca.repmat(ca.DM(1.0 / x_scale), 1, int(n_i))) == 0)
-        k0 = k1
+    step = interval_step(vehicle, substeps, compiled).map(N, "thread", THREADS)
+    defect = step(X[:, :N], U, ca.DM(grid.h).T) - X[:, 1:]
+    opti.subject_to(ca.vec(defect * ca.repmat(ca.DM(1.0 / x_scale), 1, N)) == 0)
     opti.subject_to(opti.bounded(vehicle.rotor_speed_min / u_scale, Us, vehicle.rotor_speed_max / u_scale))
     # the states stay inside the simulator's safety limits (a flight beyond them counts as crashed), the
     # rotor speeds inside the range the bounded commands keep them in, the quaternion inside [-1, 1]
@@ -92,14 +92,15 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
     return Transcription(opti, vehicle, grid, X, U, Xs, Us, x_scale, u_scale)
 
 
-def lifted_objective_variables(tr: Transcription):
+def lifted_objective_variables(tr: Transcription, compiled="auto"):
     """Accelerations A (3, N+1) and yaw (1, N+1) as variables tied to the states by equalities, so the
     paper's objective is quadratic in them (see objective.objective_terms). Returns (A, yaw)."""
     opti, N = tr.opti, tr.grid.N
     A = opti.variable(3, N + 1)
     yaw = opti.variable(1, N + 1)
-    opti.subject_to(ca.vec(A - grid_accelerations(tr.vehicle, tr.X)) == 0)
-    opti.subject_to(ca.vec(yaw - grid_yaw(tr.X)) == 0)
+    a_of_x, yaw_of_x = grid_point(tr.vehicle, compiled).map(N + 1, "thread", THREADS)(tr.X)
+    opti.subject_to(ca.vec(A - a_of_x) == 0)
+    opti.subject_to(ca.vec(yaw - yaw_of_x) == 0)
     return A, yaw
 
 

@@ -1,0 +1,75 @@
+"""The OCP's symbolic pieces as C, compiled once per machine together with their derivatives.
+
+IPOPT's exact Hessian and the constraint Jacobian of the multiple-shooting problem are made of the
+first and second derivatives of two small functions repeated along the grid: the interval map
+F(x, eta_cmd, h) and the map from a grid state to its acceleration and yaw (the lifted objective
+variables). Evaluated in CasADi's virtual machine they took most of an iteration's time. Here each
+function, its reverse and forward derivative, its Jacobian and the Jacobian of its reverse
+derivative are generated as C in one file, compiled with gcc and cached like the simulator
+(:func:`dragaware.layered.backends.compiled_path`), and loaded as a CasADi ``external``, which finds
+those derivatives by their names (``adj1_``, ``fwd1_``, ``jac_``, ``jac_adj1_``). Same values and
+derivatives as the SX functions to rounding (tested).
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import casadi as ca
+
+from .. import dynamics
+from ..layered.backends import compiled_path, generated_source
+from ..vehicle import Vehicle
+from .objective import acceleration_function, yaw_function
+
+# -O1: the derivative code of F is about 6 MB of straight-line C; -O1 compiles it in about half a
+# minute (once per machine), -O3 takes several times longer
+CFLAGS = ["-O1", "-march=native", "-fPIC", "-shared", "-fno-math-errno"]
+COMPILED = ("auto", True, False)
+
+
+def with_derivatives(f: ca.Function, compiled="auto") -> ca.Function:
+    """``f`` as a compiled external with the derivatives above. compiled: ``True`` (compile or raise),
+    ``False`` (``f`` itself, CasADi's evaluator) or ``"auto"`` (compile; ``f``, with a warning, when
+    there is no working compiler)."""
+    if compiled not in COMPILED:
+        raise ValueError(f"compiled must be one of {COMPILED}")
+    if compiled is False:
+        return f
+    adj = f.reverse(1)
+    try:
+        path = compiled_path(generated_source(f, adj, f.forward(1), f.jacobian(), adj.jacobian()), f.name(), CFLAGS)
+    except RuntimeError as err:
+        if compiled is True:
+            raise
+        warnings.warn(f"{f.name()} not compiled ({err}); using CasADi's evaluator, several times slower",
+                      RuntimeWarning, stacklevel=2)
+        return f
+    return ca.external(f.name(), str(path))
+
+
+def step_with_length(vehicle: Vehicle, substeps: int) -> ca.Function:
+    """``ocp_step(x[17], eta_cmd[4], h) -> x_next[17]``: the simulator's integrator
+    (:func:`dragaware.dynamics.integrate_held_command`, clipping left out) over an interval of h s."""
+    x, u, h = ca.SX.sym("x", dynamics.N_STATE), ca.SX.sym("eta_cmd", 4), ca.SX.sym("h")
+    x_next = dynamics.integrate_held_command(vehicle, x, u, h, substeps, clip=False)
+    return ca.Function("ocp_step", [x, u, h], [x_next], ["x", "eta_cmd", "h"], ["x_next"])
+
+
+def point_function(vehicle: Vehicle) -> ca.Function:
+    """``ocp_point(x[17]) -> (a[3], yaw)``: acceleration (m/s^2) and Hopf yaw (rad) at a grid state."""
+    x = ca.SX.sym("x", dynamics.N_STATE)
+    return ca.Function("ocp_point", [x], [acceleration_function(vehicle)(x), yaw_function()(x)], ["x"], ["a", "yaw"])
+
+
+@functools.lru_cache(maxsize=8)
+def interval_step(vehicle: Vehicle, substeps: int, compiled="auto") -> ca.Function:
+    """F for ``vehicle`` with ``substeps`` RK4 sub-steps, compiled (see :func:`with_derivatives`)."""
+    return with_derivatives(step_with_length(vehicle, substeps), compiled)
+
+
+@functools.lru_cache(maxsize=8)
+def grid_point(vehicle: Vehicle, compiled="auto") -> ca.Function:
+    """:func:`point_function` for ``vehicle``, compiled (see :func:`with_derivatives`)."""
+    return with_derivatives(point_function(vehicle), compiled)

@@ -1,0 +1,54 @@
+"""The OCP's compiled pieces equal their SX definitions in value, Jacobian and Lagrangian Hessian."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dragaware import dynamics
+from dragaware.ocp.compiled import grid_point, interval_step, point_function, step_with_length, with_derivatives
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+
+def _random_states(rng, n):
+    X = np.tile(dynamics.hover_state(CRAZYFLIE_PAPER)[:, None], (1, n))
+    X[dynamics.P] += rng.normal(0, 1, (3, n))
+    X[dynamics.V] += rng.normal(0, 2, (3, n))
+    q = rng.normal(0, 1, (4, n))
+    X[dynamics.Q] = q / np.linalg.norm(q, axis=0)
+    X[dynamics.W] += rng.normal(0, 3, (3, n))
+    X[dynamics.ETA] *= rng.uniform(0.6, 1.3, (4, n))
+    return X
+
+
+def _value_jacobian_hessian(f, args, n_out_rows, rng):
+    """f's outputs, their Jacobian and the Hessian of a random weighting of them, at numeric args."""
+    syms = [ca.MX.sym(f"a{i}", *np.shape(a)) for i, a in enumerate(args)]
+    out = ca.vertcat(*f(*syms)) if f.n_out() > 1 else f(*syms)
+    w = ca.vertcat(*[ca.vec(s) for s in syms])
+    lam = ca.DM(rng.normal(size=(n_out_rows, 1)))
+    g = ca.Function("g", syms, [out, ca.jacobian(out, w), ca.hessian(ca.dot(lam, out), w)[0]])
+    return [np.array(r) for r in g(*args)]
+
+
+@pytest.mark.parametrize("which", ["step", "point"])
+def test_compiled_equals_sx_with_derivatives(which):
+    rng = np.random.default_rng(3)
+    x = _random_states(rng, 1)[:, 0]
+    if which == "step":
+        sx, compiled = step_with_length(CRAZYFLIE_PAPER, 2), interval_step(CRAZYFLIE_PAPER, 2, True)
+        args, rows = [x, CRAZYFLIE_PAPER.hover_rotor_speed * rng.uniform(0.7, 1.3, 4), 0.0098], 17
+    else:
+        sx, compiled = point_function(CRAZYFLIE_PAPER), grid_point(CRAZYFLIE_PAPER, True)
+        args, rows = [x], 4
+    assert isinstance(compiled, ca.Function) and compiled.is_a("External")
+    ref = _value_jacobian_hessian(sx, args, rows, np.random.default_rng(5))
+    got = _value_jacobian_hessian(compiled, args, rows, np.random.default_rng(5))
+    for r, g in zip(ref, got):
+        assert np.allclose(g, r, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(r).max()))
+
+
+def test_uncompiled_is_the_sx_function_and_bad_option_is_refused():
+    f = step_with_length(CRAZYFLIE_PAPER, 2)
+    assert with_derivatives(f, False) is f
+    with pytest.raises(ValueError, match="compiled"):
+        with_derivatives(f, "yes")
