@@ -90,8 +90,15 @@ def _build_parser() -> argparse.ArgumentParser:
     oc.add_argument("--quiet", action="store_true", help="no IPOPT iteration log")
     oc.add_argument("--out", required=True, help="OCP.json to write")
 
-    de = sub.add_parser("demo", help="plan the bundled keyframes, fly them with both controllers, write a report")
+    de = sub.add_parser("demo", help="plan the bundled keyframes with min-snap, PGD and IPOPT, fly them, write a report")
     de.add_argument("--out", default="out/demo")
+
+    rp = sub.add_parser("reproduce", help="regenerate the paper's figures 1a, 1b, 2a, 2b and the comparison tables")
+    rp.add_argument("--quick", action="store_true",
+                    help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes")
+    rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
+    rp.add_argument("--workers", type=int, default=2, help="processes for --retrain")
+    rp.add_argument("--out", required=True, help="folder for figures, tables and summary.json")
     return p
 
 
@@ -231,6 +238,10 @@ def main(argv=None) -> int:
             from .demo import run_demo
 
             run_demo(args.out)
+        elif args.command == "reproduce":
+            from .experiments.reproduce import reproduce
+
+            reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers)
     except InputError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

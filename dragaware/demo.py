@@ -1,6 +1,7 @@
-"""``make demo``: plan the bundled keyframes with min-snap and with the drag-aware planner (bundled
-model), fly min-snap with ``se3`` and ``se3-drag`` and the drag-aware plan with ``se3``, print a
-comparison table and write figures and a report to the output folder.
+"""``make demo``: plan the bundled keyframes with min-snap and with both drag-aware planners, PGD (the
+paper's) and IPOPT (ours), on the bundled rho_bar = 0 model; fly the three plans with ``se3`` (and
+min-snap once more with ``se3-drag``, the controller-side fix), print a comparison table and write
+figures and a report to the output folder.
 
 The bundled keyframes (``data/example_keyframes.json``) climb and dive 2 m between keyframes 1.5
 to 3 m apart at 2 m/s: the paper's Crazyflie saturates its rotors on the min-snap reference.
@@ -8,6 +9,7 @@ to 3 m apart at 2 m/s: the paper's Crazyflie saturates its rotors on the min-sna
 
 from __future__ import annotations
 
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -17,7 +19,7 @@ from . import api, io
 from .errors import InputError
 
 EXAMPLE = "example_keyframes.json"
-DEMO_PLANNER = "pgd"
+DRAG_AWARE = ("pgd", "ipopt")
 
 
 def example_keyframes_path() -> Path:
@@ -36,29 +38,40 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create output folder {str(out)!r}: {exc}") from None
+    t_start = time.perf_counter()
     kf = io.read_keyframes(example_keyframes_path())
-    plan = api.plan(kf.points, kf.yaw, v_avg=kf.v_avg)
-    plan.save(out / "plan_minsnap.json", crazyflie_csv=out / "plan_minsnap_crazyflie.csv")
-    ours = api.plan(kf.points, kf.yaw, planner=DEMO_PLANNER, v_avg=kf.v_avg)
-    ours.save(out / f"plan_{DEMO_PLANNER}.json", crazyflie_csv=out / f"plan_{DEMO_PLANNER}_crazyflie.csv")
+    plans = {"minsnap": api.plan(kf.points, kf.yaw, v_avg=kf.v_avg)}
+    for name in DRAG_AWARE:
+        plans[name] = api.plan(kf.points, kf.yaw, planner=name, v_avg=kf.v_avg)
+    for name, p in plans.items():
+        p.save(out / f"plan_{name}.json", crazyflie_csv=out / f"plan_{name}_crazyflie.csv")
+    plan = plans["minsnap"]
     runs = {f"min-snap + {c}": api.simulate(plan, controller=c, motor_noise=None, seed=seed) for c in ("se3", "se3-drag")}
-    runs[f"{DEMO_PLANNER} (drag-aware) + se3"] = api.simulate(ours, controller="se3", motor_noise=None, seed=seed)
+    for name in DRAG_AWARE:
+        runs[f"{name} (drag-aware) + se3"] = api.simulate(plans[name], controller="se3", motor_noise=None, seed=seed)
     summaries = {c: r.summary() for c, r in runs.items()}
+    for name, p in plans.items():
+        summaries.setdefault("plans", {})[name] = {k: p.status.get(k) for k in ("objective", "minsnap_objective", "fallback",
+                                                                                "solve_time_s", "iterations") if k in p.status}
     io.write_json(out / "summary.json", summaries)
 
-    rows = [("plan + controller", "position error (m^2)", "saturated", "crashed")]
-    rows += [(c, f"{r.position_error:.3f}", f"{r.saturated_fraction:.1%}", str(r.crashed)) for c, r in runs.items()]
-    widths = [max(len(row[i]) for row in rows) for i in range(4)]
+    base = runs["min-snap + se3"].position_error
+    rows = [("plan + controller", "position error (m^2)", "vs min-snap", "saturated", "crashed")]
+    rows += [(c, f"{r.position_error:.3f}", f"{r.position_error / base:.2f}", f"{r.saturated_fraction:.1%}", str(r.crashed))
+             for c, r in runs.items()]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     table = "\n".join("  ".join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows)
-    print(f"min-snap and {DEMO_PLANNER} (bundled rho_bar = 0 model, w = {ours.objective['weight']:g}) through {len(kf.points)} keyframes, {plan.duration:.2f} s, vehicle crazyflie-paper, "
-          f"motor noise {runs['min-snap + se3'].motor_noise:g} rad/s, seed {seed}")
+    weight = plans["pgd"].objective["weight"]
+    print(f"min-snap, PGD and IPOPT (bundled rho_bar = 0 model, w = {weight:g}) through {len(kf.points)} keyframes, "
+          f"{plan.duration:.2f} s, vehicle crazyflie-paper, motor noise {runs['min-snap + se3'].motor_noise:g} rad/s, seed {seed}")
     print(table)
 
     ref = plan.evaluate(np.arange(0, plan.duration + 1e-9, 0.01))
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*ref[:, :3].T, "k:", label="reference (min-snap)")
-    ax.plot(*ours.evaluate(np.arange(0, ours.duration + 1e-9, 0.01))[:, :3].T, "g:", label=f"reference ({DEMO_PLANNER})")
+    for name in DRAG_AWARE:
+        ax.plot(*plans[name].evaluate(np.arange(0, plans[name].duration + 1e-9, 0.01))[:, :3].T, ":", label=f"reference ({name})")
     for c, r in runs.items():
         ax.plot(*r.states[:, :3].T, label=f"flown, {c}")
     ax.scatter(*kf.points.T, c="r", marker="o", label="keyframes")
@@ -94,12 +107,16 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
 
     report = [
         "# dragaware demo", "",
-        f"Min-snap and {DEMO_PLANNER} (bundled model, w = {ours.objective['weight']:g}) through the bundled keyframes ({plan.duration:.2f} s), flown by the paper's Crazyflie "
-        f"with motor noise {runs['min-snap + se3'].motor_noise:g} rad/s (seed {seed}).", "",
-        "| " + " | ".join(rows[0]) + " |", "|" + "---|" * 4,
+        f"Min-snap, PGD and IPOPT (bundled rho_bar = 0 model, w = {weight:g}) through the bundled keyframes "
+        f"({plan.duration:.2f} s), flown by the paper's Crazyflie with motor noise {runs['min-snap + se3'].motor_noise:g} rad/s "
+        f"(seed {seed}); min-snap is also flown by the drag-compensated controller.", "",
+        "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0]),
         *["| " + " | ".join(r) + " |" for r in rows[1:]], "",
+        "Plan times: " + ", ".join(f"{n} {p.status['solve_time_s'] * 1e3:.0f} ms" for n, p in plans.items()
+                                   if "solve_time_s" in p.status) + ".", "",
         "![path](path_3d.png)", "", "![error](position_error.png)", "", "![rotors](rotor_speeds.png)", "",
+        f"Demo wall time (planning, flights, figures; this machine): {time.perf_counter() - t_start:.1f} s.", "",
     ]
     io.write_atomic(out / "report.md", "\n".join(report))
-    print(f"figures and report in {out}/")
+    print(f"figures and report in {out}/ ({time.perf_counter() - t_start:.1f} s)")
     return summaries

@@ -142,5 +142,9 @@ def test_demo_writes_report(tmp_path, capsys):
     names = set(os.listdir(tmp_path / "demo"))
     assert {"path_3d.png", "position_error.png", "rotor_speeds.png", "report.md", "summary.json"} <= names
     assert s["min-snap + se3"]["saturated_fraction"] > 0.05  # the bundled keyframes saturate the rotors
-    assert "se3-drag" in capsys.readouterr().out
-    assert len(s) == 3 and (tmp_path / "demo" / "plan_pgd.json").exists()
+    out = capsys.readouterr().out
+    assert "se3-drag" in out and "ipopt (drag-aware) + se3" in out
+    assert set(s["plans"]) == {"minsnap", "pgd", "ipopt"} and len(s) == 5
+    for name in ("minsnap", "pgd", "ipopt"):
+        assert (tmp_path / "demo" / f"plan_{name}.json").exists()
+    assert "| ipopt (drag-aware) + se3 |" in (tmp_path / "demo" / "report.md").read_text()

@@ -67,13 +67,7 @@ def test_exact_plans_meet_the_constraints_and_lower_the_true_objective():
 
 
 def test_learned_vs_exact_experiment_runs(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "learned_vs_exact.py"
-    spec = importlib.util.spec_from_file_location("learned_vs_exact", path)
-    exp = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(exp)
+    from dragaware.experiments import learned_vs_exact as exp
     rows, table = exp.run(n=1, seed=9, out=tmp_path, noise_seeds=1, progress=False)
     names = [r["method"] for r in rows]
     assert names[0] == "minsnap" and "exact rho_bar=0" in names and len(names) == 13

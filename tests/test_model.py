@@ -146,11 +146,7 @@ def test_train_cli(small_dataset, tmp_path, capsys):
 
 
 def test_model_quality_experiment_runs(small_model, tmp_path):
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
-    from model_quality import model_quality
+    from dragaware.experiments.model_quality import model_quality
 
     model, folder = small_model
     res = model_quality(n=60, seed=77, out=tmp_path / "mq", models={0.1: folder}, workers=1)

@@ -104,13 +104,7 @@ def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsy
 
 
 def test_ocp_comparison_experiment_runs(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "ocp_comparison.py"
-    spec = importlib.util.spec_from_file_location("ocp_comparison", path)
-    exp = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(exp)
+    from dragaware.experiments import ocp_comparison as exp
     rows, table, per_set = exp.run(n=1, seed=5, out=tmp_path, rhos=(1.0,), max_iter=3, progress=False)
     assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "relaxed rho=1", "full"]
     assert all(np.isfinite(float(r["paper_objective"])) for r in rows)

@@ -116,11 +116,7 @@ def test_models_that_do_not_fit_are_refused(model_dir, tmp_path, capsys):
 
 
 def test_planner_evaluation_experiment_runs(model_dir, tmp_path):
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
-    from planner_evaluation import planner_evaluation
+    from dragaware.experiments.planner_evaluation import planner_evaluation
 
     res = planner_evaluation(n=6, weights=(100.0,), models={0.0: model_dir}, out=tmp_path / "pe", rotorpy_sample=1,
                              progress=False)

@@ -42,6 +42,21 @@ def _train_one(dataset_dir: str, rho_bar: float, epochs: int, out: str) -> float
     return time.perf_counter() - t0
 
 
+def build_models(n: int, epochs: int, workers: int, work: Path):
+    """Collect n training flights (seed 0) into work/train and train one model per rho_bar into
+    work/rho_<r>/; returns (dataset, collect seconds, {rho_bar: train seconds}, total train seconds)."""
+    t0 = time.perf_counter()
+    data = collect(CollectConfig(n=n, seed=0), work / "train", workers=workers)
+    t_collect = time.perf_counter() - t0
+    print(f"collected {len(data)} flights in {t_collect:.0f} s")
+    t1 = time.perf_counter()
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_exit_with_parent) as pool:
+        futures = {r: pool.submit(_train_one, str(work / "train"), r, epochs, str(work / model_dirname(r))) for r in RHO_BARS}
+        seconds = {f"{r:g}": f.result() for r, f in futures.items()}
+    return data, t_collect, seconds, time.perf_counter() - t1
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200_000)
@@ -50,16 +65,7 @@ def main(argv=None) -> None:
     ap.add_argument("--work", default="out/models")
     args = ap.parse_args(argv)
     work = Path(args.work)
-    t0 = time.perf_counter()
-    data = collect(CollectConfig(n=args.n, seed=0), work / "train", workers=args.workers)
-    t_collect = time.perf_counter() - t0
-    print(f"collected {len(data)} flights in {t_collect:.0f} s")
-    t1 = time.perf_counter()
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx, initializer=_exit_with_parent) as pool:
-        futures = {r: pool.submit(_train_one, str(work / "train"), r, args.epochs, str(work / model_dirname(r))) for r in RHO_BARS}
-        seconds = {f"{r:g}": f.result() for r, f in futures.items()}
-    t_train = time.perf_counter() - t1
+    data, t_collect, seconds, t_train = build_models(args.n, args.epochs, args.workers, work)
     target = bundled_dir()
     target.mkdir(parents=True, exist_ok=True)
     for r in RHO_BARS:

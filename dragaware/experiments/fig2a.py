@@ -1,0 +1,79 @@
+"""Figure 2a: cumulative position error over time on the showcase, min-snap, minsnap+drag and ours.
+
+The cumulative error at time t is the sum of |p - p_ref|^2 over the samples up to t (m^2), so its
+last value is the evaluation metric ``position_error``. The reduction printed is
+1 - ours / baseline on that metric (the paper reports about 83% on its showcase). One showcase is
+one draw, so ``saturating_sets`` gives the same reduction over every test set on which min-snap
+saturates (median, quartiles, best, worst). Writes fig2a.png, fig2a.pdf, fig2a.json.
+
+    .venv/bin/python experiments/fig2a.py [--size full|quick|tiny] [--out DIR]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io import write_json
+from .cli_common import figure_main
+from ..api import load_model
+from ..layered import planner as pl
+from .paper_setup import FULL, OURS, RunSize, evaluation_sets, fly, models_or_bundled, save_figure, use_agg
+from .planner_evaluation import solve_configuration
+from .showcase import STYLE, showcase, summary
+
+
+def _saturating_sets(size: RunSize, models) -> dict:
+    """1 - ours / min-snap position error over the test sets on which min-snap saturates."""
+    pts, yaw, d = evaluation_sets(size.test_sets)
+    problem = pl.planning_problem(pts, yaw, d)
+    base = fly(problem.c0, d)
+    C, _, _ = solve_configuration(OURS["planner"], load_model(models_or_bundled(models)[OURS["rho_bar"]]), problem,
+                                  OURS["weight"])
+    sat = base.saturated_fraction > 0
+    if not sat.any():
+        return {"sets": 0, "median": float("nan"), "q25": float("nan"), "q75": float("nan"), "best": float("nan"),
+                "worst": float("nan")}
+    red = 1.0 - fly(C, d).position_error[sat] / base.position_error[sat]
+    q25, q50, q75 = np.quantile(red, [0.25, 0.5, 0.75])
+    return {"sets": int(sat.sum()), "of": len(d), "median": float(q50), "q25": float(q25), "q75": float(q75),
+            "best": float(red.max()), "worst": float(red.min())}
+
+
+def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, verbose: bool = True) -> dict:
+    use_agg()
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    sc = showcase(size, models)
+    ours = sc.flights["ours"].position_error
+    reduction = {b: 1.0 - ours / sc.flights[b].position_error for b in ("minsnap", "minsnap+drag")}
+    spread = _saturating_sets(size, models)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, f in sc.flights.items():
+        ax.plot(f.t, np.cumsum(f.position_error_per_sample), color=STYLE[name][1], label=name)
+    for tk in sc.t_keyframes:
+        ax.axvline(tk, color="0.85", lw=0.8, zorder=0)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("cumulative position error (m^2)")
+    ax.set_title(f"test set {sc.index}: ours {reduction['minsnap']:.0%} below min-snap, "
+                 f"{reduction['minsnap+drag']:.0%} below minsnap+drag")
+    ax.legend()
+    files = save_figure(fig, out, "fig2a")
+    res = dict(summary(sc), reduction_vs=reduction, saturating_sets=spread, files=files)
+    write_json(out / "fig2a.json", res)
+    if verbose:
+        print(f"fig2a: test set {sc.index}, reduction of the position error by ours: {reduction['minsnap']:.1%} vs min-snap, "
+              f"{reduction['minsnap+drag']:.1%} vs minsnap+drag (paper: about 83%); over the "
+              f"{spread['sets']} test sets where min-snap saturates: median {spread['median']:.1%}, "
+              f"best {spread['best']:.1%}, worst {spread['worst']:.1%}")
+    return res
+
+
+def main(argv=None):
+    figure_main(run, __doc__, argv)
+
+
+if __name__ == "__main__":
+    main()

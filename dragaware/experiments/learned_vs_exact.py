@@ -1,0 +1,149 @@
+"""How much of the possible improvement does the learned penalty recover? Learned planners against the exact one.
+
+Fresh test sets (the paper's evaluation distribution: 4 keyframes, yaw zero). Planners: min-snap;
+PGD and IPOPT with each bundled model (rho_bar in 0, 0.1, 0.5, 1; default weight w = 1000) and
+with the rho_bar = 0 model at w = 1e4; the exact planner (layered/exact.py: the simulated flight's
+own cost(0) in place of g) at w = 1000 and 1e4. The share of the exact improvement is taken
+against the exact planner at w = 1000 (the learned planners' default). Every
+plan is flown in our simulator (nominal vehicle) noiselessly, and with the preset's motor noise for
+``noise_seeds`` seeds per set (planned noiseless, flown noisy: the robustness users see).
+Per planner: position_error / min-snap's (median, quartiles, max, fraction improved); the share of
+the exact planner's median improvement it recovers, (1 - median ratio) / (1 - exact's median ratio);
+the same ratio under noise (per set, mean error over the seeds / min-snap's mean on the same seeds);
+plan time. Writes rows.csv, table.md, results.json and boxplot.png.
+
+    .venv/bin/python experiments/learned_vs_exact.py [--n 200] [--seed 4000] [--noise-seeds 20] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+import dragaware as da
+from dragaware import bundled_model, spline
+from dragaware.io import write_atomic, write_json
+from dragaware.layered.rollout import rollout
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+RHO_BARS = (0.0, 0.1, 0.5, 1.0)
+
+
+def planners():
+    """(name, keyword arguments of da.plan) for every planner compared."""
+    out = [("minsnap", {"planner": "minsnap"})]
+    for planner in ("pgd", "ipopt"):
+        for r in RHO_BARS:
+            out.append((f"{planner} rho_bar={r:g}", {"planner": planner, "model": bundled_model(r)}))
+    for planner in ("pgd", "ipopt"):  # the learned planners at the exact planner's second weight too
+        out.append((f"{planner} rho_bar=0 w=1e4", {"planner": planner, "model": bundled_model(0.0), "weight": 1e4}))
+    out.append(("exact rho_bar=0", {"planner": "exact", "weight": 1000.0}))  # the learned planners' default w
+    out.append(("exact rho_bar=0 w=1e4", {"planner": "exact", "weight": 1e4}))
+    return out
+
+
+def plan_set(pts, yaw):
+    """Plans of one set: {name: (coefficients, plan time s, fallback)} (a pure function of the set)."""
+    res = {}
+    for name, kw in planners():
+        t0 = time.perf_counter()
+        plan = da.plan(pts, yaw, **kw)
+        res[name] = (plan.coefficients, time.perf_counter() - t0, bool(plan.status.get("fallback", False)))
+    return res
+
+
+def _fly(C, d, noise, seed, index):
+    r = rollout(C, d, CRAZYFLIE_PAPER, "se3", noise, seed, flight_index=index, record=False)
+    return r.position_error, r.crashed
+
+
+def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", noise_seeds: int = 20, progress: bool = True,
+        workers: int = 1):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = [p[0] for p in planners()]
+    sets = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
+    d = spline.time_allocation(np.stack([s[0] for s in sets]), 2.0)
+    if workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            plans = list(tqdm(pool.map(plan_set, [p for p, _ in sets], [y for _, y in sets]), total=n, desc="planning",
+                              unit="set", disable=not progress))
+    else:
+        plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
+    C = {k: np.stack([p[k][0] for p in plans]) for k in names}
+    times = {k: np.array([p[k][1] for p in plans]) for k in names}
+    fallback = {k: np.array([p[k][2] for p in plans]) for k in names}
+    idx = np.arange(n)
+    noiseless = {k: _fly(C[k], d, 0.0, 0, idx) for k in names}
+    err = {k: v[0] for k, v in noiseless.items()}
+    crashed = {k: v[1] for k, v in noiseless.items()}
+    noisy = {}
+    for k in names:  # the same noise streams for every planner: flight index (set, seed) -> n * s + set
+        e = np.stack([_fly(C[k], d, CRAZYFLIE_PAPER.motor_noise_std, seed, idx + n * (s + 1))[0] for s in range(noise_seeds)])
+        noisy[k] = e.mean(axis=0)
+    ratio = {k: err[k] / err["minsnap"] for k in names}
+    ratio_noisy = {k: noisy[k] / noisy["minsnap"] for k in names}
+    exact_gain = 1 - np.median(ratio["exact rho_bar=0"])  # at the shared default weight
+    rows = []
+    for k in names:
+        q25, q50, q75 = np.quantile(ratio[k], [0.25, 0.5, 0.75])
+        rows.append({"method": k, "median_ratio": q50, "q25_ratio": q25, "q75_ratio": q75, "max_ratio": ratio[k].max(),
+                     "fraction_improved": float(np.mean(ratio[k] < 1 - 1e-9)),
+                     "share_of_exact_improvement": (1 - q50) / exact_gain if exact_gain > 0 else float("nan"),
+                     "median_ratio_noisy": float(np.median(ratio_noisy[k])), "max_ratio_noisy": float(ratio_noisy[k].max()),
+                     "crashes": int(crashed[k].sum()), "fallback_fraction": float(fallback[k].mean()),
+                     "median_plan_time_s": float(np.median(times[k]))})
+    cols = list(rows[0])
+    buf = io.StringIO()
+    wr = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    wr.writeheader()
+    wr.writerows(rows)
+    write_atomic(out / "rows.csv", buf.getvalue())
+    md = ["| " + " | ".join(cols) + " |", "|---" * len(cols) + "|"]
+    for r in rows:
+        md.append("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+    table = "\n".join(md) + "\n"
+    write_atomic(out / "table.md", table)
+    write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "weight": da.api.DEFAULT_WEIGHT,
+                                      "motor_noise": CRAZYFLIE_PAPER.motor_noise_std, "rows": rows})
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    for ax, data, title in ((axes[0], ratio, "noiseless"), (axes[1], ratio_noisy, f"motor noise, mean of {noise_seeds} seeds")):
+        ax.boxplot([data[k] for k in names[1:]], showfliers=False)
+        ax.set_xticks(range(1, len(names)), names[1:], rotation=60, ha="right", fontsize=8)
+        ax.axhline(1.0, color="gray", lw=0.8)
+        ax.set_title(title)
+    axes[0].set_ylabel("position error / min-snap's")
+    fig.tight_layout()
+    fig.savefig(out / "boxplot.png", dpi=130)
+    plt.close(fig)
+    return rows, table
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=4000)
+    ap.add_argument("--noise-seeds", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=1, help="processes that plan the sets (plan times then overlap)")
+    ap.add_argument("--out", default="out/experiments/learned_vs_exact")
+    args = ap.parse_args()
+    print(run(args.n, args.seed, args.out, args.noise_seeds, workers=args.workers)[1])
+
+
+if __name__ == "__main__":
+    main()

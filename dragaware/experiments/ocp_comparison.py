@@ -1,0 +1,255 @@
+"""Every relaxation against the ground truth: the layered planners, the relaxed OCP over rho, the full OCP.
+
+Keyframe sets: 4 keyframes, consecutive ones 1 to 2 m apart (so the full OCP is feasible), yaw
+zero, time by distance / 2 m/s. Every method is put on the same keyframe-aligned grid
+(dragaware.ocp.grid) and measured by the same function, the paper's objective of the flown (or
+optimised) trajectory (dragaware.ocp.objective):
+
+  (a) minsnap         min-snap flown by SE(3)            (b) minsnap+drag  min-snap flown by se3-drag
+  (c) pgd             PGD plan (bundled rho_bar = 0 model, default w) flown by SE(3)
+  (d) ipopt           IPOPT plan (same model and w) flown by SE(3)
+  (e) relaxed rho=R   the relaxed layered OCP, rho swept (each warm-started from the last)
+  (f) full            the full OCP
+
+Flights are noiseless, one controller update per grid interval. Columns: paper objective (and the
+relaxed objective for (e)), keyframe miss (largest distance at the keyframe times), position error
+against the method's own reference (sum over grid points of |p - r|^2, m^2; none for the full OCP,
+which has no reference), saturated fraction (closed loop: intervals whose raw rotor command left
+[min, max]; OCPs: intervals with a command at a bound), solve or plan time, IPOPT's verdict.
+Writes rows.csv, table.md (per method: medians over the sets), objective_per_set.md,
+checks.json (the acceptance figures per set) and objective_vs_rho.png. ``--from-rows DIR`` rebuilds
+the tables, checks and figure from an earlier run's rows.csv.
+
+    .venv/bin/python experiments/ocp_comparison.py [--n 10] [--seed 3000] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+import dragaware as da
+from dragaware import dynamics, spline
+from dragaware.io import write_atomic, write_json
+from dragaware.layered.minsnap import minsnap_coefficients
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.ocp.full import solve_full
+from dragaware.ocp.grid import keyframe_grid
+from dragaware.ocp.guess import fly_on_grid
+from dragaware.ocp.objective import paper_objective
+from dragaware.ocp.relaxed import rho_sweep
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
+SPACING_M = (1.0, 2.0)
+COLUMNS = ("set", "method", "rho", "paper_objective", "relaxed_objective", "keyframe_miss_m", "position_error_m2",
+           "saturated_fraction", "time_s", "success", "iterations", "message", "constraint_residual")
+
+
+def keyframe_sets(n: int, seed: int):
+    cfg = SamplerConfig.test_set(spacing_m=SPACING_M)
+    return [sample_keyframes(cfg, seed, i) for i in range(n)]
+
+
+def _flown_row(i, name, grid, pts, C, controller, plan_time):
+    X, U, sat = fly_on_grid(CRAZYFLIE_PAPER, grid, C, controller)
+    ref = spline.evaluate(C, grid.t[grid.keyframe_index], grid.t)[:, :3]
+    miss = np.linalg.norm(X[dynamics.P].T[grid.keyframe_index] - pts, axis=1).max()
+    return {"set": i, "method": name, "rho": "", "paper_objective": paper_objective(CRAZYFLIE_PAPER, grid, X, U)["objective"],
+            "relaxed_objective": "", "keyframe_miss_m": miss, "position_error_m2": float(np.sum((X[dynamics.P].T - ref) ** 2)),
+            "saturated_fraction": float(sat.mean()), "time_s": plan_time, "success": True, "iterations": "", "message": "",
+            "constraint_residual": ""}
+
+
+def _at_bound_fraction(U):
+    v = CRAZYFLIE_PAPER
+    tol = 1e-6 * v.rotor_speed_max
+    return float(((U <= v.rotor_speed_min + tol) | (U >= v.rotor_speed_max - tol)).any(axis=0).mean())
+
+
+def _ocp_row(i, name, s):
+    gap = s.objective.get("relaxed", {}).get("position_gap", "")
+    return {"set": i, "method": name, "rho": "" if s.rho is None else s.rho, "paper_objective": s.objective["objective"],
+            "relaxed_objective": s.objective.get("relaxed", {}).get("relaxed_objective", ""),
+            "keyframe_miss_m": s.keyframe_miss(), "position_error_m2": gap, "saturated_fraction": _at_bound_fraction(s.U),
+            "time_s": s.status["solve_time_s"], "success": s.status["success"], "iterations": s.status["iterations"],
+            "message": s.status["message"], "constraint_residual": s.status.get("constraint_residual", "")}
+
+
+def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000):
+    """All rows of one keyframe set (a pure function of the set, for local or remote runs)."""
+    d = spline.time_allocation(pts, 2.0)
+    grid = keyframe_grid(d)
+    t0 = time.perf_counter()
+    C0 = minsnap_coefficients(pts[None], yaw[None], d[None])[0]
+    t_ms = time.perf_counter() - t0
+    rows = [_flown_row(i, "minsnap", grid, pts, C0, "se3", t_ms), _flown_row(i, "minsnap+drag", grid, pts, C0, "se3-drag", t_ms)]
+    for planner in ("pgd", "ipopt"):
+        plan = da.plan(pts, yaw, planner=planner)
+        rows.append(_flown_row(i, planner, grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"]))
+    for s in rho_sweep(pts, yaw, rhos, max_iter=max_iter):
+        rows.append(_ocp_row(i, f"relaxed rho={s.rho:g}", s))
+    rows.append(_ocp_row(i, "full", solve_full(pts, yaw, max_iter=max_iter)))
+    return rows
+
+
+def _csv(rows):
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _ok(row) -> bool:
+    return str(row["success"]) == "True"  # rows from memory hold bools, rows read back from CSV strings
+
+
+def _tables(rows):
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    sets = sorted({r["set"] for r in rows})
+    lines = ["| method | median paper objective | median relaxed objective | max keyframe miss (m) | median position error (m^2) "
+             "| median saturated fraction | median time (s) | converged |", "|---|---|---|---|---|---|---|---|"]
+
+    def med(vals):
+        vals = [float(v) for v in vals if v != ""]
+        return f"{np.median(vals):.5g}" if vals else ""
+
+    for m in methods:
+        rs = [r for r in rows if r["method"] == m]
+        lines.append(f"| {m} | {med(r['paper_objective'] for r in rs)} | {med(r['relaxed_objective'] for r in rs)} | "
+                     f"{max(float(r['keyframe_miss_m']) for r in rs):.2e} | {med(r['position_error_m2'] for r in rs)} | "
+                     f"{med(r['saturated_fraction'] for r in rs)} | {med(r['time_s'] for r in rs)} | "
+                     f"{sum(_ok(r) for r in rs)}/{len(rs)} |")
+    per_set = ["| set | " + " | ".join(methods) + " | full lowest of (a)-(d), (f) |", "|---" * (len(methods) + 2) + "|"]
+    for s in sets:
+        by = {r["method"]: r for r in rows if r["set"] == s}
+        layered = [float(by[m]["paper_objective"]) for m in ("minsnap", "minsnap+drag", "pgd", "ipopt")]
+        full = by["full"]
+        lowest = "yes" if float(full["paper_objective"]) < min(layered) else "NO"
+        if not _ok(full):
+            lowest += f" (full OCP not converged: {full['message']})"
+        per_set.append(f"| {s} | " + " | ".join(f"{float(by[m]['paper_objective']):.4g}" for m in methods) + f" | {lowest} |")
+    return "\n".join(lines) + "\n", "\n".join(per_set) + "\n"
+
+
+def checks(rows) -> dict:
+    """The issue's acceptance figures from the rows: full-OCP convergence, time and keyframe miss; the
+    relaxed reference gap along rho; relaxed objective / full objective per rho; full lowest of (a)-(d)."""
+    sets = sorted({int(r["set"]) for r in rows})
+    out = {"sets": len(sets), "per_set": []}
+    for s in sets:
+        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+        full = by["full"]
+        rel = sorted((float(r["rho"]), r) for m, r in by.items() if m.startswith("relaxed"))
+        gaps = {rho: float(r["position_error_m2"]) for rho, r in rel}
+        chain = [gaps[r] for r in (1.0, 100.0, 1e4) if r in gaps]
+        layered = min(float(by[m]["paper_objective"]) for m in ("minsnap", "minsnap+drag", "pgd", "ipopt"))
+        out["per_set"].append({
+            "set": s, "full_converged": _ok(full), "full_time_s": float(full["time_s"]),
+            "full_iterations": int(full["iterations"]), "full_keyframe_miss_m": float(full["keyframe_miss_m"]),
+            "full_objective": float(full["paper_objective"]), "best_layered_objective": layered,
+            "full_lowest": float(full["paper_objective"]) < layered,
+            "gap_strictly_decreasing_1_1e2_1e4": all(a > b for a, b in zip(chain, chain[1:])),
+            "relaxed_over_full_objective": {f"{rho:g}": float(r["relaxed_objective"]) / float(full["paper_objective"]) for rho, r in rel},
+            "relaxed_paper_objective_over_full": {f"{rho:g}": float(r["paper_objective"]) / float(full["paper_objective"]) for rho, r in rel},
+        })
+    ps = out["per_set"]
+    out["full_converged"] = sum(p["full_converged"] for p in ps)
+    out["full_max_time_s"] = max(p["full_time_s"] for p in ps)
+    out["full_max_keyframe_miss_m"] = max(p["full_keyframe_miss_m"] for p in ps if p["full_converged"]) if out["full_converged"] else None
+    out["full_lowest_where_converged"] = all(p["full_lowest"] for p in ps if p["full_converged"])
+    out["gap_decreasing_on_every_set"] = all(p["gap_strictly_decreasing_1_1e2_1e4"] for p in ps)
+    return out
+
+
+def _figure(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sets = sorted({r["set"] for r in rows})
+    cols = min(5, len(sets))
+    nrow = int(np.ceil(len(sets) / cols))
+    fig, axes = plt.subplots(nrow, cols, figsize=(3.2 * cols, 2.8 * nrow), squeeze=False)
+    styles = {"minsnap": ("tab:red", "--"), "minsnap+drag": ("tab:orange", "--"), "pgd": ("tab:green", ":"),
+              "ipopt": ("tab:blue", ":"), "full": ("black", "-")}
+    for ax, s in zip(axes.ravel(), sets):
+        by = [r for r in rows if r["set"] == s]
+        rel = [r for r in by if r["method"].startswith("relaxed")]
+        rho = [float(r["rho"]) for r in rel]
+        ax.loglog(rho, [float(r["paper_objective"]) for r in rel], "o-", color="tab:purple", label="relaxed: paper objective")
+        ax.loglog(rho, [float(r["relaxed_objective"]) for r in rel], "s-", color="tab:gray", label="relaxed: its objective")
+        for r in by:
+            if r["method"] in styles:
+                c, ls = styles[r["method"]]
+                ax.axhline(float(r["paper_objective"]), color=c, ls=ls, lw=1.2, label=r["method"])
+        ax.set_title(f"set {s}", fontsize=9)
+        ax.set_xlabel("rho")
+    for ax in axes.ravel()[len(sets):]:
+        ax.axis("off")
+    axes[0, 0].set_ylabel("objective")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rhos=RHOS, max_iter: int = 3000,
+        progress: bool = True):
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i, (pts, yaw) in enumerate(tqdm(keyframe_sets(n, seed), desc="keyframe sets", unit="set", disable=not progress)):
+        rows.extend(compare_one(i, pts, yaw, rhos, max_iter))
+        write_atomic(out / "rows.csv", _csv(rows))  # partial results survive an interrupted run
+    write_json(out / "config.json", {"n": n, "seed": seed, "rhos": list(rhos), "spacing_m": list(SPACING_M),
+                                     "max_iter": max_iter, "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT})
+    table, per_set = write_summaries(rows, out)
+    return rows, table, per_set
+
+
+def write_summaries(rows, out: Path):
+    """table.md, objective_per_set.md, checks.json and the figure from the rows; returns the two tables."""
+    table, per_set = _tables(rows)
+    write_atomic(out / "table.md", table)
+    write_atomic(out / "objective_per_set.md", per_set)
+    write_json(out / "checks.json", checks(rows))
+    _figure(rows, out / "objective_vs_rho.png")
+    return table, per_set
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=3000)
+    ap.add_argument("--rhos", default=",".join(f"{r:g}" for r in RHOS))
+    ap.add_argument("--max-iter", type=int, default=3000)
+    ap.add_argument("--out", default="out/experiments/ocp_comparison")
+    ap.add_argument("--from-rows", default=None, help="rebuild tables, checks and figure from this run folder")
+    args = ap.parse_args()
+    if args.from_rows:
+        with open(Path(args.from_rows) / "rows.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        table, per_set = write_summaries(rows, out)
+        print(table)
+        print(per_set)
+        return
+    _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter)
+    print(table)
+    print(per_set)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,232 @@
+"""Does drag-aware planning fly better? Every planner configuration on fresh test sets.
+
+Test sets: the paper's evaluation distribution (4 keyframes, yaw zero), seeded apart from the
+training data. Methods: min-snap (se3), min-snap flown by ``se3-drag`` ("minsnap+drag"), and PGD
+and IPOPT for each bundled model (rho_bar) and each weight w. Every plan is flown in our simulator
+with the preset's motor noise, each test set with the same noise stream for every method (paired
+comparison). Per configuration: median and quartiles of position_error / min-snap's, the fraction
+of sets improved, crashes (and crashes where min-snap did not crash), saturation, fallbacks, plan
+time. Writes results.json, table.md, table.csv and boxplot.png; a sample of plans is also flown in
+RotorPy 3.0.0 (noiseless, tight RK45) and compared with our noiseless flights.
+
+    .venv/bin/python experiments/planner_evaluation.py [--n 1000] [--weights 1,10,100,1000] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import dragaware as da
+from dragaware import dynamics, spline
+from dragaware.api import load_model, model_casadi
+from dragaware.errors import InputError
+from dragaware.io import write_atomic, write_json
+from dragaware.layered import planner as pl
+from dragaware.layered.rollout import rollout
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.vehicle import CRAZYFLIE_PAPER
+
+RHO_BARS = (0.0, 0.1, 0.5, 1.0)
+
+
+def _test_sets(n: int, seed: int):
+    kf = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    return pts, yaw, spline.time_allocation(pts, 2.0)
+
+
+def _fly(C, d, controller, noise, seed):
+    r = rollout(spline.vector_to_coefficients(C, d.shape[1]), d, CRAZYFLIE_PAPER, controller, noise, seed, record=False)
+    return r.position_error, r.crashed, r.saturated_fraction
+
+
+def _setup(n, seed, out):
+    """Output folder, motor noise, durations and the planning problem of the test sets."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    pts, yaw, d = _test_sets(n, seed)
+    return out, CRAZYFLIE_PAPER.motor_noise_std, d, pl.planning_problem(pts, yaw, d)
+
+
+def solve_configuration(planner, model, problem, weight):
+    """Plans of one configuration after the safety rules: (C, statuses, info)."""
+    t0 = time.perf_counter()
+    if planner == "pgd":
+        C, info = pl.solve_pgd(problem, model, weight)
+        info["solve_time_s"] = np.full(problem.B, (time.perf_counter() - t0) / problem.B)
+    else:
+        solver = pl.ipopt_planner(model_casadi(model, pl.IPOPT_SMOOTHING), problem.m)
+        C, info = pl.solve_ipopt(problem, model, weight, solver)  # its time includes the batched PGD start
+    C, status = pl.finalize(problem, model, weight, C, info)
+    return C, status, info
+
+
+def _summary(name, err, crashed, sat, base_err, base_crashed, fallback=None, times=None):
+    ratio = err / base_err
+    q25, q50, q75 = np.quantile(ratio, [0.25, 0.5, 0.75])
+    return {
+        "method": name, "median_ratio": float(q50), "q25_ratio": float(q25), "q75_ratio": float(q75),
+        "fraction_improved": float(np.mean(ratio < 1)), "crashes": int(crashed.sum()),
+        "new_crashes": int((crashed & ~base_crashed).sum()), "saturated_fraction": float(np.mean(sat)),
+        "fallback_fraction": None if fallback is None else float(np.mean(fallback)),
+        "median_plan_time_s": None if times is None else float(np.median(times)),
+    }
+
+
+def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rho_bars=RHO_BARS,
+                       planners=("pgd", "ipopt"), out="out/experiments/planner_evaluation", rotorpy_sample=50,
+                       models=None, progress=True):
+    import matplotlib.pyplot as plt
+
+    out, noise, d, problem = _setup(n, seed, out)
+    base = _fly(problem.c0, d, "se3", noise, seed)
+    drag = _fly(problem.c0, d, "se3-drag", noise, seed)
+    rows = [_summary("minsnap", *base, base[0], base[1]), _summary("minsnap+drag", *drag, base[0], base[1])]
+    ratios = {"minsnap+drag": drag[0] / base[0]}
+    plans = {}
+    models = models or {r: da.bundled_model(r) for r in rho_bars}
+    configs = [(p, r, w) for p in planners for r in models for w in weights]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(configs), desc="planner configurations", unit="config")
+    for planner, r, w in configs:
+        C, status, info = solve_configuration(planner, load_model(models[r]), problem, w)
+        name = f"{planner} rho_bar={r:g} w={w:g}"
+        flown = _fly(C, d, "se3", noise, seed)
+        rows.append(_summary(name, *flown, base[0], base[1], [s["fallback"] for s in status], info["solve_time_s"]))
+        ratios[name] = flown[0] / base[0]
+        plans[name] = C
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.close()
+
+    best = min((r for r in rows[2:] if r["new_crashes"] == 0), key=lambda r: r["median_ratio"], default=None)
+    results = {"test_sets": n, "seed": seed, "motor_noise": noise, "rows": rows, "best": best}
+    if best is not None and rotorpy_sample:
+        results["rotorpy_check"] = _rotorpy_check(plans[best["method"]][:rotorpy_sample], d[:rotorpy_sample])
+    write_json(out / "results.json", results)
+    cols = ["method", "median_ratio", "q25_ratio", "q75_ratio", "fraction_improved", "crashes", "new_crashes",
+            "saturated_fraction", "fallback_fraction", "median_plan_time_s"]
+    buf = io.StringIO()
+    w_ = csv.writer(buf)
+    w_.writerow(cols)
+    for r in rows:
+        w_.writerow([r[c] for c in cols])
+    write_atomic(out / "table.csv", buf.getvalue())
+    fmt = lambda v: "" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))  # noqa: E731
+    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)] + ["| " + " | ".join(fmt(r[c]) for c in cols) + " |" for r in rows]
+    write_atomic(out / "table.md", "\n".join(md) + "\n")
+    fig, ax = plt.subplots(figsize=(max(6, 0.45 * len(ratios)), 4.5))
+    ax.boxplot(list(ratios.values()), showfliers=False)
+    ax.set_xticks(range(1, len(ratios) + 1), list(ratios), rotation=80, fontsize=7)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.axhline(0.7, color="r", ls=":", lw=0.8)
+    ax.set_ylabel("position error / min-snap's")
+    ax.set_title(f"{n} test sets, motor noise {noise:g} rad/s")
+    fig.savefig(out / "boxplot.png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return results
+
+
+def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000, out="out/experiments/planner_evaluation"):
+    """Ratio to min-snap against min-snap's own position error, for one configuration (a figure and
+    the median ratio per quartile of min-snap's error): where does the method help, where not?"""
+    import matplotlib.pyplot as plt
+
+    out, noise, d, problem = _setup(n, seed, out)
+    base_err, base_crash, base_sat = _fly(problem.c0, d, "se3", noise, seed)
+    C, _, _ = solve_configuration(planner, load_model(da.bundled_model(rho_bar)), problem, weight)
+    err, _, _ = _fly(C, d, "se3", noise, seed)
+    ratio = err / base_err
+    # verify-before-commit, batched: the noiseless true objective decides between candidate and min-snap
+    cand = rollout(spline.vector_to_coefficients(C, 3), d, CRAZYFLIE_PAPER, "se3", 0.0, record=False, rho_bars=(rho_bar,))
+    mins = rollout(spline.vector_to_coefficients(problem.c0, 3), d, CRAZYFLIE_PAPER, "se3", 0.0, record=False, rho_bars=(rho_bar,))
+    keep = problem.snap(C) + weight * cand.labels[:, 0] < problem.snap(problem.c0) + weight * mins.labels[:, 0]
+    verified = np.where(keep[:, None], C, problem.c0)
+    v_ratio = _fly(verified, d, "se3", noise, seed)[0] / base_err
+    edges = np.quantile(base_err, [0, 0.25, 0.5, 0.75, 1.0])
+    quart = np.clip(np.searchsorted(edges, base_err, side="right") - 1, 0, 3)
+    res = {"method": f"{planner} rho_bar={rho_bar:g} w={weight:g}",
+           "minsnap_error_quartile_edges_m2": edges.tolist(),
+           "median_ratio_by_minsnap_error_quartile": [float(np.median(ratio[quart == q])) for q in range(4)],
+           "fraction_improved_by_quartile": [float(np.mean(ratio[quart == q] < 1)) for q in range(4)],
+           "median_ratio_saturating_minsnap": float(np.median(ratio[base_sat > 0])) if (base_sat > 0).any() else None,
+           "median_ratio_non_saturating_minsnap": float(np.median(ratio[base_sat == 0])) if (base_sat == 0).any() else None,
+           "fraction_of_sets_where_minsnap_saturates": float(np.mean(base_sat > 0)),
+           "fraction_ratio_above_2": float(np.mean(ratio > 2)), "max_ratio": float(ratio.max()),
+           "with_verify": {"median_ratio": float(np.median(v_ratio)), "q25_ratio": float(np.quantile(v_ratio, 0.25)),
+                           "q75_ratio": float(np.quantile(v_ratio, 0.75)), "fraction_improved": float(np.mean(v_ratio < 1)),
+                           "fraction_ratio_above_2": float(np.mean(v_ratio > 2)), "max_ratio": float(v_ratio.max()),
+                           "fraction_kept_candidate": float(np.mean(keep))}}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog(base_err, ratio, ".", ms=3, alpha=0.6, label="planner")
+    ax.loglog(base_err, v_ratio, ".", ms=3, alpha=0.6, label="planner + verify")
+    ax.legend()
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("min-snap position error (m^2 s)")
+    ax.set_ylabel("ours / min-snap")
+    ax.set_title(res["method"])
+    fig.savefig(out / "ratio_vs_minsnap_error.png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    write_json(out / "where_it_helps.json", res)
+    return res
+
+
+def _rotorpy_check(C, d):
+    """Our noiseless position error against RotorPy's (tight RK45) on the same plans."""
+    tests = Path(__file__).resolve().parents[2] / "tests"
+    if not (tests / "rotorpy_oracle.py").exists():
+        raise InputError("the RotorPy check needs the source tree's tests/ (run from a clone, or --rotorpy-sample 0)")
+    sys.path.insert(0, str(tests))
+    from rotorpy_oracle import fly_rotorpy
+
+    ours = rollout(spline.vector_to_coefficients(C, d.shape[1]), d, CRAZYFLIE_PAPER, "se3", 0.0, record=True)
+    rel = []
+    for i in range(len(C)):
+        Ci = spline.vector_to_coefficients(C[i], d.shape[1])
+        tk = spline.knot_times(d[i])
+        x0 = dynamics.hover_state(CRAZYFLIE_PAPER, Ci[0, :3, 0], Ci[0, 3, 0])
+        X, _ = fly_rotorpy(CRAZYFLIE_PAPER, Ci, tk, int(ours.n_total[i]), x0=x0)
+        ref = spline.evaluate(Ci, tk, np.arange(len(X)) * 0.01)[:, :3]
+        theirs = float(np.sum((X[:, :3] - ref) ** 2))
+        rel.append(abs(ours.position_error[i] - theirs) / theirs)
+    return {"flights": len(C), "max_relative_difference_position_error": float(np.max(rel)),
+            "median_relative_difference_position_error": float(np.median(rel))}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=2000)
+    ap.add_argument("--weights", default="1,10,100,1000")
+    ap.add_argument("--planners", default="pgd,ipopt")
+    ap.add_argument("--rotorpy-sample", type=int, default=50)
+    ap.add_argument("--out", default="out/experiments/planner_evaluation")
+    ap.add_argument("--where", default=None, metavar="PLANNER,RHO_BAR,W",
+                    help="only the where-it-helps analysis of one configuration, e.g. pgd,0.1,10000")
+    args = ap.parse_args()
+    if args.where:
+        planner, rho, w = args.where.split(",")
+        print(json.dumps(where_it_helps(planner, float(rho), float(w), args.n, args.seed, args.out)))
+        return
+    res = planner_evaluation(args.n, args.seed, tuple(float(w) for w in args.weights.split(",")),
+                             planners=tuple(args.planners.split(",")), out=args.out, rotorpy_sample=args.rotorpy_sample)
+    print(json.dumps({"best": res["best"], "rotorpy_check": res.get("rotorpy_check")}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+"""``dragaware reproduce``: the paper's figures 1a, 1b, 2a, 2b and our comparison tables in one run.
+
+Full run: the bundled models and the paper's evaluation size (100 test sets, as the paper's own
+evaluation script), the exact planner on all of them and the OCP comparison on its 10 sets (the
+long part: the full OCP takes about a minute per set). ``--quick``: 20 test sets, the exact planner
+on 5, the OCP comparison on 1 set; it says so in its output. ``--retrain``: first rebuild the training set and the four
+networks from scratch (full: 200,000 flights and 1000 epochs, as ``make models``; quick: 4,000
+flights and 100 epochs) into DIR/models and use them instead of the bundled ones.
+Writes every figure as PNG and PDF, every table as markdown and CSV, and summary.json.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ..errors import InputError
+from ..io import write_json
+from . import fig1a, fig1b, fig2a, fig2b, tables
+from .paper_setup import FULL, QUICK, RHO_BARS, RunSize
+
+EXPERIMENTS = {"fig1a": fig1a.run, "fig1b": fig1b.run, "fig2a": fig2a.run, "fig2b": fig2b.run, "tables": tables.run}
+RETRAIN = {"full": (200_000, 1000), "quick": (4_000, 100), "tiny": (200, 2)}  # (flights, epochs)
+
+
+def _retrain(out: Path, size: RunSize, workers: int) -> dict:
+    from ..learned.bundle import build_models, model_dirname
+
+    n, epochs = RETRAIN[size.name]
+    print(f"retraining: collecting {n} flights and training {len(RHO_BARS)} networks for {epochs} epochs into {out / 'models'}")
+    build_models(n, epochs, workers, out / "models")
+    return {r: out / "models" / model_dirname(r) for r in RHO_BARS}
+
+
+def _headline(name: str, res: dict) -> str:
+    if name in ("fig1a", "fig1b"):
+        f = res["flights"]
+        return (f"test set {res['test_set']} (largest min-snap saturation of {res['picked_from']}): position error "
+                + ", ".join(f"{k} {v['position_error_m2']:.3g} m^2" for k, v in f.items()))
+    if name == "fig2a":
+        r = res["reduction_vs"]
+        s = res["saturating_sets"]
+        return (f"showcase: ours {r['minsnap']:.1%} below min-snap, {r['minsnap+drag']:.1%} below minsnap+drag (paper: "
+                f"about 83%); on the {s['sets']} sets where min-snap saturates: median {s['median']:.1%}, best {s['best']:.1%}")
+    if name == "fig2b":
+        return "median ours/min-snap cost: " + ", ".join(
+            f"rho_bar {k}: {v['median_ratio']:.3f}" for k, v in res["per_rho_bar"].items())
+    rows = res["rows"]
+    return "median ratio to min-snap: " + ", ".join(f"{r['method']} {r['median_ratio_to_minsnap']:.3f}" for r in rows)
+
+
+def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, progress: bool = True,
+              size: RunSize | None = None, workers: int = 2) -> dict:
+    """Run every experiment into ``out``; returns the summary (also summary.json)."""
+    size = size or (QUICK if quick else FULL)
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create output folder {str(out)!r}: {exc}") from None
+    if size is FULL:
+        print(f"dragaware reproduce: full run, {size.test_sets} test sets (the paper's evaluation size), exact planner on "
+              f"{size.exact_sets}, OCP comparison on {size.ocp_sets} sets")
+    else:
+        print(f"dragaware reproduce: {size.name} run, smaller than the paper's: {size.test_sets} test sets, exact planner "
+              f"on {size.exact_sets}, " + (f"OCPs on {size.ocp_sets} sets" if size.ocp_sets else "no OCPs")
+              + "; its numbers are indicative only")
+    t_start = time.perf_counter()
+    models = _retrain(out, size, workers) if retrain else None
+    summary = {"size": size.name, "test_sets": size.test_sets, "exact_sets": size.exact_sets, "ocp_sets": size.ocp_sets,
+               "models": "retrained" if retrain else "bundled", "experiments": {}}
+    for name, run in EXPERIMENTS.items():
+        t0 = time.perf_counter()
+        kwargs = {"progress": progress} if name in ("fig2b", "tables") else {}
+        res = run(out=out, size=size, models=models, **kwargs)
+        summary["experiments"][name] = {"seconds": round(time.perf_counter() - t0, 1), "headline": _headline(name, res),
+                                        "files": res.get("files", [f"{name}.md", f"{name}.csv"])}
+        print(f"[{name}] {summary['experiments'][name]['seconds']:.0f} s: {summary['experiments'][name]['headline']}")
+    summary["seconds"] = round(time.perf_counter() - t_start, 1)
+    write_json(out / "summary.json", summary)
+    print(f"done in {summary['seconds']:.0f} s; figures, tables and summary.json in {out}/")
+    return summary

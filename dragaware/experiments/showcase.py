@@ -1,0 +1,114 @@
+"""The paper's showcase (its figures 1 and 2a): one test set on which min-snap saturates the rotors.
+
+Which set: of the run's test sets, the one whose min-snap flight (SE(3), motor noise) has the
+largest saturated fraction (lowest index on ties). The rule looks at the baseline only, never at our
+result, so the showcase is not chosen for how well we do on it; the medians over all test sets are
+in the tables and in figure 2b. Three flights of it: min-snap with ``se3`` ("minsnap"), min-snap with
+``se3-drag`` ("minsnap+drag") and ours with ``se3``, on the set's own noise stream.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+import dragaware as da
+from ..layered import planner as pl
+from ..layered.closed_loop import SAMPLE
+from .paper_setup import OURS, RunSize, fly, models_or_bundled, evaluation_sets
+
+# the paper's colours: references dotted in light colours, flights solid
+STYLE = {"minsnap": ("lightcoral", "red"), "minsnap+drag": ("plum", "purple"), "ours": ("lightskyblue", "blue")}
+
+
+@dataclass
+class Flight:
+    t: np.ndarray  # (K,) s
+    position: np.ndarray  # (K, 3) m
+    yaw: np.ndarray  # (K,) rad, Hopf yaw of the attitude
+    reference: np.ndarray  # (K, 3) m
+    yaw_reference: np.ndarray  # (K,) rad
+    position_error_per_sample: np.ndarray  # (K,) m^2
+    position_error: float  # m^2, the sum
+    saturated_fraction: float
+    crashed: bool
+
+
+@dataclass
+class Showcase:
+    index: int  # test set index
+    points: np.ndarray  # (4, 3) m
+    t_keyframes: np.ndarray  # (4,) s
+    candidates: int  # test sets it was picked from
+    saturated_fraction_minsnap: float
+    flights: dict  # name -> Flight
+
+
+def _flight(batch) -> Flight:
+    n = int(batch.n_flown[0])
+    s = batch.samples[0, :n]
+    return Flight(batch.t[:n], batch.states[0, :n, 0:3], s[:, SAMPLE["yaw"]], s[:, SAMPLE["x_ref"]:SAMPLE["z_ref"] + 1],
+                  s[:, SAMPLE["yaw_ref"]], s[:, SAMPLE["position_error"]], float(batch.position_error[0]),
+                  float(batch.saturated_fraction[0]), bool(batch.crashed[0]))
+
+
+@functools.lru_cache(maxsize=4)
+def _showcase(size: RunSize, model) -> Showcase:
+    pts, yaw, d = evaluation_sets(size.test_sets)
+    base = fly(pl.planning_problem(pts, yaw, d).c0, d)
+    i = int(np.argmax(base.saturated_fraction))
+    minsnap = da.plan(pts[i], yaw[i])
+    ours = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"])
+    flights = {}
+    for name, plan, controller in (("minsnap", minsnap, "se3"), ("minsnap+drag", minsnap, "se3-drag"), ("ours", ours, "se3")):
+        flights[name] = _flight(fly(plan.coefficients[None], plan.durations[None], controller, index=[i], record=True))
+    return Showcase(i, pts[i], minsnap.t_keyframes, size.test_sets, float(base.saturated_fraction[i]), flights)
+
+
+def showcase(size: RunSize, models: dict | None = None) -> Showcase:
+    """The showcase set planned and flown (cached per size and model: figures 1a, 1b and 2a share it)."""
+    return _showcase(size, str(models_or_bundled(models)[OURS["rho_bar"]]))
+
+
+def path_figure(sc: Showcase, baseline: str, title: str):
+    """3D paths (reference dotted, flown solid) of ``baseline`` and ours, and x, y, z, yaw against time
+    with the keyframes marked."""
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(13, 6.5))
+    gs = fig.add_gridspec(4, 2, width_ratios=(1.15, 1), hspace=0.35)
+    ax3 = fig.add_subplot(gs[:, 0], projection="3d")
+    axes = [fig.add_subplot(gs[k, 1]) for k in range(4)]
+    for name in (baseline, "ours"):
+        f = sc.flights[name]
+        ref_c, fly_c = STYLE[name]
+        ax3.plot(*f.reference.T, ":", color=ref_c, lw=2, label=f"{name} reference")
+        ax3.plot(*f.position.T, "-", color=fly_c, lw=1.2, label=f"{name} flown" + (" (crashed)" if f.crashed else ""))
+        for k in range(3):
+            axes[k].plot(f.t, f.reference[:, k], ":", color=ref_c, lw=2)
+            axes[k].plot(f.t, f.position[:, k], "-", color=fly_c, lw=1.1)
+        axes[3].plot(f.t, f.yaw_reference, ":", color=ref_c, lw=2)
+        axes[3].plot(f.t, f.yaw, "-", color=fly_c, lw=1.1)
+    ax3.scatter(*sc.points.T, c="k", marker="o", s=25, label="keyframes")
+    every = np.concatenate([f.position for f in sc.flights.values()] + [f.reference for f in sc.flights.values()])
+    ax3.set_box_aspect(np.maximum(np.ptp(every, axis=0), 0.2))  # metres look like metres on every axis
+    ax3.set_xlabel("x (m)")
+    ax3.set_ylabel("y (m)")
+    ax3.set_zlabel("z (m)")
+    ax3.legend(loc="upper left", fontsize=8)
+    for k, label in enumerate(("x (m)", "y (m)", "z (m)", "yaw (rad)")):
+        keys = sc.points[:, k] if k < 3 else np.zeros(len(sc.points))
+        axes[k].scatter(sc.t_keyframes, keys, c="k", s=15, zorder=3)
+        axes[k].set_ylabel(label)
+    axes[3].set_xlabel("t (s)")
+    fig.suptitle(title)
+    return fig
+
+
+def summary(sc: Showcase) -> dict:
+    return {"test_set": sc.index, "picked_from": sc.candidates,
+            "minsnap_saturated_fraction": sc.saturated_fraction_minsnap,
+            "flights": {n: {"position_error_m2": f.position_error, "saturated_fraction": f.saturated_fraction,
+                            "crashed": f.crashed} for n, f in sc.flights.items()}}

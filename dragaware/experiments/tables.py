@@ -1,0 +1,125 @@
+"""The comparison tables: every method on the test sets, and the OCPs on the OCP comparison's sets.
+
+Test-set table (rows minsnap, minsnap+drag, pgd, ipopt on all test sets; exact on the first
+``exact_sets``): position error (m^2; median and quartiles), its ratio to min-snap's on the same
+sets (median), the fraction of sets improved, crashes, the mean saturated fraction and the median
+plan time per set. The learned planners use the bundled rho_bar = 0 model and the default weight;
+the exact planner its own default weight (the true simulated cost in place of the network).
+Flights: SE(3) (se3-drag for minsnap+drag), motor noise, paired streams.
+
+OCP table (when the run size has OCP sets): the relaxed and the full OCP do not fit the test sets
+(the full OCP is only feasible when keyframes are closer, 1 to 2 m), so they are compared on their
+own sets by :mod:`.ocp_comparison` (paper objective, keyframe miss, position error against the
+method's reference, saturation, time, IPOPT's verdict); its table is written beside this one.
+Writes tables.md and tables.csv (and ocp_comparison/ when it runs).
+
+    .venv/bin/python experiments/tables.py [--size full|quick|tiny] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+import dragaware as da
+from ..api import load_model
+from ..io import write_atomic, write_json
+from ..layered import planner as pl
+from .cli_common import figure_main
+from .paper_setup import FULL, OURS, RunSize, fly, models_or_bundled, evaluation_sets
+from .planner_evaluation import solve_configuration
+
+COLUMNS = ("method", "sets", "position_error_median_m2", "position_error_q25_m2", "position_error_q75_m2",
+           "median_ratio_to_minsnap", "fraction_improved", "crashes", "saturated_fraction", "median_plan_time_s")
+
+
+def _row(name, flown, base_err, times):
+    err = flown.position_error
+    q25, q50, q75 = np.quantile(err, [0.25, 0.5, 0.75])
+    ratio = err / base_err
+    return {"method": name, "sets": len(err), "position_error_median_m2": float(q50), "position_error_q25_m2": float(q25),
+            "position_error_q75_m2": float(q75), "median_ratio_to_minsnap": float(np.median(ratio)),
+            "fraction_improved": float(np.mean(ratio < 1)), "crashes": int(flown.crashed.sum()),
+            "saturated_fraction": float(np.mean(flown.saturated_fraction)), "median_plan_time_s": float(np.median(times))}
+
+
+def _markdown(rows, columns=COLUMNS) -> str:
+    def fmt(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(fmt(r[c]) for c in columns) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _csv(rows, columns=COLUMNS) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns)
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = True) -> list[dict]:
+    from tqdm.auto import tqdm
+
+    model = load_model(models_or_bundled(models)[OURS["rho_bar"]])
+    pts, yaw, d = evaluation_sets(size.test_sets)
+    t0 = time.perf_counter()
+    problem = pl.planning_problem(pts, yaw, d)
+    t_minsnap = np.full(len(d), (time.perf_counter() - t0) / len(d))
+    base = fly(problem.c0, d)
+    rows = [_row("minsnap", base, base.position_error, t_minsnap),
+            _row("minsnap+drag", fly(problem.c0, d, "se3-drag"), base.position_error, t_minsnap)]
+    for planner in ("pgd", "ipopt"):
+        C, _, info = solve_configuration(planner, model, problem, OURS["weight"])
+        rows.append(_row(planner, fly(C, d), base.position_error, info["solve_time_s"]))
+    n = min(size.exact_sets, len(d))
+    C, times = [], []
+    for i in tqdm(range(n), desc="tables: exact planner", unit="set", disable=not progress):
+        t0 = time.perf_counter()
+        C.append(da.plan(pts[i], yaw[i], planner="exact").vector())
+        times.append(time.perf_counter() - t0)
+    index = np.arange(n)
+    base_n = fly(problem.c0[:n], d[:n], index=index)
+    rows.append(_row("exact", fly(np.stack(C), d[:n], index=index), base_n.position_error, times))
+    return rows
+
+
+def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, progress: bool = True) -> dict:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = test_set_rows(size, models, progress)
+    exact_note = "" if size.exact_sets >= size.test_sets else (
+        f" The exact row covers the first {min(size.exact_sets, size.test_sets)} test sets (its ratio is to min-snap on those).")
+    md = [f"# Comparison tables ({size.name} run)", "",
+          f"## Test sets ({size.test_sets}, the paper's evaluation distribution; motor noise, paired streams)", "",
+          "Learned planners: bundled rho_bar = 0 model, w = "
+          f"{OURS['weight']:g}; exact planner: its default weight." + exact_note, "", _markdown(rows)]
+    res = {"size": size.name, "rows": rows}
+    if size.ocp_sets:
+        from . import ocp_comparison
+
+        _, table, per_set = ocp_comparison.run(n=size.ocp_sets, out=out / "ocp_comparison", max_iter=size.ocp_max_iter,
+                                               progress=progress)
+        md += [f"## OCP comparison sets ({size.ocp_sets}, keyframes 1 to 2 m apart; see ocp_comparison/)", "", table, "",
+               per_set]
+        res["ocp_checks"] = "ocp_comparison/checks.json"
+    else:
+        md += ["## OCP comparison", "", f"Not part of the {size.name} run (the full run solves the OCPs on 10 sets).", ""]
+    write_atomic(out / "tables.md", "\n".join(md))
+    write_atomic(out / "tables.csv", _csv(rows))
+    write_json(out / "tables.json", res)
+    return res
+
+
+def main(argv=None):
+    figure_main(run, __doc__, argv)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,55 @@
+"""Every reproduction experiment runs at a tiny size; every experiments/ script has an entry point."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dragaware.cli import main
+from dragaware.experiments.paper_setup import TINY, fly, evaluation_sets
+from dragaware.experiments.reproduce import EXPERIMENTS, reproduce
+from dragaware.layered.planner import planning_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
+    summary = reproduce(tmp_path, size=TINY, progress=False)
+    assert set(summary["experiments"]) == set(EXPERIMENTS) == {"fig1a", "fig1b", "fig2a", "fig2b", "tables"}
+    for stem in ("fig1a", "fig1b", "fig2a", "fig2b"):
+        for ext in ("png", "pdf", "json"):
+            assert (tmp_path / f"{stem}.{ext}").stat().st_size > 0
+    with open(tmp_path / "tables.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "exact"]
+    assert float(rows[0]["median_ratio_to_minsnap"]) == 1.0 and rows[0]["sets"] == "3" and rows[-1]["sets"] == "1"
+    assert "| minsnap |" in (tmp_path / "tables.md").read_text()
+    fig2a = json.loads((tmp_path / "fig2a.json").read_text())
+    f = fig2a["flights"]
+    assert fig2a["reduction_vs"]["minsnap"] == pytest.approx(1 - f["ours"]["position_error_m2"] / f["minsnap"]["position_error_m2"])
+    # the showcase is the test set where min-snap saturates most, whatever ours does
+    pts, yaw, d = evaluation_sets(TINY.test_sets)
+    sat = fly(planning_problem(pts, yaw, d).c0, d).saturated_fraction
+    assert fig2a["test_set"] == int(np.argmax(sat)) and fig2a["minsnap_saturated_fraction"] == sat.max()
+    out = capsys.readouterr().out
+    assert "tiny run, smaller than the paper's" in out and "[fig2a]" in out
+    assert json.loads((tmp_path / "summary.json").read_text())["size"] == "tiny"
+
+
+def test_reproduce_cli_reports_a_bad_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["reproduce", "--quick", "--out", str(blocker / "sub")]) == 2
+    assert capsys.readouterr().err.startswith("error: cannot create output folder")
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "experiments").glob("*.py")))
+def test_experiment_script_has_an_entry_point(script):
+    proc = subprocess.run([sys.executable, str(ROOT / "experiments" / script), "--help"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "usage:" in proc.stdout
