@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo models clean bench
+.PHONY: venv test demo reproduce models clean bench
 
 venv: $(STAMP)
 
@@ -18,6 +18,10 @@ test: venv
 
 demo: venv
 	$(BIN)/dragaware demo --out out/demo
+
+# The paper's figures and our tables at the paper's evaluation size, into results/ (about half an hour).
+reproduce: venv
+	$(BIN)/dragaware reproduce --out results
 
 # The long job: 200,000 flights, four networks at the paper's 1000 epochs, into dragaware/data/models/.
 models: venv

@@ -98,6 +98,8 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes")
     rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
     rp.add_argument("--workers", type=int, default=2, help="processes for --retrain")
+    rp.add_argument("--only", default=None, help="comma-separated experiments to (re)run, e.g. fig1a,fig2a; "
+                    "merged into the folder's summary.json")
     rp.add_argument("--out", required=True, help="folder for figures, tables and summary.json")
     return p
 
@@ -241,7 +243,8 @@ def main(argv=None) -> int:
         elif args.command == "reproduce":
             from .experiments.reproduce import reproduce
 
-            reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers)
+            only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
+            reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only)
     except InputError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

@@ -31,13 +31,28 @@ def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
     fig2a = json.loads((tmp_path / "fig2a.json").read_text())
     f = fig2a["flights"]
     assert fig2a["reduction_vs"]["minsnap"] == pytest.approx(1 - f["ours"]["position_error_m2"] / f["minsnap"]["position_error_m2"])
-    # the showcase is the test set where min-snap saturates most, whatever ours does
+    # the showcase: the typical (median) saturating set under min-snap, whatever ours does there
     pts, yaw, d = evaluation_sets(TINY.test_sets)
     sat = fly(planning_problem(pts, yaw, d).c0, d).saturated_fraction
-    assert fig2a["test_set"] == int(np.argmax(sat)) and fig2a["minsnap_saturated_fraction"] == sat.max()
+    saturating = sorted((f, i) for i, f in enumerate(sat) if f > 0)
+    assert saturating, "the tiny sets should include a saturating one"
+    assert fig2a["test_set"] == saturating[(len(saturating) - 1) // 2][1]
+    assert fig2a["saturating_sets"]["sets"] == len(saturating)
+    assert fig2a["saturating_sets"]["largest_saturation_set"]["test_set"] == int(np.argmax(sat))
     out = capsys.readouterr().out
     assert "tiny run, smaller than the paper's" in out and "[fig2a]" in out
     assert json.loads((tmp_path / "summary.json").read_text())["size"] == "tiny"
+
+
+def test_reproduce_only_reruns_named_experiments_into_the_summary(tmp_path, capsys):
+    reproduce(tmp_path, size=TINY, progress=False, only=["fig2a"])
+    first = json.loads((tmp_path / "summary.json").read_text())
+    reproduce(tmp_path, size=TINY, progress=False, only=["fig1b"])
+    assert list(json.loads((tmp_path / "summary.json").read_text())["experiments"]) == ["fig2a", "fig1b"]
+    assert first["experiments"]["fig2a"]["headline"].startswith("position error reduction")
+    assert main(["reproduce", "--quick", "--only", "fig9", "--out", str(tmp_path)]) == 2
+    assert main(["reproduce", "--quick", "--only", "fig2a", "--out", str(tmp_path)]) == 2  # a tiny folder
+    assert "from a tiny run" in capsys.readouterr().err
 
 
 def test_reproduce_cli_reports_a_bad_output_folder(tmp_path, capsys):

@@ -4,7 +4,7 @@ The cumulative error at time t is the sum of |p - p_ref|^2 over the samples up t
 last value is the evaluation metric ``position_error``. The reduction printed is
 1 - ours / baseline on that metric (the paper reports about 83% on its showcase). One showcase is
 one draw, so ``saturating_sets`` gives the same reduction over every test set on which min-snap
-saturates (median, quartiles, best, worst). Writes fig2a.png, fig2a.pdf, fig2a.json.
+saturates (median, quartiles, best, worst) and on the set where it saturates most. Writes fig2a.png, fig2a.pdf, fig2a.json.
 
     .venv/bin/python experiments/fig2a.py [--size full|quick|tiny] [--out DIR]
 """
@@ -21,7 +21,7 @@ from ..api import load_model
 from ..layered import planner as pl
 from .paper_setup import FULL, OURS, RunSize, evaluation_sets, fly, models_or_bundled, save_figure, use_agg
 from .planner_evaluation import solve_configuration
-from .showcase import STYLE, showcase, summary
+from .showcase import STYLE, pick_extreme, showcase, summary
 
 
 def _saturating_sets(size: RunSize, models) -> dict:
@@ -35,10 +35,16 @@ def _saturating_sets(size: RunSize, models) -> dict:
     if not sat.any():
         return {"sets": 0, "median": float("nan"), "q25": float("nan"), "q75": float("nan"), "best": float("nan"),
                 "worst": float("nan")}
-    red = 1.0 - fly(C, d).position_error[sat] / base.position_error[sat]
+    ours = fly(C, d)
+    red_all = 1.0 - ours.position_error / base.position_error
+    red = red_all[sat]
     q25, q50, q75 = np.quantile(red, [0.25, 0.5, 0.75])
+    j = pick_extreme(base.saturated_fraction)
     return {"sets": int(sat.sum()), "of": len(d), "median": float(q50), "q25": float(q25), "q75": float(q75),
-            "best": float(red.max()), "worst": float(red.min())}
+            "best": float(red.max()), "worst": float(red.min()),
+            "largest_saturation_set": {"test_set": j, "minsnap_saturated_fraction": float(base.saturated_fraction[j]),
+                                       "reduction_vs_minsnap": float(red_all[j]),
+                                       "crashed": {"minsnap": bool(base.crashed[j]), "ours": bool(ours.crashed[j])}}}
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, verbose: bool = True) -> dict:

@@ -56,7 +56,7 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
                              crashes=int(flown.crashed.sum()), minsnap_crashes=int(base.crashed.sum()),
                              fallbacks=int(sum(s["fallback"] for s in status)))
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
-    ax1.boxplot([ratios[r][0] for r in RHO_BARS], showfliers=True, flierprops={"markersize": 3})
+    ax1.boxplot([ratios[r][0] for r in RHO_BARS], whis=(0, 100))  # whiskers at the extremes, as the paper
     ax1.set_xticks(range(1, len(RHO_BARS) + 1), [f"rho_bar = {r:g}" for r in RHO_BARS])
     ax1.axhline(1.0, color="k", lw=0.8)
     ax1.set_yscale("log")

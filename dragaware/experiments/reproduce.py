@@ -11,6 +11,7 @@ Writes every figure as PNG and PDF, every table as markdown and CSV, and summary
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -35,13 +36,15 @@ def _retrain(out: Path, size: RunSize, workers: int) -> dict:
 def _headline(name: str, res: dict) -> str:
     if name in ("fig1a", "fig1b"):
         f = res["flights"]
-        return (f"test set {res['test_set']} (largest min-snap saturation of {res['picked_from']}): position error "
+        return (f"test set {res['test_set']} (median min-snap saturation of the {res['saturating_sets']} saturating sets "
+                f"of {res['picked_from']}): position error "
                 + ", ".join(f"{k} {v['position_error_m2']:.3g} m^2" for k, v in f.items()))
     if name == "fig2a":
         r = res["reduction_vs"]
         s = res["saturating_sets"]
-        return (f"showcase: ours {r['minsnap']:.1%} below min-snap, {r['minsnap+drag']:.1%} below minsnap+drag (paper: "
-                f"about 83%); on the {s['sets']} sets where min-snap saturates: median {s['median']:.1%}, best {s['best']:.1%}")
+        return (f"position error reduction by ours on the showcase: {r['minsnap']:.1%} vs min-snap, {r['minsnap+drag']:.1%} "
+                f"vs minsnap+drag (paper: about 83%); on the {s['sets']} sets where min-snap saturates: median "
+                f"{s['median']:.1%}, best {s['best']:.1%}")
     if name == "fig2b":
         return "median ours/min-snap cost: " + ", ".join(
             f"rho_bar {k}: {v['median_ratio']:.3f}" for k, v in res["per_rho_bar"].items())
@@ -50,9 +53,14 @@ def _headline(name: str, res: dict) -> str:
 
 
 def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, progress: bool = True,
-              size: RunSize | None = None, workers: int = 2) -> dict:
-    """Run every experiment into ``out``; returns the summary (also summary.json)."""
+              size: RunSize | None = None, workers: int = 2, only=None) -> dict:
+    """Run every experiment (or those named in ``only``) into ``out``; returns the summary, also written
+    to summary.json (with ``only``, merged into the summary.json already there)."""
     size = size or (QUICK if quick else FULL)
+    only = list(EXPERIMENTS) if not only else list(only)
+    unknown = [n for n in only if n not in EXPERIMENTS]
+    if unknown:
+        raise InputError(f"unknown experiment(s) {', '.join(unknown)}; choose from {', '.join(EXPERIMENTS)}")
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -65,18 +73,25 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
         print(f"dragaware reproduce: {size.name} run, smaller than the paper's: {size.test_sets} test sets, exact planner "
               f"on {size.exact_sets}, " + (f"OCPs on {size.ocp_sets} sets" if size.ocp_sets else "no OCPs")
               + "; its numbers are indicative only")
-    t_start = time.perf_counter()
-    models = _retrain(out, size, workers) if retrain else None
     summary = {"size": size.name, "test_sets": size.test_sets, "exact_sets": size.exact_sets, "ocp_sets": size.ocp_sets,
                "models": "retrained" if retrain else "bundled", "experiments": {}}
-    for name, run in EXPERIMENTS.items():
+    if len(only) < len(EXPERIMENTS) and (out / "summary.json").exists():
+        earlier = json.loads((out / "summary.json").read_text())
+        if (earlier.get("size"), earlier.get("models")) != (summary["size"], summary["models"]):
+            raise InputError(f"{out}/summary.json is from a {earlier.get('size')} run with {earlier.get('models')} models; "
+                             f"this one is {summary['size']} with {summary['models']} models: use another folder")
+        summary["experiments"] = earlier.get("experiments", {})
+    t_start = time.perf_counter()
+    models = _retrain(out, size, workers) if retrain else None
+    for name in only:
+        run = EXPERIMENTS[name]
         t0 = time.perf_counter()
         kwargs = {"progress": progress} if name in ("fig2b", "tables") else {}
         res = run(out=out, size=size, models=models, **kwargs)
         summary["experiments"][name] = {"seconds": round(time.perf_counter() - t0, 1), "headline": _headline(name, res),
                                         "files": res.get("files", [f"{name}.md", f"{name}.csv"])}
         print(f"[{name}] {summary['experiments'][name]['seconds']:.0f} s: {summary['experiments'][name]['headline']}")
-    summary["seconds"] = round(time.perf_counter() - t_start, 1)
+    summary["seconds"] = round(sum(e["seconds"] for e in summary["experiments"].values()), 1)  # of the experiments
     write_json(out / "summary.json", summary)
-    print(f"done in {summary['seconds']:.0f} s; figures, tables and summary.json in {out}/")
+    print(f"done in {time.perf_counter() - t_start:.0f} s; figures, tables and summary.json in {out}/")
     return summary

@@ -1,9 +1,11 @@
 """The paper's showcase (its figures 1 and 2a): one test set on which min-snap saturates the rotors.
 
-Which set: of the run's test sets, the one whose min-snap flight (SE(3), motor noise) has the
-largest saturated fraction (lowest index on ties). The rule looks at the baseline only, never at our
-result, so the showcase is not chosen for how well we do on it; the medians over all test sets are
-in the tables and in figure 2b. Three flights of it: min-snap with ``se3`` ("minsnap"), min-snap with
+Which set: of the run's test sets on which the min-snap flight (SE(3), motor noise) saturates the
+rotors, the one with the median saturated fraction (the lower middle one for an even count; lowest
+index on ties): a typical saturating set. The rule looks at the baseline only, never at our result,
+so the showcase is not chosen for how well we do on it. (The first rule, the largest saturated
+fraction, picked keyframes that neither plan can fly: both lose the vehicle. ``pick_extreme`` keeps
+it for comparison.) Figure 2a also reports every saturating set; the tables and figure 2b all sets. Three flights of it: min-snap with ``se3`` ("minsnap"), min-snap with
 ``se3-drag`` ("minsnap+drag") and ours with ``se3``, on the set's own noise stream.
 """
 
@@ -44,6 +46,7 @@ class Showcase:
     candidates: int  # test sets it was picked from
     saturated_fraction_minsnap: float
     flights: dict  # name -> Flight
+    saturating_sets: int  # of the candidates, those on which min-snap saturates
 
 
 def _flight(batch) -> Flight:
@@ -54,17 +57,32 @@ def _flight(batch) -> Flight:
                   float(batch.saturated_fraction[0]), bool(batch.crashed[0]))
 
 
+def pick_typical(saturated_fraction: np.ndarray) -> int:
+    """Index of the set with the median saturated fraction among the saturating ones (module doc)."""
+    sat = np.flatnonzero(saturated_fraction > 0)
+    if len(sat) == 0:  # nothing saturates: the set closest to saturating
+        return int(np.argmax(saturated_fraction))
+    order = sat[np.argsort(saturated_fraction[sat], kind="stable")]
+    return int(order[(len(order) - 1) // 2])
+
+
+def pick_extreme(saturated_fraction: np.ndarray) -> int:
+    """Index of the set with the largest saturated fraction (the first rule)."""
+    return int(np.argmax(saturated_fraction))
+
+
 @functools.lru_cache(maxsize=4)
 def _showcase(size: RunSize, model) -> Showcase:
     pts, yaw, d = evaluation_sets(size.test_sets)
     base = fly(pl.planning_problem(pts, yaw, d).c0, d)
-    i = int(np.argmax(base.saturated_fraction))
+    i = pick_typical(base.saturated_fraction)
     minsnap = da.plan(pts[i], yaw[i])
     ours = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"])
     flights = {}
     for name, plan, controller in (("minsnap", minsnap, "se3"), ("minsnap+drag", minsnap, "se3-drag"), ("ours", ours, "se3")):
         flights[name] = _flight(fly(plan.coefficients[None], plan.durations[None], controller, index=[i], record=True))
-    return Showcase(i, pts[i], minsnap.t_keyframes, size.test_sets, float(base.saturated_fraction[i]), flights)
+    return Showcase(i, pts[i], minsnap.t_keyframes, size.test_sets, float(base.saturated_fraction[i]), flights,
+                    int((base.saturated_fraction > 0).sum()))
 
 
 def showcase(size: RunSize, models: dict | None = None) -> Showcase:
@@ -108,7 +126,8 @@ def path_figure(sc: Showcase, baseline: str, title: str):
 
 
 def summary(sc: Showcase) -> dict:
-    return {"test_set": sc.index, "picked_from": sc.candidates,
+    return {"test_set": sc.index, "picked_from": sc.candidates, "saturating_sets": sc.saturating_sets,
+            "rule": "median min-snap saturated fraction among the saturating test sets",
             "minsnap_saturated_fraction": sc.saturated_fraction_minsnap,
             "flights": {n: {"position_error_m2": f.position_error, "saturated_fraction": f.saturated_fraction,
                             "crashed": f.crashed} for n, f in sc.flights.items()}}
