@@ -52,3 +52,23 @@ def test_uncompiled_is_the_sx_function_and_bad_option_is_refused():
     assert with_derivatives(f, False) is f
     with pytest.raises(ValueError, match="compiled"):
         with_derivatives(f, "yes")
+
+
+def test_a_numerical_error_is_solved_again_with_mumps_defaults(monkeypatch):
+    from dragaware.ocp import transcription as tr_mod
+
+    calls = []
+
+    def fake_solve(opti, opts):
+        calls.append(dict(opts))
+        message = "Error_In_Step_Computation" if len(calls) == 1 else "Solve_Succeeded"
+        return None, {"success": len(calls) > 1, "iterations": 7, "solve_time_s": 1.5, "message": message}
+
+    monkeypatch.setattr(tr_mod, "_solve", fake_solve)
+    opti = ca.Opti()
+    x = opti.variable()
+    fake = tr_mod.Transcription(opti, CRAZYFLIE_PAPER, None, x, x, x, x, np.ones(1), 1.0)
+    _, status = tr_mod.solve_with_ipopt(fake, x**2, 1.0)
+    assert [c["mumps_pivtol"] for c in calls] == [tr_mod.IPOPT_OPTIONS["mumps_pivtol"], 1e-6]
+    assert calls[1]["mumps_scaling"] == 77 and status["success"] and status["iterations"] == 14
+    assert status["solve_time_s"] == 3.0 and "Error_In_Step_Computation" in status["retried"]

@@ -113,9 +113,18 @@ def set_lifted_initial(tr: Transcription, A, yaw, X: np.ndarray) -> None:
 # to 1e-9; or, the "acceptable" stop, for 10 iterations in a row constraints met to 1e-7 and the
 # objective changing by less than 1e-6 relatively (the nonconvex problem otherwise crawls for hundreds
 # of iterations at an objective that no longer moves).
+# MUMPS's own row/column scaling is off and its pivot tolerance raised from 1e-6 to 1e-4: with
+# MUMPS's defaults IPOPT needed an inertia correction nearly every iteration and crawled (sets 2, 3,
+# 5 and 9 of the OCP comparison: 390 to 793 iterations, 87 to 145 s on this machine); without the
+# scaling the same sets took 112 to 283 iterations and 18 to 43 s, each at a lower objective, but set
+# 0 stopped with Error_In_Step_Computation, which the stricter pivoting removes (167 iterations).
+# A solve that still ends in a numerical error is run once more with MUMPS's defaults (MUMPS_DEFAULTS).
 IPOPT_OPTIONS = {"tol": 1e-6, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-7,
                  "acceptable_dual_inf_tol": 1e-2, "acceptable_obj_change_tol": 1e-6, "acceptable_iter": 10,
-                 "mu_strategy": "adaptive", "bound_relax_factor": 0.0}  # commands never leave their bounds
+                 "mu_strategy": "adaptive", "bound_relax_factor": 0.0,  # commands never leave their bounds
+                 "mumps_scaling": 0, "mumps_permuting_scaling": 0, "mumps_pivtol": 1e-4}
+MUMPS_DEFAULTS = {"mumps_scaling": 77, "mumps_permuting_scaling": 7, "mumps_pivtol": 1e-6}
+NUMERICAL_ERRORS = ("Error_In_Step_Computation", "Restoration_Failed", "Invalid_Number_Detected")
 
 
 def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int = 3000, verbose: bool = False,
@@ -124,14 +133,27 @@ def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int =
     O(1)); returns (solution or ``opti.debug`` when IPOPT stopped early, status dict).
 
     ``status``: success (IPOPT's own verdict), iterations, solve_time_s (wall clock), message (IPOPT's
-    return status). A run that did not converge still returns its last iterate, marked unsuccessful.
+    return status), and ``retried`` when a numerical error made it solve again with MUMPS's defaults
+    (iterations and time then count both attempts). A run that did not converge still returns its last
+    iterate, marked unsuccessful.
     """
-    import time
-
     opti = tr.opti
     opti.minimize(objective / scale)
     opts = dict(IPOPT_OPTIONS, max_iter=max_iter, print_level=5 if verbose else 0, sb="yes")
     opts.update(ipopt_options or {})
+    sol, status = _solve(opti, opts)
+    if status["message"] in NUMERICAL_ERRORS:
+        first = status
+        sol, status = _solve(opti, dict(opts, **MUMPS_DEFAULTS))  # from the same initial point
+        status["solve_time_s"] += first["solve_time_s"]
+        status["iterations"] += first["iterations"]
+        status["retried"] = f"first attempt ended in {first['message']}; solved again with MUMPS's defaults"
+    return sol, status
+
+
+def _solve(opti: ca.Opti, opts: dict):
+    import time
+
     opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True}, opts)
     t0 = time.perf_counter()
     try:
@@ -140,6 +162,5 @@ def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int =
         sol = opti.debug
     elapsed = time.perf_counter() - t0
     stats = opti.stats()
-    status = {"success": bool(stats.get("success", False)), "iterations": int(stats.get("iter_count", -1)),
-              "solve_time_s": elapsed, "message": str(stats.get("return_status", ""))}
-    return sol, status
+    return sol, {"success": bool(stats.get("success", False)), "iterations": int(stats.get("iter_count", -1)),
+                 "solve_time_s": elapsed, "message": str(stats.get("return_status", ""))}
