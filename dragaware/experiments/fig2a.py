@@ -63,6 +63,8 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, v
         ax.axvline(tk, color="0.85", lw=0.8, zorder=0)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("cumulative position error (m^2)")
+    ax.set_yscale("log")  # the baselines can differ by orders of magnitude
+    ax.set_ylim(bottom=1e-4)
     ax.set_title(f"test set {sc.index}: ours {reduction['minsnap']:.0%} below min-snap, "
                  f"{reduction['minsnap+drag']:.0%} below minsnap+drag")
     ax.legend()

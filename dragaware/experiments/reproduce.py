@@ -2,7 +2,7 @@
 
 Full run: the bundled models and the paper's evaluation size (100 test sets, as the paper's own
 evaluation script), the exact planner on all of them and the OCP comparison on its 10 sets (the
-long part: the full OCP takes about a minute per set). ``--quick``: 20 test sets, the exact planner
+long part: about 80 s per set for the relaxed sweep and the full OCP). ``--quick``: 20 test sets, the exact planner
 on 5, the OCP comparison on 1 set; it says so in its output. ``--retrain``: first rebuild the training set and the four
 networks from scratch (full: 200,000 flights and 1000 epochs, as ``make models``; quick: 4,000
 flights and 100 epochs) into DIR/models and use them instead of the bundled ones.
