@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo reproduce models clean bench
+.PHONY: venv test demo reproduce docs models clean bench
 
 venv: $(STAMP)
 
@@ -13,13 +13,24 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn]"
 	@touch $(STAMP)
 
+DOCS_STAMP := $(VENV)/.docs-installed
+
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn,docs]"
+	@touch $(DOCS_STAMP)
+
+# The static site in out/site: README as the front page, the tutorials executed, the API reference.
+docs: $(DOCS_STAMP)
+	cp README.md docs/index.md
+	MPLBACKEND=Agg $(BIN)/mkdocs build --site-dir out/site
+
 test: venv
 	$(BIN)/python -m pytest -q
 
 demo: venv
 	$(BIN)/dragaware demo --out out/demo
 
-# The paper's figures and our tables at the paper's evaluation size, into results/ (about half an hour).
+# The paper's figures and our tables at the paper's evaluation size, into results/ (about 17 minutes).
 reproduce: venv
 	$(BIN)/dragaware reproduce --out results
 

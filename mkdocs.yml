@@ -1,0 +1,32 @@
+site_name: dragaware
+site_description: Drag-aware quadrotor trajectory planning, with the full OCP as ground truth
+docs_dir: docs
+site_dir: out/site
+theme:
+  name: material
+  features:
+    - navigation.sections
+nav:
+  - Home: index.md
+  - Tutorials:
+      - 1. Quickstart: tutorials/01_quickstart.py
+      - 2. The vehicle and the closed loop: tutorials/02_vehicle_and_closed_loop.py
+      - 3. Min-snap as a QP: tutorials/03_minsnap_qp.py
+      - 4. Data and the learned penalty: tutorials/04_learned_penalty.py
+      - 5. Drag-aware planning: tutorials/05_drag_aware_planning.py
+      - 6. Relaxations: tutorials/06_relaxations.py
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocs-jupyter:
+      include: ["tutorials/*.py"]
+      execute: true
+      allow_errors: false
+      include_source: true
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            show_source: false
+            docstring_style: google
+            heading_level: 2

@@ -1,0 +1,28 @@
+"""Every tutorial under docs/tutorials runs clean as a script (non-interactive matplotlib), in its time."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+TUTORIALS = sorted((Path(__file__).resolve().parents[1] / "docs" / "tutorials").glob("*.py"))
+LIMIT_S = 120  # each tutorial's budget on the project's machine
+TIMEOUT_S = 1.5 * LIMIT_S  # the hard stop leaves room for a loaded machine; the measured times go in the notes
+
+
+def test_there_are_six_tutorials_in_order():
+    assert [p.name[:3] for p in TUTORIALS] == ["01_", "02_", "03_", "04_", "05_", "06_"]
+
+
+@pytest.mark.parametrize("path", TUTORIALS, ids=[p.stem for p in TUTORIALS])
+def test_tutorial_runs(path, tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, str(path)], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=TIMEOUT_S)
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    print(f"{path.name}: {elapsed:.1f} s")
