@@ -8,26 +8,19 @@ marked; see :mod:`.showcase` for how the test set is chosen. Writes fig1a.png, f
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from ..io import write_json
 from .cli_common import figure_main
-from .paper_setup import FULL, RunSize, save_figure, use_agg
-from .showcase import path_figure, showcase, summary
+from .paper_setup import FULL, RunSize
+from .showcase import write_path_figure
+
+
+def _title(sc) -> str:
+    return (f"test set {sc.index}: min-snap (SE(3)) position error {sc.flights['minsnap'].position_error:.2f} m^2, "
+            f"saturated {sc.flights['minsnap'].saturated_fraction:.0%}; ours {sc.flights['ours'].position_error:.2f} m^2, "
+            f"saturated {sc.flights['ours'].saturated_fraction:.0%}")
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None) -> dict:
-    use_agg()
-    out = Path(out)
-    sc = showcase(size, models)
-    f = sc.flights
-    title = (f"test set {sc.index}: min-snap (SE(3)) position error {f['minsnap'].position_error:.2f} m^2, "
-             f"saturated {f['minsnap'].saturated_fraction:.0%}; ours {f['ours'].position_error:.2f} m^2, "
-             f"saturated {f['ours'].saturated_fraction:.0%}")
-    files = save_figure(path_figure(sc, "minsnap", title), out, "fig1a")
-    res = dict(summary(sc), files=files)
-    write_json(out / "fig1a.json", res)
-    return res
+    return write_path_figure("fig1a", "minsnap", _title, out, size, models)
 
 
 def main(argv=None):

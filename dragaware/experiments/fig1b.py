@@ -8,25 +8,19 @@ Same layout as figure 1a. Writes fig1b.png, fig1b.pdf, fig1b.json.
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from ..io import write_json
 from .cli_common import figure_main
-from .paper_setup import FULL, RunSize, save_figure, use_agg
-from .showcase import path_figure, showcase, summary
+from .paper_setup import FULL, RunSize
+from .showcase import write_path_figure
+
+
+def _title(sc) -> str:
+    return (f"test set {sc.index}: min-snap + se3-drag position error "
+            f"{sc.flights['minsnap+drag'].position_error:.2f} m^2, saturated {sc.flights['minsnap+drag'].saturated_fraction:.0%}; "
+            f"ours (SE(3)) {sc.flights['ours'].position_error:.2f} m^2")
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None) -> dict:
-    use_agg()
-    out = Path(out)
-    sc = showcase(size, models)
-    f = sc.flights
-    title = (f"test set {sc.index}: min-snap + se3-drag position error {f['minsnap+drag'].position_error:.2f} m^2, "
-             f"saturated {f['minsnap+drag'].saturated_fraction:.0%}; ours (SE(3)) {f['ours'].position_error:.2f} m^2")
-    files = save_figure(path_figure(sc, "minsnap+drag", title), out, "fig1b")
-    res = dict(summary(sc), files=files)
-    write_json(out / "fig1b.json", res)
-    return res
+    return write_path_figure("fig1b", "minsnap+drag", _title, out, size, models)
 
 
 def main(argv=None):

@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 import dragaware as da
 from ..layered import planner as pl
 from ..layered.closed_loop import SAMPLE
-from .paper_setup import OURS, RunSize, fly, models_or_bundled, evaluation_sets
+from ..io import write_json
+from .paper_setup import OURS, RunSize, evaluation_sets, fly, models_or_bundled, save_figure, use_agg
 
 # the paper's colours: references dotted in light colours, flights solid
 STYLE = {"minsnap": ("lightcoral", "red"), "minsnap+drag": ("plum", "purple"), "ours": ("lightskyblue", "blue")}
@@ -123,6 +125,18 @@ def path_figure(sc: Showcase, baseline: str, title: str):
     axes[3].set_xlabel("t (s)")
     fig.suptitle(title)
     return fig
+
+
+def write_path_figure(stem: str, baseline: str, title_of, out, size: RunSize, models: dict | None) -> dict:
+    """:func:`path_figure` of ``baseline`` against ours, titled ``title_of(showcase)``, into
+    out/stem.png, .pdf and .json; returns the JSON's content."""
+    use_agg()
+    out = Path(out)
+    sc = showcase(size, models)
+    files = save_figure(path_figure(sc, baseline, title_of(sc)), out, stem)
+    res = dict(summary(sc), files=files)
+    write_json(out / f"{stem}.json", res)
+    return res
 
 
 def summary(sc: Showcase) -> dict:
