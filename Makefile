@@ -10,13 +10,13 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn,dask]"
 	@touch $(STAMP)
 
 DOCS_STAMP := $(VENV)/.docs-installed
 
 $(DOCS_STAMP): $(STAMP)
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn,docs]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn,dask,docs]"
 	@touch $(DOCS_STAMP)
 
 # The static site in out/site: README as the front page, the tutorials executed, the API reference.

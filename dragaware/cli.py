@@ -63,6 +63,8 @@ def _build_parser() -> argparse.ArgumentParser:
     co.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
     co.add_argument("--test-set", action="store_true", help="the paper's evaluation distribution (yaw keyframes zero)")
     co.add_argument("--workers", type=int, default=1, help="worker processes")
+    co.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786): compute the shards on its workers")
     co.add_argument("--shard-size", type=int, default=5000, help="flights per shard")
     co.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
     co.add_argument("--controller", choices=CONTROLLERS, default="se3")
@@ -98,6 +100,8 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes")
     rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
     rp.add_argument("--workers", type=int, default=2, help="processes for --retrain")
+    rp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="a Dask distributed scheduler: the OCP comparison's sets are solved on its workers")
     rp.add_argument("--only", default=None, help="comma-separated experiments to (re)run, e.g. fig1a,fig2a; "
                     "merged into the folder's summary.json")
     rp.add_argument("--out", required=True, help="folder for figures, tables and summary.json")
@@ -153,7 +157,7 @@ def _collect(args) -> None:
         )
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    data = collect(config, args.out, workers=args.workers, progress=not args.quiet)
+    data = collect(config, args.out, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler)
     print(f"{len(data)} flights in {args.out}: {data.crashed.mean():.2%} crashed, "
           f"{(data.saturated_fraction > 0).mean():.1%} saturating, median cost(0) {np.median(data.cost(rho[0])):.4g}")
 
@@ -244,7 +248,8 @@ def main(argv=None) -> int:
             from .experiments.reproduce import reproduce
 
             only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
-            reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only)
+            reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only,
+                      scheduler=args.scheduler)
     except InputError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

@@ -35,6 +35,7 @@ import numpy as np
 
 import dragaware as da
 from dragaware import dynamics, spline
+from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
 from dragaware.layered.minsnap import minsnap_coefficients
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
@@ -203,19 +204,43 @@ def _figure(rows, path):
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rhos=RHOS, max_iter: int = 3000,
-        progress: bool = True):
+        progress: bool = True, scheduler: str | None = None):
+    """Compare every method on n sets; ``scheduler``: a Dask scheduler's address, to solve the sets on
+    its workers (compare_one is a pure function of its set; the rows are written here in set order)."""
     from tqdm.auto import tqdm
 
+    client = None
+    if scheduler:
+        from ..cluster import connect
+
+        client = connect(scheduler)  # before anything is written
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for i, (pts, yaw) in enumerate(tqdm(keyframe_sets(n, seed), desc="keyframe sets", unit="set", disable=not progress)):
-        rows.extend(compare_one(i, pts, yaw, rhos, max_iter))
-        write_atomic(out / "rows.csv", _csv(rows))  # partial results survive an interrupted run
+    sets = keyframe_sets(n, seed)
+    per_set = {}
+    bar = tqdm(total=n, desc="keyframe sets", unit="set", disable=not progress)
+    try:
+        if client is not None:
+            from ..cluster import results_as_completed
+
+            work = results_as_completed(client, compare_one, [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets)],
+                                        list(range(n)))
+        else:
+            work = ((i, compare_one(i, p, y, rhos, max_iter)) for i, (p, y) in enumerate(sets))
+        for i, set_rows in work:
+            per_set[i] = set_rows
+            rows = [r for k in sorted(per_set) for r in per_set[k]]
+            write_atomic(out / "rows.csv", _csv(rows))  # partial results survive an interrupted run
+            bar.update()
+    finally:
+        bar.close()
+        if client is not None:
+            client.close()
+    rows = [r for k in sorted(per_set) for r in per_set[k]]
     write_json(out / "config.json", {"n": n, "seed": seed, "rhos": list(rhos), "spacing_m": list(SPACING_M),
                                      "max_iter": max_iter, "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT})
-    table, per_set = write_summaries(rows, out)
-    return rows, table, per_set
+    table, per_set_md = write_summaries(rows, out)
+    return rows, table, per_set_md
 
 
 def write_summaries(rows, out: Path):
@@ -229,6 +254,13 @@ def write_summaries(rows, out: Path):
 
 
 def main():
+    try:
+        _main()
+    except InputError as exc:
+        raise SystemExit(f"error: {exc}") from None
+
+
+def _main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=10)
     ap.add_argument("--seed", type=int, default=3000)
@@ -236,6 +268,7 @@ def main():
     ap.add_argument("--max-iter", type=int, default=3000)
     ap.add_argument("--out", default="out/experiments/ocp_comparison")
     ap.add_argument("--from-rows", default=None, help="rebuild tables, checks and figure from this run folder")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler: solve the sets on its workers")
     args = ap.parse_args()
     if args.from_rows:
         with open(Path(args.from_rows) / "rows.csv") as fh:
@@ -246,7 +279,8 @@ def main():
         print(table)
         print(per_set)
         return
-    _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter)
+    _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter,
+                            scheduler=args.scheduler)
     print(table)
     print(per_set)
 

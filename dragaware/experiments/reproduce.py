@@ -53,7 +53,7 @@ def _headline(name: str, res: dict) -> str:
 
 
 def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, progress: bool = True,
-              size: RunSize | None = None, workers: int = 2, only=None) -> dict:
+              size: RunSize | None = None, workers: int = 2, only=None, scheduler: str | None = None) -> dict:
     """Run every experiment (or those named in ``only``) into ``out``; returns the summary, also written
     to summary.json (with ``only``, merged into the summary.json already there)."""
     size = size or (QUICK if quick else FULL)
@@ -87,6 +87,8 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
         run = EXPERIMENTS[name]
         t0 = time.perf_counter()
         kwargs = {"progress": progress} if name in ("fig2b", "tables") else {}
+        if name == "tables" and scheduler:
+            kwargs["scheduler"] = scheduler  # the OCP comparison's sets go to the cluster
         res = run(out=out, size=size, models=models, **kwargs)
         summary["experiments"][name] = {"seconds": round(time.perf_counter() - t0, 1), "headline": _headline(name, res),
                                         "files": res.get("files", [f"{name}.md", f"{name}.csv"])}

@@ -90,7 +90,9 @@ def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = Tr
     return rows
 
 
-def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, progress: bool = True) -> dict:
+def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, progress: bool = True,
+        scheduler: str | None = None) -> dict:
+    """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = test_set_rows(size, models, progress)
@@ -105,7 +107,7 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
         from . import ocp_comparison
 
         _, table, per_set = ocp_comparison.run(n=size.ocp_sets, out=out / "ocp_comparison", max_iter=size.ocp_max_iter,
-                                               progress=progress)
+                                               progress=progress, scheduler=scheduler)
         md += [f"## OCP comparison sets ({size.ocp_sets}, keyframes 1 to 2 m apart; see ocp_comparison/)", "", table, "",
                per_set]
         res["ocp_checks"] = "ocp_comparison/checks.json"

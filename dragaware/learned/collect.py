@@ -136,12 +136,20 @@ def threads_per_worker(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 
-def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = True) -> "ds.Dataset":
+def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = True,
+            scheduler: str | None = None) -> "ds.Dataset":
     """Collect (or finish collecting) a dataset into ``folder``; returns it.
 
     A rerun into the same folder verifies the finished shards by sha256, recomputes corrupt or
     missing ones and skips the rest; a folder holding another configuration is refused.
+    ``scheduler``: address of a Dask distributed scheduler; the shards are then computed on its
+    workers and written here, byte-identical to a local run (see :mod:`dragaware.cluster`).
     """
+    client = None
+    if scheduler:
+        from ..cluster import connect
+
+        client = connect(scheduler)  # before anything is written: an unreachable scheduler leaves no output
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -173,7 +181,12 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
             bar.update(len(records))
 
     try:
-        if todo and workers <= 1:
+        if todo and client is not None:
+            from ..cluster import results_as_completed
+
+            for i, records in results_as_completed(client, compute_shard, [(config, i) for i in todo], todo):
+                finish(i, records)
+        elif todo and workers <= 1:
             for i in todo:
                 finish(i, compute_shard(config, i))
         elif todo:
@@ -187,6 +200,8 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
     finally:
         if bar is not None:
             bar.close()
+        if client is not None:
+            client.close()
     result = ds.Dataset(folder)
     ds.write_report(result)
     return result

@@ -1,0 +1,71 @@
+"""Overhead of the cluster path: `dragaware collect` locally against the same collection through a
+Dask scheduler with two single-threaded worker processes on this machine.
+
+Prints one JSON line. Run: .venv/bin/python benchmarks/cluster.py [--n 20000] [--shard-size 1000]
+Both runs use the same configuration (seed 0) and the compiled simulator already in the cache; the
+local run uses `--workers 2` (two processes, as the cluster); the cluster is a scheduler and two
+`dask worker --nthreads 1` processes started here; both outputs are compared byte for byte.
+"""
+
+import argparse
+import filecmp
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+DRAGAWARE = os.path.join(os.path.dirname(sys.executable), "dragaware")
+
+
+def _collect(args, out, extra):
+    t0 = time.perf_counter()
+    subprocess.run([DRAGAWARE, "collect", "--n", str(args.n), "--shard-size", str(args.shard_size), "--seed", "0",
+                    "--quiet", "--out", str(out), *extra], check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=20000)
+    ap.add_argument("--shard-size", type=int, default=1000)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        _collect(argparse.Namespace(n=200, shard_size=100), tmp / "warm", [])  # compile (or load) once
+        sched_file = tmp / "scheduler.json"
+        procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                                   "0", "--no-dashboard", "--scheduler-file", str(sched_file)],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+        try:
+            while not (sched_file.exists() and sched_file.stat().st_size):
+                time.sleep(0.1)
+            address = json.loads(sched_file.read_text())["address"]
+            procs += [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                        str(sched_file), "--nthreads", "1", "--no-dashboard"],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
+            from distributed import Client
+
+            with Client(address, timeout=30) as client:
+                client.wait_for_workers(2, timeout=60)
+            local = _collect(args, tmp / "local", ["--workers", "2"])
+            cluster = _collect(args, tmp / "cluster", ["--scheduler", address])
+        finally:
+            for p in reversed(procs):
+                p.kill()
+                p.wait()
+        names = sorted(p.name for p in (tmp / "local").iterdir())
+        _, mismatch, errors = filecmp.cmpfiles(tmp / "local", tmp / "cluster", names, shallow=False)
+    print(json.dumps({
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "flights": args.n, "shard_size": args.shard_size,
+        "local_workers2_s": round(local, 2), "cluster_2_workers_s": round(cluster, 2),
+        "cluster_over_local": round(cluster / local, 3), "identical_files": not mismatch and not errors,
+    }))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""Collecting through a Dask cluster (a scheduler and two single-threaded workers, separate processes)
+gives the bytes of a local run, also when a worker is killed mid-run."""
+
+import filecmp
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("distributed")
+
+from dragaware.cli import main  # noqa: E402
+from dragaware.learned.collect import CollectConfig, collect  # noqa: E402
+
+DASK = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+WORKER = [sys.executable, "-m", "distributed.cli.dask_worker"]
+
+
+@pytest.fixture()
+def cluster(tmp_path):
+    """(address, worker processes) of a scheduler on 127.0.0.1 and two workers with one thread each."""
+    from distributed import Client
+
+    sched_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen(DASK + ["--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                                      str(sched_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for _ in range(300):
+            if sched_file.exists() and sched_file.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        workers = [subprocess.Popen(WORKER + ["--scheduler-file", str(sched_file), "--nthreads", "1", "--no-dashboard",
+                                              "--name", f"w{k}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                   for k in range(2)]
+        procs += workers
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address, workers
+    finally:
+        for p in reversed(procs):
+            p.kill()
+            p.wait(timeout=30)
+
+
+def _same_folder(a: Path, b: Path) -> None:
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    match, mismatch, errors = filecmp.cmpfiles(a, b, names, shallow=False)
+    assert not mismatch and not errors, (mismatch, errors)
+
+
+def test_cluster_collect_equals_local_even_when_a_worker_dies(cluster, tmp_path):
+    address, workers = cluster
+    config = CollectConfig(n=6000, seed=11, shard_size=100)
+    local = tmp_path / "local"
+    collect(config, local, progress=False)
+
+    remote = tmp_path / "remote"
+    result = {}
+    run = threading.Thread(target=lambda: result.setdefault("data", collect(config, remote, progress=False,
+                                                                                 scheduler=address)))
+    run.start()
+    while len(list(remote.glob("shard_*.npy"))) < 2 and run.is_alive():
+        time.sleep(0.02)
+    shards_at_kill = len(list(remote.glob("shard_*.npy")))
+    workers[0].kill()  # mid-run: its tasks are rescheduled on the other worker
+    run.join(timeout=600)
+    assert not run.is_alive() and "data" in result
+    assert 2 <= shards_at_kill < config.n_shards, shards_at_kill
+    _same_folder(local, remote)
+
+
+def test_cli_collect_through_cluster_and_unreachable_scheduler(cluster, tmp_path, capsys):
+    address, _ = cluster
+    assert main(["collect", "--n", "300", "--shard-size", "100", "--seed", "3", "--quiet", "--scheduler", address,
+                 "--out", str(tmp_path / "remote")]) == 0
+    assert main(["collect", "--n", "300", "--shard-size", "100", "--seed", "3", "--quiet",
+                 "--out", str(tmp_path / "local")]) == 0
+    _same_folder(tmp_path / "local", tmp_path / "remote")
+    assert main(["collect", "--n", "10", "--quiet", "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "x")]) == 2
+    assert capsys.readouterr().err.startswith("error: cannot reach the Dask scheduler")
+    assert not (tmp_path / "x").exists()
+
+
+def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_path):
+    from dragaware.experiments import ocp_comparison
+
+    address, _ = cluster
+    kw = {"n": 2, "seed": 5, "rhos": (1.0,), "max_iter": 3, "progress": False}
+    local, _, _ = ocp_comparison.run(out=tmp_path / "local", **kw)
+    remote, _, _ = ocp_comparison.run(out=tmp_path / "remote", scheduler=address, **kw)
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
+
+    assert strip(remote) == strip(local) and len(local) == 2 * 6
