@@ -99,3 +99,17 @@ def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_
         return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
 
     assert strip(remote) == strip(local) and len(local) == 2 * 6
+
+
+def test_learned_vs_exact_through_cluster_equals_local_but_for_times(cluster, tmp_path):
+    from dragaware.experiments import learned_vs_exact
+
+    address, _ = cluster
+    local, _ = learned_vs_exact.run(n=2, seed=9, out=tmp_path / "local", noise_seeds=1, progress=False)
+    remote, _ = learned_vs_exact.run(n=2, seed=9, out=tmp_path / "remote", noise_seeds=1, progress=False,
+                                     scheduler=address)
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if "time" not in k} for r in rows]
+
+    assert strip(remote) == strip(local)

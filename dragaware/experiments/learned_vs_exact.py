@@ -27,7 +27,9 @@ import numpy as np
 
 import dragaware as da
 from dragaware import bundled_model, spline
+from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
+from dragaware.ocp.transcription import single_threaded_blas
 from dragaware.layered.rollout import rollout
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.vehicle import CRAZYFLIE_PAPER
@@ -50,6 +52,7 @@ def planners():
 
 def plan_set(pts, yaw):
     """Plans of one set: {name: (coefficients, plan time s, fallback)} (a pure function of the set)."""
+    single_threaded_blas()  # the same bits in this process, in worker processes and on Dask workers
     res = {}
     for name, kw in planners():
         t0 = time.perf_counter()
@@ -64,19 +67,36 @@ def _fly(C, d, noise, seed, index):
 
 
 def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", noise_seeds: int = 20, progress: bool = True,
-        workers: int = 1):
+        workers: int = 1, scheduler: str | None = None):
+    """``workers``: local planning processes; ``scheduler``: a Dask scheduler's address, to plan the
+    sets on its workers instead (plan_set is pure; everything else runs here)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
+    client = None
+    if scheduler:
+        from ..cluster import connect
+
+        client = connect(scheduler)  # before anything is written
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = [p[0] for p in planners()]
     sets = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
     d = spline.time_allocation(np.stack([s[0] for s in sets]), 2.0)
-    if workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
+    if client is not None:
+        from ..cluster import results_as_completed
+
+        got = {}
+        with tqdm(total=n, desc="planning (cluster)", unit="set", disable=not progress) as bar:
+            for i, res in results_as_completed(client, plan_set, [(p, y) for p, y in sets], list(range(n))):
+                got[i] = res
+                bar.update()
+        client.close()
+        plans = [got[i] for i in range(n)]
+    elif workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
@@ -140,9 +160,13 @@ def main():
     ap.add_argument("--seed", type=int, default=4000)
     ap.add_argument("--noise-seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=1, help="processes that plan the sets (plan times then overlap)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler: plan the sets on its workers")
     ap.add_argument("--out", default="out/experiments/learned_vs_exact")
     args = ap.parse_args()
-    print(run(args.n, args.seed, args.out, args.noise_seeds, workers=args.workers)[1])
+    try:
+        print(run(args.n, args.seed, args.out, args.noise_seeds, workers=args.workers, scheduler=args.scheduler)[1])
+    except InputError as exc:
+        raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":
