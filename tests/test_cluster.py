@@ -113,3 +113,19 @@ def test_learned_vs_exact_through_cluster_equals_local_but_for_times(cluster, tm
         return [{k: v for k, v in r.items() if "time" not in k} for r in rows]
 
     assert strip(remote) == strip(local)
+
+
+def test_planner_evaluation_through_cluster_equals_local_but_for_times(cluster, tmp_path):
+    from dragaware import bundled_model
+    from dragaware.experiments.planner_evaluation import planner_evaluation
+
+    address, _ = cluster
+    kw = {"n": 4, "weights": (1000.0,), "models": {0.0: bundled_model(0.0)}, "rotorpy_sample": 0, "progress": False}
+    local = planner_evaluation(out=tmp_path / "local", **kw)
+    remote = planner_evaluation(out=tmp_path / "remote", scheduler=address, **kw)
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if "time" not in k} for r in rows]
+
+    assert [r["method"] for r in local["rows"]][2:] == ["pgd rho_bar=0 w=1000", "ipopt rho_bar=0 w=1000"]
+    assert strip(remote["rows"]) == strip(local["rows"])

@@ -72,6 +72,22 @@ def solve_configuration(planner, model, problem, weight):
     return C, status, info
 
 
+def configuration_flights(n, seed, planner, model_path, weight):
+    """Plans and flights of one configuration on the first n test sets (a pure function of its
+    arguments, the work unit of a cluster run): (C, (err, crashed, sat), fallback, plan times)."""
+    pts, yaw, d = _test_sets(n, seed)
+    return _configuration(pl.planning_problem(pts, yaw, d), d, seed, planner, model_path, weight)
+
+
+def _configuration(problem, d, seed, planner, model_path, weight):
+    from dragaware.ocp.transcription import single_threaded_blas
+
+    single_threaded_blas()  # the same bits here and on any worker
+    C, status, info = solve_configuration(planner, load_model(model_path), problem, weight)
+    flown = _fly(C, d, "se3", CRAZYFLIE_PAPER.motor_noise_std, seed)
+    return C, flown, [s["fallback"] for s in status], info["solve_time_s"]
+
+
 def _summary(name, err, crashed, sat, base_err, base_crashed, fallback=None, times=None):
     ratio = err / base_err
     q25, q50, q75 = np.quantile(ratio, [0.25, 0.5, 0.75])
@@ -86,8 +102,16 @@ def _summary(name, err, crashed, sat, base_err, base_crashed, fallback=None, tim
 
 def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rho_bars=RHO_BARS,
                        planners=("pgd", "ipopt"), out="out/experiments/planner_evaluation", rotorpy_sample=50,
-                       models=None, progress=True):
+                       models=None, progress=True, scheduler=None):
+    """``scheduler``: a Dask scheduler's address; each configuration (planner, model, w) then plans and
+    flies on a worker (configuration_flights), the rest runs here."""
     import matplotlib.pyplot as plt
+
+    client = None
+    if scheduler:
+        from ..cluster import connect
+
+        client = connect(scheduler)  # before anything is written
 
     out, noise, d, problem = _setup(n, seed, out)
     base = _fly(problem.c0, d, "se3", noise, seed)
@@ -102,17 +126,28 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
         from tqdm import tqdm
 
         bar = tqdm(total=len(configs), desc="planner configurations", unit="config")
-    for planner, r, w in configs:
-        C, status, info = solve_configuration(planner, load_model(models[r]), problem, w)
-        name = f"{planner} rho_bar={r:g} w={w:g}"
-        flown = _fly(C, d, "se3", noise, seed)
-        rows.append(_summary(name, *flown, base[0], base[1], [s["fallback"] for s in status], info["solve_time_s"]))
-        ratios[name] = flown[0] / base[0]
-        plans[name] = C
+    args = [(n, seed, planner, models[r], w) for planner, r, w in configs]
+    if client is not None:
+        from ..cluster import results_as_completed
+
+        work = results_as_completed(client, configuration_flights, args, list(range(len(configs))))
+    else:
+        work = ((k, _configuration(problem, d, seed, *a[2:])) for k, a in enumerate(args))
+    done = {}
+    for k, result in work:
+        done[k] = result
         if bar is not None:
             bar.update()
     if bar is not None:
         bar.close()
+    if client is not None:
+        client.close()
+    for k, (planner, r, w) in enumerate(configs):  # in configuration order, wherever they ran
+        C, flown, fallback, times = done[k]
+        name = f"{planner} rho_bar={r:g} w={w:g}"
+        rows.append(_summary(name, *flown, base[0], base[1], fallback, times))
+        ratios[name] = flown[0] / base[0]
+        plans[name] = C
 
     best = min((r for r in rows[2:] if r["new_crashes"] == 0), key=lambda r: r["median_ratio"], default=None)
     results = {"test_sets": n, "seed": seed, "motor_noise": noise, "rows": rows, "best": best}
@@ -216,6 +251,7 @@ def main():
     ap.add_argument("--planners", default="pgd,ipopt")
     ap.add_argument("--rotorpy-sample", type=int, default=50)
     ap.add_argument("--out", default="out/experiments/planner_evaluation")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler: one configuration per task")
     ap.add_argument("--where", default=None, metavar="PLANNER,RHO_BAR,W",
                     help="only the where-it-helps analysis of one configuration, e.g. pgd,0.1,10000")
     args = ap.parse_args()
@@ -223,8 +259,12 @@ def main():
         planner, rho, w = args.where.split(",")
         print(json.dumps(where_it_helps(planner, float(rho), float(w), args.n, args.seed, args.out)))
         return
-    res = planner_evaluation(args.n, args.seed, tuple(float(w) for w in args.weights.split(",")),
-                             planners=tuple(args.planners.split(",")), out=args.out, rotorpy_sample=args.rotorpy_sample)
+    try:
+        res = planner_evaluation(args.n, args.seed, tuple(float(w) for w in args.weights.split(",")),
+                                 planners=tuple(args.planners.split(",")), out=args.out, rotorpy_sample=args.rotorpy_sample,
+                                 scheduler=args.scheduler)
+    except InputError as exc:
+        raise SystemExit(f"error: {exc}") from None
     print(json.dumps({"best": res["best"], "rotorpy_check": res.get("rotorpy_check")}))
 
 
