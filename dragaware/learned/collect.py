@@ -150,6 +150,14 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
         from ..cluster import connect
 
         client = connect(scheduler)  # before anything is written: an unreachable scheduler leaves no output
+    try:
+        return _collect(config, folder, workers, progress, client)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _collect(config: CollectConfig, folder, workers: int, progress: bool, client) -> "ds.Dataset":
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -200,8 +208,6 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
     finally:
         if bar is not None:
             bar.close()
-        if client is not None:
-            client.close()
     result = ds.Dataset(folder)
     ds.write_report(result)
     return result
