@@ -7,8 +7,11 @@
 """
 
 from .api import Plan, Rollout, plan, simulate
+from .layered.backends import single_threaded_blas
 from .errors import InputError
 from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
+
+single_threaded_blas()  # the same bits from IPOPT locally, in worker processes and on Dask workers
 
 __version__ = "0.1.0"
 __all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]

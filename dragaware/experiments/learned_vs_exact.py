@@ -29,7 +29,6 @@ import dragaware as da
 from dragaware import bundled_model, spline
 from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
-from dragaware.ocp.transcription import single_threaded_blas
 from dragaware.layered.rollout import rollout
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.vehicle import CRAZYFLIE_PAPER
@@ -52,7 +51,6 @@ def planners():
 
 def plan_set(pts, yaw):
     """Plans of one set: {name: (coefficients, plan time s, fallback)} (a pure function of the set)."""
-    single_threaded_blas()  # the same bits in this process, in worker processes and on Dask workers
     res = {}
     for name, kw in planners():
         t0 = time.perf_counter()

@@ -31,16 +31,10 @@ from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
 from dragaware.layered import planner as pl
 from dragaware.layered.rollout import rollout
-from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.experiments.paper_setup import evaluation_sets
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
 RHO_BARS = (0.0, 0.1, 0.5, 1.0)
-
-
-def _test_sets(n: int, seed: int):
-    kf = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
-    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
-    return pts, yaw, spline.time_allocation(pts, 2.0)
 
 
 def _fly(C, d, controller, noise, seed):
@@ -55,7 +49,7 @@ def _setup(n, seed, out):
     matplotlib.use("Agg")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    pts, yaw, d = _test_sets(n, seed)
+    pts, yaw, d = evaluation_sets(n, seed)
     return out, CRAZYFLIE_PAPER.motor_noise_std, d, pl.planning_problem(pts, yaw, d)
 
 
@@ -75,14 +69,11 @@ def solve_configuration(planner, model, problem, weight):
 def configuration_flights(n, seed, planner, model_path, weight):
     """Plans and flights of one configuration on the first n test sets (a pure function of its
     arguments, the work unit of a cluster run): (C, (err, crashed, sat), fallback, plan times)."""
-    pts, yaw, d = _test_sets(n, seed)
+    pts, yaw, d = evaluation_sets(n, seed)
     return _configuration(pl.planning_problem(pts, yaw, d), d, seed, planner, model_path, weight)
 
 
 def _configuration(problem, d, seed, planner, model_path, weight):
-    from dragaware.ocp.transcription import single_threaded_blas
-
-    single_threaded_blas()  # the same bits here and on any worker
     C, status, info = solve_configuration(planner, load_model(model_path), problem, weight)
     flown = _fly(C, d, "se3", CRAZYFLIE_PAPER.motor_noise_std, seed)
     return C, flown, [s["fallback"] for s in status], info["solve_time_s"]

@@ -83,6 +83,20 @@ def compile_library(source: str, stem: str) -> ctypes.CDLL:
     return ctypes.CDLL(str(compiled_path(source, stem)))
 
 
+def single_threaded_blas() -> None:
+    """Run CasADi's own OpenBLAS (under IPOPT's MUMPS) on one thread; called once on import of
+    dragaware. Its default is one thread per core, and a different thread count changes MUMPS's sums
+    in the last bits (measured: 1e-10 relative on the OCP comparison's objectives between a local run
+    and a Dask worker, which sets one BLAS thread). One thread in every process gives every machine
+    and worker the same bits; the KKT systems solved here are too small to gain from more."""
+    lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
+    if lib.exists():
+        try:
+            ctypes.CDLL(str(lib)).openblas_set_num_threads(1)
+        except (OSError, AttributeError):  # another CasADi build: leave its BLAS as it is
+            pass
+
+
 class EvaluatorBatch:
     """``f`` mapped over the batch in CasADi's evaluator (no compiler needed)."""
 

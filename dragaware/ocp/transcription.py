@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -152,26 +151,9 @@ def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int =
     return sol, status
 
 
-def single_threaded_blas() -> None:
-    """Run CasADi's own OpenBLAS (under MUMPS) on one thread. Its default is one thread per core, and
-    a different thread count changes MUMPS's sums in the last bits (measured: 1e-10 relative on the
-    OCP comparison's objectives between a local run and a Dask worker, which sets one BLAS thread).
-    One thread everywhere gives every machine and worker the same bits; the OCP's KKT systems are
-    too small to gain from more."""
-    import ctypes
-
-    lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
-    if lib.exists():
-        try:
-            ctypes.CDLL(str(lib)).openblas_set_num_threads(1)
-        except (OSError, AttributeError):  # another CasADi build: leave its BLAS as it is
-            pass
-
-
 def _solve(opti: ca.Opti, opts: dict):
     import time
 
-    single_threaded_blas()
     opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True}, opts)
     t0 = time.perf_counter()
     try:
