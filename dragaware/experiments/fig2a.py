@@ -17,20 +17,16 @@ import numpy as np
 
 from ..io import write_json
 from .cli_common import figure_main
-from ..api import load_model
-from ..layered import planner as pl
-from .paper_setup import FULL, OURS, RunSize, evaluation_sets, fly, models_or_bundled, save_figure, use_agg
-from .planner_evaluation import solve_configuration
+from .paper_setup import FULL, OURS, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled, save_figure, use_agg
 from .showcase import STYLE, pick_extreme, showcase, summary
 
 
 def _saturating_sets(size: RunSize, models) -> dict:
     """1 - ours / min-snap position error over the test sets on which min-snap saturates."""
-    pts, yaw, d = evaluation_sets(size.test_sets)
-    problem = pl.planning_problem(pts, yaw, d)
-    base = fly(problem.c0, d)
-    C, _, _ = solve_configuration(OURS["planner"], load_model(models_or_bundled(models)[OURS["rho_bar"]]), problem,
-                                  OURS["weight"])
+    b = minsnap_baseline(size.test_sets)
+    d, base = b.durations, b.flights
+    C, _, _ = learned_plans(size.test_sets, OURS["planner"], str(models_or_bundled(models)[OURS["rho_bar"]]),
+                            OURS["weight"])
     sat = base.saturated_fraction > 0
     if not sat.any():
         return {"sets": 0, "median": float("nan"), "q25": float("nan"), "q75": float("nan"), "best": float("nan"),

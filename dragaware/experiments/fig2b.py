@@ -17,12 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..api import load_model
 from ..io import write_json
-from ..layered import planner as pl
 from .cli_common import figure_main
-from .paper_setup import FULL, OURS, RHO_BARS, RunSize, fly, models_or_bundled, save_figure, evaluation_sets, use_agg
-from .planner_evaluation import solve_configuration
+from .paper_setup import (FULL, OURS, RHO_BARS, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled,
+                          save_figure, use_agg)
 
 COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
@@ -42,12 +40,11 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
 
     out = Path(out)
     models = models_or_bundled(models)
-    pts, yaw, d = evaluation_sets(size.test_sets)
-    problem = pl.planning_problem(pts, yaw, d)
-    base = fly(problem.c0, d)
+    b = minsnap_baseline(size.test_sets)
+    d, base = b.durations, b.flights
     per, ratios = {}, {}
     for r in tqdm(RHO_BARS, desc="fig2b: rho_bar", unit="model", disable=not progress):
-        C, status, _ = solve_configuration(OURS["planner"], load_model(models[r]), problem, OURS["weight"])
+        C, status, _ = learned_plans(size.test_sets, OURS["planner"], str(models[r]), OURS["weight"])
         flown = fly(C, d)
         ratio = flown.cost(r) / base.cost(r)
         ratios[r] = (ratio, base.cost(r))

@@ -11,6 +11,7 @@ penalty, bundled rho_bar = 0 model unless given, default weight.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,8 +19,9 @@ import numpy as np
 
 import dragaware as da
 from .. import spline
-from ..api import DEFAULT_WEIGHT
+from ..api import DEFAULT_WEIGHT, load_model
 from ..errors import InputError
+from ..layered import planner as pl
 from ..layered.rollout import FlightBatch, rollout
 from ..learned.sampling import SamplerConfig, sample_keyframes
 from ..vehicle import CRAZYFLIE_PAPER
@@ -72,6 +74,35 @@ def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", index=None, recor
         C = spline.vector_to_coefficients(C, d.shape[1])
     index = np.arange(len(d)) if index is None else np.asarray(index)
     return rollout(C, d, VEHICLE, controller, VEHICLE.motor_noise_std, SEED, flight_index=index, record=record)
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """The first n test sets, their planning problem (min-snap's c0 included) and min-snap's SE(3) flights."""
+
+    points: np.ndarray  # (n, 4, 3) m
+    yaw: np.ndarray  # (n, 4) rad
+    durations: np.ndarray  # (n, 3) s
+    problem: pl.PlanningProblem
+    flights: FlightBatch
+
+
+@functools.lru_cache(maxsize=4)
+def minsnap_baseline(n: int) -> Baseline:
+    """:class:`Baseline` of the first n test sets, computed once per n and shared (read-only) by the
+    experiments of a run."""
+    pts, yaw, d = evaluation_sets(n)
+    problem = pl.planning_problem(pts, yaw, d)
+    return Baseline(pts, yaw, d, problem, fly(problem.c0, d))
+
+
+@functools.lru_cache(maxsize=16)
+def learned_plans(n: int, planner: str, model: str, weight: float):
+    """(C, statuses, info) of ``planner`` with the model in folder ``model`` on the first n test sets,
+    after the safety rules; computed once per arguments and shared (read-only)."""
+    from .planner_evaluation import solve_configuration
+
+    return solve_configuration(planner, load_model(model), minsnap_baseline(n).problem, weight)
 
 
 def save_figure(fig, out: Path, stem: str) -> list[str]:

@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 
 import dragaware as da
-from ..layered import planner as pl
 from ..layered.closed_loop import SAMPLE
 from ..io import write_json
-from .paper_setup import OURS, RunSize, evaluation_sets, fly, models_or_bundled, save_figure, use_agg
+from .paper_setup import OURS, RunSize, fly, minsnap_baseline, models_or_bundled, save_figure, use_agg
 
 # the paper's colours: references dotted in light colours, flights solid
 STYLE = {"minsnap": ("lightcoral", "red"), "minsnap+drag": ("plum", "purple"), "ours": ("lightskyblue", "blue")}
@@ -75,8 +74,8 @@ def pick_extreme(saturated_fraction: np.ndarray) -> int:
 
 @functools.lru_cache(maxsize=4)
 def _showcase(size: RunSize, model) -> Showcase:
-    pts, yaw, d = evaluation_sets(size.test_sets)
-    base = fly(pl.planning_problem(pts, yaw, d).c0, d)
+    b = minsnap_baseline(size.test_sets)
+    pts, yaw, base = b.points, b.yaw, b.flights
     i = pick_typical(base.saturated_fraction)
     minsnap = da.plan(pts[i], yaw[i])
     ours = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"])

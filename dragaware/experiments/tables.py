@@ -26,12 +26,10 @@ from pathlib import Path
 import numpy as np
 
 import dragaware as da
-from ..api import load_model
 from ..io import write_atomic, write_json
-from ..layered import planner as pl
+from ..layered.minsnap import minsnap_coefficients
 from .cli_common import figure_main
-from .paper_setup import FULL, OURS, RunSize, fly, models_or_bundled, evaluation_sets
-from .planner_evaluation import solve_configuration
+from .paper_setup import FULL, OURS, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled
 
 COLUMNS = ("method", "sets", "position_error_median_m2", "position_error_q25_m2", "position_error_q75_m2",
            "median_ratio_to_minsnap", "fraction_improved", "crashes", "saturated_fraction", "median_plan_time_s")
@@ -67,16 +65,16 @@ def _csv(rows, columns=COLUMNS) -> str:
 def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = True) -> list[dict]:
     from tqdm.auto import tqdm
 
-    model = load_model(models_or_bundled(models)[OURS["rho_bar"]])
-    pts, yaw, d = evaluation_sets(size.test_sets)
+    model = str(models_or_bundled(models)[OURS["rho_bar"]])
+    b = minsnap_baseline(size.test_sets)
+    pts, yaw, d, problem, base = b.points, b.yaw, b.durations, b.problem, b.flights
     t0 = time.perf_counter()
-    problem = pl.planning_problem(pts, yaw, d)
+    minsnap_coefficients(pts, yaw, d)  # timed here: the baseline's plans are shared with the other experiments
     t_minsnap = np.full(len(d), (time.perf_counter() - t0) / len(d))
-    base = fly(problem.c0, d)
     rows = [_row("minsnap", base, base.position_error, t_minsnap),
             _row("minsnap+drag", fly(problem.c0, d, "se3-drag"), base.position_error, t_minsnap)]
     for planner in ("pgd", "ipopt"):
-        C, _, info = solve_configuration(planner, model, problem, OURS["weight"])
+        C, _, info = learned_plans(size.test_sets, planner, model, OURS["weight"])
         rows.append(_row(planner, fly(C, d), base.position_error, info["solve_time_s"]))
     n = min(size.exact_sets, len(d))
     C, times = [], []
@@ -84,9 +82,7 @@ def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = Tr
         t0 = time.perf_counter()
         C.append(da.plan(pts[i], yaw[i], planner="exact").vector())
         times.append(time.perf_counter() - t0)
-    index = np.arange(n)
-    base_n = fly(problem.c0[:n], d[:n], index=index)
-    rows.append(_row("exact", fly(np.stack(C), d[:n], index=index), base_n.position_error, times))
+    rows.append(_row("exact", fly(np.stack(C), d[:n], index=np.arange(n)), base.position_error[:n], times))
     return rows
 
 
