@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from dragaware.cluster import local_processes
+
 DRAGAWARE = os.path.join(os.path.dirname(sys.executable), "dragaware")
 
 
@@ -36,27 +38,9 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         _collect(argparse.Namespace(n=200, shard_size=100), tmp / "warm", [])  # compile (or load) once
-        sched_file = tmp / "scheduler.json"
-        procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
-                                   "0", "--no-dashboard", "--scheduler-file", str(sched_file)],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-        try:
-            while not (sched_file.exists() and sched_file.stat().st_size):
-                time.sleep(0.1)
-            address = json.loads(sched_file.read_text())["address"]
-            procs += [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
-                                        str(sched_file), "--nthreads", "1", "--no-dashboard"],
-                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
-            from distributed import Client
-
-            with Client(address, timeout=30) as client:
-                client.wait_for_workers(2, timeout=60)
+        with local_processes(tmp, workers=2, threads=1) as (address, _):
             local = _collect(args, tmp / "local", ["--workers", "2"])
             cluster = _collect(args, tmp / "cluster", ["--scheduler", address])
-        finally:
-            for p in reversed(procs):
-                p.kill()
-                p.wait()
         names = sorted(p.name for p in (tmp / "local").iterdir())
         _, mismatch, errors = filecmp.cmpfiles(tmp / "local", tmp / "cluster", names, shallow=False)
     print(json.dumps({

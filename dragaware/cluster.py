@@ -12,6 +12,13 @@ imported only here.
 
 from __future__ import annotations
 
+import contextlib
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 from .errors import InputError
 
 CONNECT_TIMEOUT_S = 10.0
@@ -38,3 +45,33 @@ def results_as_completed(client, fn, args: list[tuple], keys: list):
     futures = {client.submit(fn, *a, pure=False, retries=RETRIES): k for a, k in zip(args, keys)}
     for fut in as_completed(futures):
         yield futures[fut], fut.result()
+
+
+@contextlib.contextmanager
+def local_processes(folder, workers: int = 2, threads: int = 1):
+    """A scheduler on 127.0.0.1 and ``workers`` workers of ``threads`` threads, each a separate
+    process (as ``dask scheduler`` / ``dask worker`` by hand), for tests and benchmarks; yields
+    (address, worker processes) once every worker has joined, and kills them all on exit. The
+    scheduler file goes into ``folder``."""
+    sched_file = Path(folder) / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                               "0", "--no-dashboard", "--scheduler-file", str(sched_file)], **quiet)]
+    try:
+        deadline = time.monotonic() + 60
+        while not (sched_file.exists() and sched_file.stat().st_size):
+            if time.monotonic() > deadline or procs[0].poll() is not None:
+                raise RuntimeError("the Dask scheduler did not start")
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        started = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                     str(sched_file), "--nthreads", str(threads), "--no-dashboard"], **quiet)
+                   for _ in range(workers)]
+        procs += started
+        with connect(address) as client:
+            client.wait_for_workers(workers, timeout=60)
+        yield address, started
+    finally:
+        for p in reversed(procs):
+            p.kill()
+            p.wait(timeout=30)

@@ -2,9 +2,6 @@
 gives the bytes of a local run, also when a worker is killed mid-run."""
 
 import filecmp
-import json
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -16,35 +13,14 @@ pytest.importorskip("distributed")
 from dragaware.cli import main  # noqa: E402
 from dragaware.learned.collect import CollectConfig, collect  # noqa: E402
 
-DASK = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
-WORKER = [sys.executable, "-m", "distributed.cli.dask_worker"]
-
 
 @pytest.fixture()
 def cluster(tmp_path):
     """(address, worker processes) of a scheduler on 127.0.0.1 and two workers with one thread each."""
-    from distributed import Client
+    from dragaware.cluster import local_processes
 
-    sched_file = tmp_path / "scheduler.json"
-    procs = [subprocess.Popen(DASK + ["--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
-                                      str(sched_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    try:
-        for _ in range(300):
-            if sched_file.exists() and sched_file.stat().st_size:
-                break
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
-        workers = [subprocess.Popen(WORKER + ["--scheduler-file", str(sched_file), "--nthreads", "1", "--no-dashboard",
-                                              "--name", f"w{k}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                   for k in range(2)]
-        procs += workers
-        with Client(address, timeout=30) as client:
-            client.wait_for_workers(2, timeout=60)
-        yield address, workers
-    finally:
-        for p in reversed(procs):
-            p.kill()
-            p.wait(timeout=30)
+    with local_processes(tmp_path, workers=2, threads=1) as running:
+        yield running
 
 
 def _same_folder(a: Path, b: Path) -> None:
