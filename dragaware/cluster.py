@@ -58,12 +58,7 @@ def local_processes(folder, workers: int = 2, threads: int = 1):
     procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
                                "0", "--no-dashboard", "--scheduler-file", str(sched_file)], **quiet)]
     try:
-        deadline = time.monotonic() + 60
-        while not (sched_file.exists() and sched_file.stat().st_size):
-            if time.monotonic() > deadline or procs[0].poll() is not None:
-                raise RuntimeError("the Dask scheduler did not start")
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
+        address = _wait_for_address(sched_file, procs[0], timeout_s=60)
         started = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
                                      str(sched_file), "--nthreads", str(threads), "--no-dashboard"], **quiet)
                    for _ in range(workers)]
@@ -75,3 +70,16 @@ def local_processes(folder, workers: int = 2, threads: int = 1):
         for p in reversed(procs):
             p.kill()
             p.wait(timeout=30)
+
+
+def _wait_for_address(sched_file: Path, scheduler: subprocess.Popen, timeout_s: float) -> str:
+    """The address in a scheduler file, once the scheduler has written all of it."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return json.loads(sched_file.read_text())["address"]
+        except (FileNotFoundError, json.JSONDecodeError, KeyError):
+            pass  # not yet written, or caught half-written
+        if time.monotonic() > deadline or scheduler.poll() is not None:
+            raise RuntimeError("the Dask scheduler did not start")
+        time.sleep(0.1)

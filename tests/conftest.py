@@ -1,13 +1,27 @@
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 from dragaware import spline  # noqa: E402
 from dragaware.layered.minsnap import minsnap_coefficients  # noqa: E402
+
+# `make test` draws the same hypothesis examples on every run, so CI passes or fails on the code
+# alone; HYPOTHESIS_PROFILE=explore draws fresh ones, 20 times as many, to hunt for new cases.
+EXPLORE = os.environ.get("HYPOTHESIS_PROFILE") == "explore"
+settings.register_profile("default", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("explore" if EXPLORE else "default")
+
+
+def examples(n: int) -> int:
+    """A property test's example count: n, or 20 n when exploring."""
+    return 20 * n if EXPLORE else n
 
 
 def random_keyframes(rng, n_sets, n_points=4, spacing=(1.0, 3.0), box=10.0, yaw_range=np.pi / 2):
@@ -20,6 +34,30 @@ def random_keyframes(rng, n_sets, n_points=4, spacing=(1.0, 3.0), box=10.0, yaw_
         pts[:, i] = pts[:, i - 1] + d * rng.uniform(*spacing, (n_sets, 1))
     yaw = rng.uniform(-yaw_range, yaw_range, (n_sets, n_points))
     return pts, yaw
+
+
+def meets_constraints(c, points, yaw, durations, rtol=1e-9):
+    """A c = b to rtol, for a spline vector c, read in each segment's normalised time.
+
+    Columns are scaled to normalised time (c_k = T^-k c^_k) and every row divided by its largest
+    entry, so a k-th derivative row reads in the keyframes' units rather than theirs times T^-k: in
+    seconds, a jerk row of a 15 ms segment that must be 0 holds 2.8e-8 (6 c_3 with c_3 = T^-3 c^_3,
+    c^_3 = 1.7e-14 of rounding), which no floor in metres absorbs. Returns (ok, An, cn): the
+    normalised matrix and vector, for checks that go on in the same units.
+    """
+    A, b = spline.constraint_system(points, yaw, durations)
+    S = normalised_columns(durations)
+    AS = A * S
+    row = np.abs(AS).max(axis=1)
+    An, bn, cn = AS / row[:, None], b / row, c / S
+    scale = np.abs(An) @ np.abs(cn) + np.abs(bn) + max(1.0, np.abs(b).max())
+    return bool((np.abs(An @ cn - bn) <= rtol * scale).all()), An, cn
+
+
+def normalised_columns(durations, degree=7):
+    """Per-column factor T_i^-k of a spline vector (variable > segment > power), c = factor * c^."""
+    d = np.asarray(durations, float)
+    return np.tile((d[:, None] ** -np.arange(degree + 1.0)).ravel(), spline.N_VARS)
 
 
 @pytest.fixture(scope="session")

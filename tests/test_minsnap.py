@@ -1,9 +1,9 @@
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rotorpy.trajectories.minsnap import MinSnap
 
-from conftest import random_keyframes
+from conftest import examples, meets_constraints, normalised_columns, random_keyframes
 from dragaware import spline
 from dragaware.layered.minsnap import minsnap_coefficients
 
@@ -32,31 +32,26 @@ def _kkt_ok(pts, yaw, v_avg):
     d = spline.time_allocation(pts, v_avg)
     C = minsnap_coefficients(pts, yaw, d)
     c = spline.coefficients_to_vector(C)
-    A, b = spline.constraint_system(pts, yaw, d)
-    H = spline.snap_cost_matrix(d)
-    # relative to each row's own magnitude (|A_i| |c| + |b_i|, derivative rows of short segments are
-    # large) with the keyframes' magnitude as the floor
-    scale = np.abs(A) @ np.abs(c) + np.abs(b) + max(1.0, np.abs(b).max())
-    assert (np.abs(A @ c - b) <= 1e-9 * scale).all()
-    # stationarity: the gradient 2 H c has no component in the null space of A (KKT); checked in
-    # each segment's normalised time (c_k = T^-k c^_k), where A is well conditioned
-    S = np.tile((d[:, None] ** -np.arange(8.0)).ravel(), 4)
-    AS = A * S
-    _, s, vt = np.linalg.svd(AS / np.abs(AS).max(axis=1, keepdims=True))  # rows equilibrated too
+    ok, An, _ = meets_constraints(c, pts, yaw, d)
+    assert ok
+    # stationarity: the gradient 2 H c has no component in the null space of A (KKT), in the same
+    # normalised time, where A is well conditioned
+    _, s, vt = np.linalg.svd(An)
     null = vt[np.sum(s > 1e-10 * s[0]):].T
     assert null.shape[1] == 4 * (2 * (len(pts) - 1) - 2)
     if null.shape[1]:
-        g = S * (2 * H @ c)
+        g = normalised_columns(d) * (2 * spline.snap_cost_matrix(d) @ c)
         assert np.abs(null.T @ g).max() <= 1e-8 * np.abs(g).max()
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(
     n=st.integers(2, 6),
     seed=st.integers(0, 2**32 - 1),
     v_avg=st.floats(0.5, 4.0),
     spacing=st.floats(0.05, 5.0),
 )
+@example(n=2, seed=449, v_avg=4.0, spacing=0.05)  # a 15 ms segment, found by a CI run
 def test_every_plan_meets_constraints_and_kkt(n, seed, v_avg, spacing):
     rng = np.random.default_rng(seed)
     pts, yaw = random_keyframes(rng, 1, n_points=n, spacing=(spacing, spacing * 1.5), yaw_range=3.0)

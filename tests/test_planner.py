@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dragaware as da
+from conftest import examples, meets_constraints
 from dragaware import spline
 from dragaware.cli import main
 from dragaware.errors import InputError
@@ -30,13 +31,10 @@ def model_dir(tmp_path_factory):
 
 
 def _feasible(plan):
-    c = plan.vector()
-    A, b = spline.constraint_system(plan.waypoints, plan.yaw, plan.durations)
-    scale = np.abs(A) @ np.abs(c) + np.abs(b) + max(1.0, np.abs(b).max())
-    return bool((np.abs(A @ c - b) <= 1e-9 * scale).all())
+    return meets_constraints(plan.vector(), plan.waypoints, plan.yaw, plan.durations)[0]
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15), deadline=None)
 @given(seed=st.integers(0, 10_000), planner=st.sampled_from(["pgd", "ipopt"]), weight=st.sampled_from([1.0, 100.0, 1000.0]))
 def test_every_drag_aware_plan_meets_the_constraints(model_dir, seed, planner, weight):
     pts, yaw = sample_keyframes(SamplerConfig(), seed, 0)
