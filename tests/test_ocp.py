@@ -111,3 +111,23 @@ def test_ocp_comparison_experiment_runs(tmp_path):
     assert "not converged" in per_set  # 3 IPOPT iterations: reported, not hidden
     for name in ("rows.csv", "table.md", "objective_per_set.md", "objective_vs_rho.png", "config.json", "checks.json"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch):
+    from dragaware.errors import InputError
+    from dragaware.experiments import ocp_comparison as exp
+
+    kw = {"seed": 5, "out": tmp_path, "rhos": (1.0,), "max_iter": 3, "progress": False}
+    first, _, _ = exp.run(n=1, **kw)
+    solved = []
+    real = exp.compare_one
+    monkeypatch.setattr(exp, "compare_one", lambda i, *a: solved.append(i) or real(i, *a))
+    resumed, _, _ = exp.run(n=2, resume=True, **kw)
+    assert solved == [1]
+    assert resumed[:6] == first  # set 0 read back as it was written, times included
+    fresh, _, _ = exp.run(n=2, **kw)
+    assert solved == [1, 0, 1] and len(fresh) == 12
+    strip = [{k: v for k, v in r.items() if k != "time_s"} for r in fresh]
+    assert strip == [{k: v for k, v in r.items() if k != "time_s"} for r in resumed]
+    with pytest.raises(InputError, match="different comparison"):
+        exp.run(n=2, resume=True, **{**kw, "max_iter": 4})

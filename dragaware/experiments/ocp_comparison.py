@@ -17,10 +17,11 @@ against the method's own reference (sum over grid points of |p - r|^2, m^2; none
 which has no reference), saturated fraction (closed loop: intervals whose raw rotor command left
 [min, max]; OCPs: intervals with a command at a bound), solve or plan time, IPOPT's verdict.
 Writes rows.csv, table.md (per method: medians over the sets), objective_per_set.md,
-checks.json (the acceptance figures per set) and objective_vs_rho.png. ``--from-rows DIR`` rebuilds
-the tables, checks and figure from an earlier run's rows.csv.
+checks.json (the acceptance figures per set) and objective_vs_rho.png, and each set's rows to
+sets/set_NNNN.json as it finishes; ``--resume`` solves only the sets an interrupted run did not
+finish. ``--from-rows DIR`` rebuilds the tables, checks and figure from an earlier run's rows.csv.
 
-    .venv/bin/python experiments/ocp_comparison.py [--n 10] [--seed 3000] [--out DIR]
+    .venv/bin/python experiments/ocp_comparison.py [--n 10] [--seed 3000] [--out DIR] [--resume]
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
 import time
 from pathlib import Path
 
@@ -36,7 +38,7 @@ import numpy as np
 import dragaware as da
 from dragaware import dynamics, spline
 from dragaware.errors import InputError
-from dragaware.io import write_atomic, write_json
+from dragaware.io import read_json, write_atomic, write_json
 from dragaware.layered.minsnap import minsnap_coefficients
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.ocp.full import solve_full
@@ -204,9 +206,14 @@ def _figure(rows, path):
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rhos=RHOS, max_iter: int = 3000,
-        progress: bool = True, scheduler: str | None = None):
+        progress: bool = True, scheduler: str | None = None, resume: bool = False):
     """Compare every method on n sets; ``scheduler``: a Dask scheduler's address, to solve the sets on
-    its workers (compare_one is a pure function of its set; the rows are written here in set order)."""
+    its workers (compare_one is a pure function of its set; the rows are written here in set order).
+
+    Each finished set's rows go to ``sets/set_NNNN.json`` at once; ``resume`` keeps the sets an earlier
+    run of the same comparison (seed, rhos, max_iter) finished there and solves only the others,
+    locally or on a cluster alike. Without it, earlier set files are removed first.
+    """
     from tqdm.auto import tqdm
 
     client = None
@@ -215,32 +222,74 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
 
         client = connect(scheduler)  # before anything is written
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
+              "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT}
+    try:
+        per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")
+    except InputError:
+        if client is not None:
+            client.close()
+        raise
+    (out / "sets").mkdir(parents=True, exist_ok=True)
     sets = keyframe_sets(n, seed)
-    per_set = {}
-    bar = tqdm(total=n, desc="keyframe sets", unit="set", disable=not progress)
+    todo = [i for i in range(n) if i not in per_set]
+    bar = tqdm(total=n, initial=n - len(todo), desc="keyframe sets", unit="set", disable=not progress)
     try:
         if client is not None:
             from ..cluster import results_as_completed
 
-            work = results_as_completed(client, compare_one, [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets)],
-                                        list(range(n)))
+            work = results_as_completed(client, compare_one, [(i, *sets[i], rhos, max_iter) for i in todo], todo)
         else:
-            work = ((i, compare_one(i, p, y, rhos, max_iter)) for i, (p, y) in enumerate(sets))
+            work = ((i, compare_one(i, *sets[i], rhos, max_iter)) for i in todo)
         for i, set_rows in work:
-            per_set[i] = set_rows
+            per_set[i] = [_plain(r) for r in set_rows]
+            # NaN allowed: a failed solve's figures are kept as they came (read_json reads them back)
+            write_atomic(_set_path(out / "sets", i), json.dumps({"config": config, "rows": per_set[i]}, indent=1) + "\n")
             rows = [r for k in sorted(per_set) for r in per_set[k]]
-            write_atomic(out / "rows.csv", _csv(rows))  # partial results survive an interrupted run
+            write_atomic(out / "rows.csv", _csv(rows))
             bar.update()
     finally:
         bar.close()
         if client is not None:
             client.close()
     rows = [r for k in sorted(per_set) for r in per_set[k]]
-    write_json(out / "config.json", {"n": n, "seed": seed, "rhos": list(rhos), "spacing_m": list(SPACING_M),
-                                     "max_iter": max_iter, "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT})
+    write_atomic(out / "rows.csv", _csv(rows))
+    write_json(out / "config.json", {"n": n, **config})
     table, per_set_md = write_summaries(rows, out)
     return rows, table, per_set_md
+
+
+def _set_path(folder: Path, i: int) -> Path:
+    return folder / f"set_{i:04d}.json"
+
+
+def _plain(row: dict) -> dict:
+    """A row with numpy scalars as Python numbers, so it survives JSON unchanged."""
+    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in row.items()}
+
+
+def _clear_sets(folder: Path) -> dict:
+    for f in folder.glob("set_*.json"):
+        f.unlink()
+    return {}
+
+
+def _finished_sets(folder: Path, config: dict, n: int) -> dict:
+    """{set index: rows} of the finished sets below n in folder; InputError if they belong to another comparison."""
+    done = {}
+    for i in range(n):
+        path = _set_path(folder, i)
+        if not path.exists():
+            continue
+        saved = read_json(path, "OCP comparison set")
+        if saved.get("config") != config:
+            raise InputError(f"{str(folder)!r} holds sets of a different comparison ({saved.get('config')}); "
+                             "use another --out, or run without --resume to start afresh")
+        rows = saved.get("rows")
+        if not (isinstance(rows, list) and rows and all(isinstance(r, dict) and r.get("set") == i for r in rows)):
+            raise InputError(f"OCP comparison set file {str(path)!r} does not hold the rows of set {i}")
+        done[i] = rows
+    return done
 
 
 def write_summaries(rows, out: Path):
@@ -269,6 +318,7 @@ def _main():
     ap.add_argument("--out", default="out/experiments/ocp_comparison")
     ap.add_argument("--from-rows", default=None, help="rebuild tables, checks and figure from this run folder")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler: solve the sets on its workers")
+    ap.add_argument("--resume", action="store_true", help="keep the sets an interrupted run of the same comparison finished in --out")
     args = ap.parse_args()
     if args.from_rows:
         with open(Path(args.from_rows) / "rows.csv") as fh:
@@ -280,7 +330,7 @@ def _main():
         print(per_set)
         return
     _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter,
-                            scheduler=args.scheduler)
+                            scheduler=args.scheduler, resume=args.resume)
     print(table)
     print(per_set)
 

@@ -97,7 +97,9 @@ def rollout(
         vehicle: a :class:`~dragaware.vehicle.Vehicle` or preset name.
         controller: ``se3`` or ``se3-drag``.
         motor_noise: std of rotor-speed noise, rad/s (0: noiseless).
-        seed, flight_index: noise streams (default indices 0..B-1).
+        seed: the noise streams' seed.
+        flight_index: (B,) each flight's noise stream (default 0..B-1); flight i's noise depends on
+            (seed, flight_index[i]) alone, so a flight draws the same noise in any batch.
         record: keep the full state and sample histories (memory B x K x 38 doubles).
         backend: ``auto`` (compiled C where a compiler works), ``compiled`` or ``casadi``.
         threads: parallel threads of the compiled driver (default: all cores).

@@ -48,7 +48,8 @@ class CollectConfig:
         motor_noise: rotor-speed noise std, rad/s (default: the vehicle preset's).
         sampler: the keyframe distribution.
         degree: polynomial degree of the min-snap references.
-        substeps, integrator: the simulator's integration (see :mod:`dragaware.dynamics`).
+        substeps: integrator sub-steps per 100 Hz control step (see :mod:`dragaware.dynamics`).
+        integrator: the integration scheme (see :mod:`dragaware.dynamics`).
     """
 
     n: int
