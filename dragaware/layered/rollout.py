@@ -22,6 +22,7 @@ one (4,) draw per sample in order, so its stream depends on (seed, index) alone,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,7 +88,7 @@ def rollout(
     integrator: str = DEFAULT_INTEGRATOR,
     threads: int | None = None,
     progress: bool = False,
-    rho_bars=RHO_BARS,
+    rho_bars: Sequence[float] = RHO_BARS,
 ) -> FlightBatch:
     """Fly B spline references closed-loop (see module doc).
 
