@@ -102,6 +102,8 @@ def _build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--workers", type=int, default=2, help="processes for --retrain")
     rp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="a Dask distributed scheduler: the OCP comparison's sets are solved on its workers")
+    rp.add_argument("--resume", action="store_true",
+                    help="keep the OCP comparison sets an interrupted run into --out finished (the rest is recomputed)")
     rp.add_argument("--only", default=None, help="comma-separated experiments to (re)run, e.g. fig1a,fig2a; "
                     "merged into the folder's summary.json")
     rp.add_argument("--out", required=True, help="folder for figures, tables and summary.json")
@@ -249,7 +251,7 @@ def main(argv=None) -> int:
 
             only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
             reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only,
-                      scheduler=args.scheduler)
+                      scheduler=args.scheduler, resume=args.resume)
     except InputError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

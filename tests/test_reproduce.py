@@ -55,6 +55,22 @@ def test_reproduce_only_reruns_named_experiments_into_the_summary(tmp_path, caps
     assert "from a tiny run" in capsys.readouterr().err
 
 
+def test_tables_hand_the_ocp_comparison_resume_and_the_run_s_model(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from dragaware import bundled_model
+    from dragaware.experiments import ocp_comparison, tables
+    from dragaware.experiments.paper_setup import RHO_BARS
+
+    calls = []
+    monkeypatch.setattr(ocp_comparison, "run", lambda **kw: calls.append(kw) or ([], "", ""))
+    size = replace(TINY, ocp_sets=2)
+    tables.run(out=tmp_path / "a", size=size, progress=False)
+    retrained = {r: bundled_model(r) for r in RHO_BARS}  # stands in for --retrain's folders
+    tables.run(out=tmp_path / "b", size=size, models=retrained, progress=False, resume=True)
+    assert [(c["n"], c["resume"], c["model"]) for c in calls] == [(2, False, None), (2, True, retrained[0.0])]
+
+
 def test_reproduce_cli_reports_a_bad_output_folder(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")

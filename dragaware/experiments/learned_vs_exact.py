@@ -29,11 +29,9 @@ import dragaware as da
 from dragaware import bundled_model, spline
 from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
-from dragaware.layered.rollout import rollout
+from dragaware.layered.rollout import RHO_BARS, rollout
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.vehicle import CRAZYFLIE_PAPER
-
-RHO_BARS = (0.0, 0.1, 0.5, 1.0)
 
 
 def planners():

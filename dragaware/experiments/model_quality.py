@@ -19,10 +19,9 @@ from scipy.stats import spearmanr
 
 import dragaware as da
 from dragaware.io import write_json
+from dragaware.layered.rollout import RHO_BARS
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.sampling import SamplerConfig
-
-RHO_BARS = (0.0, 0.1, 0.5, 1.0)
 
 
 def model_quality(n: int = 2000, seed: int = 1000, out: str | Path = "out/experiments/model_quality", models=None,

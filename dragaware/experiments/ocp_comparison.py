@@ -84,8 +84,9 @@ def _ocp_row(i, name, s):
             "message": s.status["message"], "constraint_residual": s.status.get("constraint_residual", "")}
 
 
-def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000):
-    """All rows of one keyframe set (a pure function of the set, for local or remote runs)."""
+def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000, model=None):
+    """All rows of one keyframe set (a pure function of the set, for local or remote runs); ``model``:
+    the learned planners' model folder (default: the bundled rho_bar = 0 model)."""
     d = spline.time_allocation(pts, 2.0)
     grid = keyframe_grid(d)
     t0 = time.perf_counter()
@@ -93,7 +94,7 @@ def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000):
     t_ms = time.perf_counter() - t0
     rows = [_flown_row(i, "minsnap", grid, pts, C0, "se3", t_ms), _flown_row(i, "minsnap+drag", grid, pts, C0, "se3-drag", t_ms)]
     for planner in ("pgd", "ipopt"):
-        plan = da.plan(pts, yaw, planner=planner)
+        plan = da.plan(pts, yaw, planner=planner, model=model)
         rows.append(_flown_row(i, planner, grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"]))
     for s in rho_sweep(pts, yaw, rhos, max_iter=max_iter):
         rows.append(_ocp_row(i, f"relaxed rho={s.rho:g}", s))
@@ -206,13 +207,15 @@ def _figure(rows, path):
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rhos=RHOS, max_iter: int = 3000,
-        progress: bool = True, scheduler: str | None = None, resume: bool = False):
+        progress: bool = True, scheduler: str | None = None, resume: bool = False, model=None):
     """Compare every method on n sets; ``scheduler``: a Dask scheduler's address, to solve the sets on
     its workers (compare_one is a pure function of its set; the rows are written here in set order).
 
     Each finished set's rows go to ``sets/set_NNNN.json`` at once; ``resume`` keeps the sets an earlier
     run of the same comparison (seed, rhos, max_iter) finished there and solves only the others,
-    locally or on a cluster alike. Without it, earlier set files are removed first.
+    locally or on a cluster alike. Without it, earlier set files are removed first. ``model``: the
+    learned planners' model folder (default: the bundled rho_bar = 0 model); on a cluster it must be
+    a path the workers can read.
     """
     from tqdm.auto import tqdm
 
@@ -223,7 +226,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
         client = connect(scheduler)  # before anything is written
     out = Path(out)
     config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
-              "model": "bundled rho_bar = 0", "weight": da.api.DEFAULT_WEIGHT}
+              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": da.api.DEFAULT_WEIGHT}
     try:
         per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")
     except InputError:
@@ -238,9 +241,10 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
         if client is not None:
             from ..cluster import results_as_completed
 
-            work = results_as_completed(client, compare_one, [(i, *sets[i], rhos, max_iter) for i in todo], todo)
+            work = results_as_completed(client, compare_one, [(i, *sets[i], rhos, max_iter, model) for i in todo],
+                                        todo)
         else:
-            work = ((i, compare_one(i, *sets[i], rhos, max_iter)) for i in todo)
+            work = ((i, compare_one(i, *sets[i], rhos, max_iter, model)) for i in todo)
         for i, set_rows in work:
             per_set[i] = [_plain(r) for r in set_rows]
             # NaN allowed: a failed solve's figures are kept as they came (read_json reads them back)
@@ -319,6 +323,7 @@ def _main():
     ap.add_argument("--from-rows", default=None, help="rebuild tables, checks and figure from this run folder")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler: solve the sets on its workers")
     ap.add_argument("--resume", action="store_true", help="keep the sets an interrupted run of the same comparison finished in --out")
+    ap.add_argument("--model", default=None, metavar="DIR", help="the learned planners' model (default: bundled rho_bar = 0)")
     args = ap.parse_args()
     if args.from_rows:
         with open(Path(args.from_rows) / "rows.csv") as fh:
@@ -330,7 +335,7 @@ def _main():
         print(per_set)
         return
     _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter,
-                            scheduler=args.scheduler, resume=args.resume)
+                            scheduler=args.scheduler, resume=args.resume, model=args.model)
     print(table)
     print(per_set)
 

@@ -22,12 +22,11 @@ from .. import spline
 from ..api import DEFAULT_WEIGHT, load_model
 from ..errors import InputError
 from ..layered import planner as pl
-from ..layered.rollout import FlightBatch, rollout
+from ..layered.rollout import RHO_BARS, FlightBatch, rollout
 from ..learned.sampling import SamplerConfig, sample_keyframes
 from ..vehicle import CRAZYFLIE_PAPER
 
 SEED = 2000
-RHO_BARS = (0.0, 0.1, 0.5, 1.0)
 OURS = {"planner": "pgd", "rho_bar": 0.0, "weight": DEFAULT_WEIGHT}
 VEHICLE = CRAZYFLIE_PAPER
 

@@ -30,11 +30,9 @@ from dragaware.api import load_model, model_casadi
 from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
 from dragaware.layered import planner as pl
-from dragaware.layered.rollout import rollout
+from dragaware.layered.rollout import RHO_BARS, rollout
 from dragaware.experiments.paper_setup import evaluation_sets
 from dragaware.vehicle import CRAZYFLIE_PAPER
-
-RHO_BARS = (0.0, 0.1, 0.5, 1.0)
 
 
 def _fly(C, d, controller, noise, seed):

@@ -53,9 +53,11 @@ def _headline(name: str, res: dict) -> str:
 
 
 def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, progress: bool = True,
-              size: RunSize | None = None, workers: int = 2, only=None, scheduler: str | None = None) -> dict:
+              size: RunSize | None = None, workers: int = 2, only=None, scheduler: str | None = None,
+              resume: bool = False) -> dict:
     """Run every experiment (or those named in ``only``) into ``out``; returns the summary, also written
-    to summary.json (with ``only``, merged into the summary.json already there)."""
+    to summary.json (with ``only``, merged into the summary.json already there). ``resume``: keep the
+    OCP comparison sets an interrupted run into ``out`` finished (everything else is recomputed)."""
     size = size or (QUICK if quick else FULL)
     only = list(EXPERIMENTS) if not only else list(only)
     unknown = [n for n in only if n not in EXPERIMENTS]
@@ -87,8 +89,8 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
         run = EXPERIMENTS[name]
         t0 = time.perf_counter()
         kwargs = {"progress": progress} if name in ("fig2b", "tables") else {}
-        if name == "tables" and scheduler:
-            kwargs["scheduler"] = scheduler  # the OCP comparison's sets go to the cluster
+        if name == "tables":
+            kwargs.update(scheduler=scheduler, resume=resume)  # the OCP comparison's sets
         res = run(out=out, size=size, models=models, **kwargs)
         summary["experiments"][name] = {"seconds": round(time.perf_counter() - t0, 1), "headline": _headline(name, res),
                                         "files": res.get("files", [f"{name}.md", f"{name}.csv"])}

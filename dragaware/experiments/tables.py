@@ -87,8 +87,10 @@ def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = Tr
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, progress: bool = True,
-        scheduler: str | None = None) -> dict:
-    """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved."""
+        scheduler: str | None = None, resume: bool = False) -> dict:
+    """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved;
+    ``resume``: keep the OCP sets an interrupted run finished (see :func:`.ocp_comparison.run`). The
+    OCP comparison's learned planners use the same rho_bar = 0 model as the test-set rows."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = test_set_rows(size, models, progress)
@@ -102,8 +104,9 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
     if size.ocp_sets:
         from . import ocp_comparison
 
+        ocp_model = None if models is None else models_or_bundled(models)[OURS["rho_bar"]]  # --retrain: the new one
         _, table, per_set = ocp_comparison.run(n=size.ocp_sets, out=out / "ocp_comparison", max_iter=size.ocp_max_iter,
-                                               progress=progress, scheduler=scheduler)
+                                               progress=progress, scheduler=scheduler, resume=resume, model=ocp_model)
         md += [f"## OCP comparison sets ({size.ocp_sets}, keyframes 1 to 2 m apart; see ocp_comparison/)", "", table, "",
                per_set]
         res["ocp_checks"] = "ocp_comparison/checks.json"
