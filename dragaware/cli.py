@@ -99,7 +99,7 @@ def _build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true",
                     help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes")
     rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
-    rp.add_argument("--workers", type=int, default=2, help="processes for --retrain")
+    rp.add_argument("--workers", type=int, default=2, help="local processes for --retrain and the OCP comparison's sets")
     rp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="a Dask distributed scheduler: the OCP comparison's sets are solved on its workers")
     rp.add_argument("--resume", action="store_true",

@@ -131,3 +131,13 @@ def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch):
     assert strip == [{k: v for k, v in r.items() if k != "time_s"} for r in resumed]
     with pytest.raises(InputError, match="different comparison"):
         exp.run(n=2, resume=True, **{**kw, "max_iter": 4})
+
+
+def test_ocp_comparison_in_two_processes_equals_one_but_for_times(tmp_path):
+    from dragaware.experiments import ocp_comparison as exp
+
+    kw = {"n": 2, "seed": 5, "rhos": (1.0,), "max_iter": 3, "progress": False}
+    one, _, _ = exp.run(out=tmp_path / "one", **kw)
+    two, _, _ = exp.run(out=tmp_path / "two", workers=2, **kw)
+    strip = [{k: v for k, v in r.items() if k != "time_s"} for r in one]
+    assert [{k: v for k, v in r.items() if k != "time_s"} for r in two] == strip and len(two) == 12

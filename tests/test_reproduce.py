@@ -68,7 +68,9 @@ def test_tables_hand_the_ocp_comparison_resume_and_the_run_s_model(tmp_path, mon
     tables.run(out=tmp_path / "a", size=size, progress=False)
     retrained = {r: bundled_model(r) for r in RHO_BARS}  # stands in for --retrain's folders
     tables.run(out=tmp_path / "b", size=size, models=retrained, progress=False, resume=True)
-    assert [(c["n"], c["resume"], c["model"]) for c in calls] == [(2, False, None), (2, True, retrained[0.0])]
+    tables.run(out=tmp_path / "c", size=size, progress=False, workers=2)
+    assert [(c["n"], c["resume"], c["model"], c["workers"]) for c in calls] == [
+        (2, False, None, 1), (2, True, retrained[0.0], 1), (2, False, None, 2)]
 
 
 def test_reproduce_cli_reports_a_bad_output_folder(tmp_path, capsys):

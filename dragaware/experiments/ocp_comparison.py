@@ -46,6 +46,7 @@ from dragaware.ocp.grid import keyframe_grid
 from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
 from dragaware.ocp.relaxed import rho_sweep
+from dragaware.processes import pool_results_as_completed, process_pool
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
@@ -207,7 +208,7 @@ def _figure(rows, path):
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rhos=RHOS, max_iter: int = 3000,
-        progress: bool = True, scheduler: str | None = None, resume: bool = False, model=None):
+        progress: bool = True, scheduler: str | None = None, resume: bool = False, model=None, workers: int = 1):
     """Compare every method on n sets; ``scheduler``: a Dask scheduler's address, to solve the sets on
     its workers (compare_one is a pure function of its set; the rows are written here in set order).
 
@@ -215,7 +216,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     run of the same comparison (seed, rhos, max_iter) finished there and solves only the others,
     locally or on a cluster alike. Without it, earlier set files are removed first. ``model``: the
     learned planners' model folder (default: the bundled rho_bar = 0 model); on a cluster it must be
-    a path the workers can read.
+    a path the workers can read. ``workers`` > 1: solve the sets in that many local processes (rows
+    identical to one process's but for times; CasADi's BLAS runs on one thread in each).
     """
     from tqdm.auto import tqdm
 
@@ -237,14 +239,18 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     sets = keyframe_sets(n, seed)
     todo = [i for i in range(n) if i not in per_set]
     bar = tqdm(total=n, initial=n - len(todo), desc="keyframe sets", unit="set", disable=not progress)
+    args = [(i, *sets[i], rhos, max_iter, model) for i in todo]
+    pool = None
     try:
         if client is not None:
             from ..cluster import results_as_completed
 
-            work = results_as_completed(client, compare_one, [(i, *sets[i], rhos, max_iter, model) for i in todo],
-                                        todo)
+            work = results_as_completed(client, compare_one, args, todo)
+        elif workers > 1 and len(todo) > 1:
+            pool = process_pool(min(workers, len(todo)))
+            work = pool_results_as_completed(pool, compare_one, args, todo)
         else:
-            work = ((i, compare_one(i, *sets[i], rhos, max_iter, model)) for i in todo)
+            work = zip(todo, (compare_one(*a) for a in args))
         for i, set_rows in work:
             per_set[i] = [_plain(r) for r in set_rows]
             # NaN allowed: a failed solve's figures are kept as they came (read_json reads them back)
@@ -256,6 +262,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
         bar.close()
         if client is not None:
             client.close()
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     rows = [r for k in sorted(per_set) for r in per_set[k]]
     write_atomic(out / "rows.csv", _csv(rows))
     write_json(out / "config.json", {"n": n, **config})
@@ -324,6 +332,7 @@ def _main():
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler: solve the sets on its workers")
     ap.add_argument("--resume", action="store_true", help="keep the sets an interrupted run of the same comparison finished in --out")
     ap.add_argument("--model", default=None, metavar="DIR", help="the learned planners' model (default: bundled rho_bar = 0)")
+    ap.add_argument("--workers", type=int, default=1, help="local processes solving sets side by side")
     args = ap.parse_args()
     if args.from_rows:
         with open(Path(args.from_rows) / "rows.csv") as fh:
@@ -335,7 +344,7 @@ def _main():
         print(per_set)
         return
     _, table, per_set = run(args.n, args.seed, args.out, tuple(float(r) for r in args.rhos.split(",")), args.max_iter,
-                            scheduler=args.scheduler, resume=args.resume, model=args.model)
+                            scheduler=args.scheduler, resume=args.resume, model=args.model, workers=args.workers)
     print(table)
     print(per_set)
 

@@ -2,8 +2,9 @@
 
 Full run: the bundled models and the paper's evaluation size (100 test sets, as the paper's own
 evaluation script), the exact planner on all of them and the OCP comparison on its 10 sets (the
-long part: about 80 s per set for the relaxed sweep and the full OCP). ``--quick``: 20 test sets, the exact planner
-on 5, the OCP comparison on 1 set; it says so in its output. ``--retrain``: first rebuild the training set and the four
+long part: about 65 s per set for the relaxed sweep and the full OCP, sets solved in ``workers``
+processes side by side). ``--quick``: 20 test sets, the exact planner on 5, the OCP comparison on 1
+set; it says so in its output. ``--retrain``: first rebuild the training set and the four
 networks from scratch (full: 200,000 flights and 1000 epochs, as ``make models``; quick: 4,000
 flights and 100 epochs) into DIR/models and use them instead of the bundled ones.
 Writes every figure as PNG and PDF, every table as markdown and CSV, and summary.json.
@@ -90,7 +91,7 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
         t0 = time.perf_counter()
         kwargs = {"progress": progress} if name in ("fig2b", "tables") else {}
         if name == "tables":
-            kwargs.update(scheduler=scheduler, resume=resume)  # the OCP comparison's sets
+            kwargs.update(scheduler=scheduler, resume=resume, workers=workers)  # the OCP comparison's sets
         res = run(out=out, size=size, models=models, **kwargs)
         summary["experiments"][name] = {"seconds": round(time.perf_counter() - t0, 1), "headline": _headline(name, res),
                                         "files": res.get("files", [f"{name}.md", f"{name}.csv"])}

@@ -87,9 +87,10 @@ def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = Tr
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, progress: bool = True,
-        scheduler: str | None = None, resume: bool = False) -> dict:
+        scheduler: str | None = None, resume: bool = False, workers: int = 1) -> dict:
     """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved;
-    ``resume``: keep the OCP sets an interrupted run finished (see :func:`.ocp_comparison.run`). The
+    ``resume``: keep the OCP sets an interrupted run finished, ``workers``: local processes solving
+    them (see :func:`.ocp_comparison.run`). The
     OCP comparison's learned planners use the same rho_bar = 0 model as the test-set rows."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -106,7 +107,8 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
 
         ocp_model = None if models is None else models_or_bundled(models)[OURS["rho_bar"]]  # --retrain: the new one
         _, table, per_set = ocp_comparison.run(n=size.ocp_sets, out=out / "ocp_comparison", max_iter=size.ocp_max_iter,
-                                               progress=progress, scheduler=scheduler, resume=resume, model=ocp_model)
+                                               progress=progress, scheduler=scheduler, resume=resume, model=ocp_model,
+                                               workers=workers)
         md += [f"## OCP comparison sets ({size.ocp_sets}, keyframes 1 to 2 m apart; see ocp_comparison/)", "", table, "",
                per_set]
         res["ocp_checks"] = "ocp_comparison/checks.json"

@@ -12,16 +12,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
 
 from ..io import write_json
 from ..layered.rollout import RHO_BARS
-from .collect import CollectConfig, _exit_with_parent, collect
+from ..processes import process_pool
+from .collect import CollectConfig, collect
 from .dataset import Dataset
 from .training import TrainConfig, train
 
@@ -50,8 +49,7 @@ def build_models(n: int, epochs: int, workers: int, work: Path):
     t_collect = time.perf_counter() - t0
     print(f"collected {len(data)} flights in {t_collect:.0f} s")
     t1 = time.perf_counter()
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_exit_with_parent) as pool:
+    with process_pool(workers) as pool:
         futures = {r: pool.submit(_train_one, str(work / "train"), r, epochs, str(work / model_dirname(r))) for r in RHO_BARS}
         seconds = {f"{r:g}": f.result() for r, f in futures.items()}
     return data, t_collect, seconds, time.perf_counter() - t1

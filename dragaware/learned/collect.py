@@ -14,11 +14,8 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import os
-import threading
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +25,7 @@ from .. import spline
 from ..layered.rollout import RHO_BARS, rollout
 from ..vehicle import CRAZYFLIE_PAPER, Vehicle
 from ..errors import InputError
+from ..processes import process_pool
 from . import dataset as ds
 from .sampling import SamplerConfig, sample_plans
 
@@ -201,8 +199,7 @@ def _collect(config: CollectConfig, folder, workers: int, progress: bool, client
         elif todo:
             _warm_compile(config)
             threads = threads_per_worker(workers)
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_exit_with_parent) as pool:
+            with process_pool(workers) as pool:
                 futures = {pool.submit(compute_shard, config, i, threads): i for i in todo}
                 for fut in as_completed(futures):
                     finish(futures[fut], fut.result())
@@ -212,18 +209,6 @@ def _collect(config: CollectConfig, folder, workers: int, progress: bool, client
     result = ds.Dataset(folder)
     ds.write_report(result)
     return result
-
-
-def _exit_with_parent() -> None:
-    """Worker initializer: end this worker when the collecting process dies (even by kill -9)."""
-    parent = os.getppid()
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
 
 
 def _warm_compile(config: CollectConfig) -> None:
