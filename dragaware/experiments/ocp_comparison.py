@@ -213,7 +213,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     its workers (compare_one is a pure function of its set; the rows are written here in set order).
 
     Each finished set's rows go to ``sets/set_NNNN.json`` at once; ``resume`` keeps the sets an earlier
-    run of the same comparison (seed, rhos, max_iter) finished there and solves only the others,
+    run of the same comparison (seed, rhos, max_iter, model) finished there and solves only the others,
     locally or on a cluster alike. Without it, earlier set files are removed first. ``model``: the
     learned planners' model folder (default: the bundled rho_bar = 0 model); on a cluster it must be
     a path the workers can read. ``workers`` > 1: solve the sets in that many local processes (rows

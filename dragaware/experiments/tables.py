@@ -90,8 +90,8 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
         scheduler: str | None = None, resume: bool = False, workers: int = 1) -> dict:
     """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved;
     ``resume``: keep the OCP sets an interrupted run finished, ``workers``: local processes solving
-    them (see :func:`.ocp_comparison.run`). The
-    OCP comparison's learned planners use the same rho_bar = 0 model as the test-set rows."""
+    them (see :func:`.ocp_comparison.run`). The OCP comparison's learned planners use the same
+    rho_bar = 0 model as the test-set rows."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = test_set_rows(size, models, progress)
