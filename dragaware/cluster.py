@@ -38,6 +38,21 @@ def connect(address: str):
         raise InputError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
 
 
+@contextlib.contextmanager
+def scheduler_client(address: str | None):
+    """A client connected to ``address`` (see :func:`connect`), closed however the block ends; None
+    when there is no address (the work runs locally). Enter it before writing anything, so an
+    unreachable scheduler leaves no output."""
+    if not address:
+        yield None
+        return
+    client = connect(address)
+    try:
+        yield client
+    finally:
+        client.close()
+
+
 def results_as_completed(client, fn, args: list[tuple], keys: list):
     """Submit ``fn(*a)`` for every tuple in ``args``; yield (key, result) as each finishes."""
     from distributed import as_completed

@@ -27,10 +27,12 @@ import numpy as np
 
 import dragaware as da
 from dragaware import bundled_model, spline
+from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
 from dragaware.layered.rollout import RHO_BARS, rollout
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+from dragaware.processes import process_pool
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
 
@@ -72,35 +74,25 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
     import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
-    client = None
-    if scheduler:
-        from ..cluster import connect
-
-        client = connect(scheduler)  # before anything is written
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    names = [p[0] for p in planners()]
-    sets = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
-    d = spline.time_allocation(np.stack([s[0] for s in sets]), 2.0)
-    if client is not None:
-        from ..cluster import results_as_completed
-
-        got = {}
-        with tqdm(total=n, desc="planning (cluster)", unit="set", disable=not progress) as bar:
-            for i, res in results_as_completed(client, plan_set, [(p, y) for p, y in sets], list(range(n))):
-                got[i] = res
-                bar.update()
-        client.close()
-        plans = [got[i] for i in range(n)]
-    elif workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            plans = list(tqdm(pool.map(plan_set, [p for p, _ in sets], [y for _, y in sets]), total=n, desc="planning",
-                              unit="set", disable=not progress))
-    else:
-        plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
+    with scheduler_client(scheduler) as client:  # before anything is written
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        names = [p[0] for p in planners()]
+        sets = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
+        d = spline.time_allocation(np.stack([s[0] for s in sets]), 2.0)
+        if client is not None:
+            got = {}
+            with tqdm(total=n, desc="planning (cluster)", unit="set", disable=not progress) as bar:
+                for i, res in results_as_completed(client, plan_set, [(p, y) for p, y in sets], list(range(n))):
+                    got[i] = res
+                    bar.update()
+            plans = [got[i] for i in range(n)]
+        elif workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
+            with process_pool(workers) as pool:
+                plans = list(tqdm(pool.map(plan_set, [p for p, _ in sets], [y for _, y in sets]), total=n, desc="planning",
+                                  unit="set", disable=not progress))
+        else:
+            plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
     C = {k: np.stack([p[k][0] for p in plans]) for k in names}
     times = {k: np.array([p[k][1] for p in plans]) for k in names}
     fallback = {k: np.array([p[k][2] for p in plans]) for k in names}

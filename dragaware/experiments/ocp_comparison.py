@@ -27,6 +27,7 @@ finish. ``--from-rows DIR`` rebuilds the tables, checks and figure from an earli
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
@@ -37,6 +38,7 @@ import numpy as np
 
 import dragaware as da
 from dragaware import dynamics, spline
+from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import read_json, write_atomic, write_json
 from dragaware.layered.minsnap import minsnap_coefficients
@@ -221,33 +223,23 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     """
     from tqdm.auto import tqdm
 
-    client = None
-    if scheduler:
-        from ..cluster import connect
-
-        client = connect(scheduler)  # before anything is written
     out = Path(out)
     config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
               "model": "bundled rho_bar = 0" if model is None else str(model), "weight": da.api.DEFAULT_WEIGHT}
-    try:
+    with contextlib.ExitStack() as stack:
+        client = stack.enter_context(scheduler_client(scheduler))  # before anything is written
         per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")
-    except InputError:
+        (out / "sets").mkdir(parents=True, exist_ok=True)
+        sets = keyframe_sets(n, seed)
+        todo = [i for i in range(n) if i not in per_set]
+        args = [(i, *sets[i], rhos, max_iter, model) for i in todo]
+        bar = stack.enter_context(tqdm(total=n, initial=n - len(todo), desc="keyframe sets", unit="set",
+                                       disable=not progress))
         if client is not None:
-            client.close()
-        raise
-    (out / "sets").mkdir(parents=True, exist_ok=True)
-    sets = keyframe_sets(n, seed)
-    todo = [i for i in range(n) if i not in per_set]
-    bar = tqdm(total=n, initial=n - len(todo), desc="keyframe sets", unit="set", disable=not progress)
-    args = [(i, *sets[i], rhos, max_iter, model) for i in todo]
-    pool = None
-    try:
-        if client is not None:
-            from ..cluster import results_as_completed
-
             work = results_as_completed(client, compare_one, args, todo)
         elif workers > 1 and len(todo) > 1:
             pool = process_pool(min(workers, len(todo)))
+            stack.callback(pool.shutdown, cancel_futures=True)  # an interrupted run does not wait for the queue
             work = pool_results_as_completed(pool, compare_one, args, todo)
         else:
             work = zip(todo, (compare_one(*a) for a in args))
@@ -258,12 +250,6 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
             rows = [r for k in sorted(per_set) for r in per_set[k]]
             write_atomic(out / "rows.csv", _csv(rows))
             bar.update()
-    finally:
-        bar.close()
-        if client is not None:
-            client.close()
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
     rows = [r for k in sorted(per_set) for r in per_set[k]]
     write_atomic(out / "rows.csv", _csv(rows))
     write_json(out / "config.json", {"n": n, **config})

@@ -27,6 +27,7 @@ import numpy as np
 import dragaware as da
 from dragaware import dynamics, spline
 from dragaware.api import load_model, model_casadi
+from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
 from dragaware.layered import planner as pl
@@ -96,41 +97,32 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
     flies on a worker (configuration_flights), the rest runs here."""
     import matplotlib.pyplot as plt
 
-    client = None
-    if scheduler:
-        from ..cluster import connect
+    with scheduler_client(scheduler) as client:  # before anything is written
+        out, noise, d, problem = _setup(n, seed, out)
+        base = _fly(problem.c0, d, "se3", noise, seed)
+        drag = _fly(problem.c0, d, "se3-drag", noise, seed)
+        rows = [_summary("minsnap", *base, base[0], base[1]), _summary("minsnap+drag", *drag, base[0], base[1])]
+        ratios = {"minsnap+drag": drag[0] / base[0]}
+        plans = {}
+        models = models or {r: da.bundled_model(r) for r in rho_bars}
+        configs = [(p, r, w) for p in planners for r in models for w in weights]
+        bar = None
+        if progress:
+            from tqdm import tqdm
 
-        client = connect(scheduler)  # before anything is written
-
-    out, noise, d, problem = _setup(n, seed, out)
-    base = _fly(problem.c0, d, "se3", noise, seed)
-    drag = _fly(problem.c0, d, "se3-drag", noise, seed)
-    rows = [_summary("minsnap", *base, base[0], base[1]), _summary("minsnap+drag", *drag, base[0], base[1])]
-    ratios = {"minsnap+drag": drag[0] / base[0]}
-    plans = {}
-    models = models or {r: da.bundled_model(r) for r in rho_bars}
-    configs = [(p, r, w) for p in planners for r in models for w in weights]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(configs), desc="planner configurations", unit="config")
-    args = [(n, seed, planner, models[r], w) for planner, r, w in configs]
-    if client is not None:
-        from ..cluster import results_as_completed
-
-        work = results_as_completed(client, configuration_flights, args, list(range(len(configs))))
-    else:
-        work = ((k, _configuration(problem, d, seed, *a[2:])) for k, a in enumerate(args))
-    done = {}
-    for k, result in work:
-        done[k] = result
+            bar = tqdm(total=len(configs), desc="planner configurations", unit="config")
+        args = [(n, seed, planner, models[r], w) for planner, r, w in configs]
+        if client is not None:
+            work = results_as_completed(client, configuration_flights, args, list(range(len(configs))))
+        else:
+            work = ((k, _configuration(problem, d, seed, *a[2:])) for k, a in enumerate(args))
+        done = {}
+        for k, result in work:
+            done[k] = result
+            if bar is not None:
+                bar.update()
         if bar is not None:
-            bar.update()
-    if bar is not None:
-        bar.close()
-    if client is not None:
-        client.close()
+            bar.close()
     for k, (planner, r, w) in enumerate(configs):  # in configuration order, wherever they ran
         C, flown, fallback, times = done[k]
         name = f"{planner} rho_bar={r:g} w={w:g}"

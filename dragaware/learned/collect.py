@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +24,8 @@ from .. import spline
 from ..layered.rollout import RHO_BARS, rollout
 from ..vehicle import CRAZYFLIE_PAPER, Vehicle
 from ..errors import InputError
-from ..processes import process_pool
+from ..cluster import results_as_completed, scheduler_client
+from ..processes import pool_results_as_completed, process_pool
 from . import dataset as ds
 from .sampling import SamplerConfig, sample_plans
 
@@ -144,16 +144,8 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
     ``scheduler``: address of a Dask distributed scheduler; the shards are then computed on its
     workers and written here, byte-identical to a local run (see :mod:`dragaware.cluster`).
     """
-    client = None
-    if scheduler:
-        from ..cluster import connect
-
-        client = connect(scheduler)  # before anything is written: an unreachable scheduler leaves no output
-    try:
+    with scheduler_client(scheduler) as client:
         return _collect(config, folder, workers, progress, client)
-    finally:
-        if client is not None:
-            client.close()
 
 
 def _collect(config: CollectConfig, folder, workers: int, progress: bool, client) -> "ds.Dataset":
@@ -189,8 +181,6 @@ def _collect(config: CollectConfig, folder, workers: int, progress: bool, client
 
     try:
         if todo and client is not None:
-            from ..cluster import results_as_completed
-
             for i, records in results_as_completed(client, compute_shard, [(config, i) for i in todo], todo):
                 finish(i, records)
         elif todo and workers <= 1:
@@ -200,9 +190,8 @@ def _collect(config: CollectConfig, folder, workers: int, progress: bool, client
             _warm_compile(config)
             threads = threads_per_worker(workers)
             with process_pool(workers) as pool:
-                futures = {pool.submit(compute_shard, config, i, threads): i for i in todo}
-                for fut in as_completed(futures):
-                    finish(futures[fut], fut.result())
+                for i, records in pool_results_as_completed(pool, compute_shard, [(config, i, threads) for i in todo], todo):
+                    finish(i, records)
     finally:
         if bar is not None:
             bar.close()
