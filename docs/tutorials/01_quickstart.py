@@ -18,7 +18,6 @@
 
 # %%
 import matplotlib.pyplot as plt
-import numpy as np
 
 import dragaware as da
 

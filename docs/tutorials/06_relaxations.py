@@ -26,7 +26,6 @@
 import time
 
 import matplotlib.pyplot as plt
-import numpy as np
 
 import dragaware as da
 from dragaware import spline
