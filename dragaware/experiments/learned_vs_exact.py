@@ -26,13 +26,13 @@ from pathlib import Path
 import numpy as np
 
 import dragaware as da
-from dragaware import bundled_model, spline
+from dragaware import bundled_model
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import write_atomic, write_json
 from dragaware.layered.rollout import RHO_BARS, rollout
-from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.processes import process_pool
+from dragaware.experiments.paper_setup import evaluation_sets
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
 
@@ -78,18 +78,18 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         names = [p[0] for p in planners()]
-        sets = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
-        d = spline.time_allocation(np.stack([s[0] for s in sets]), 2.0)
+        pts, yaw, d = evaluation_sets(n, seed)
+        sets = list(zip(pts, yaw))
         if client is not None:
             got = {}
             with tqdm(total=n, desc="planning (cluster)", unit="set", disable=not progress) as bar:
-                for i, res in results_as_completed(client, plan_set, [(p, y) for p, y in sets], list(range(n))):
+                for i, res in results_as_completed(client, plan_set, sets, list(range(n))):
                     got[i] = res
                     bar.update()
             plans = [got[i] for i in range(n)]
         elif workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
             with process_pool(workers) as pool:
-                plans = list(tqdm(pool.map(plan_set, [p for p, _ in sets], [y for _, y in sets]), total=n, desc="planning",
+                plans = list(tqdm(pool.map(plan_set, pts, yaw), total=n, desc="planning",
                                   unit="set", disable=not progress))
         else:
             plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
