@@ -30,7 +30,8 @@ test: venv
 demo: venv
 	$(BIN)/dragaware demo --out out/demo
 
-# The paper's figures and our tables at the paper's evaluation size, into results/ (about 17 minutes).
+# The paper's figures and our tables at the paper's evaluation size, into results/ (the tables with the OCP
+# comparison are most of it: 546 s measured with the default 2 worker processes, 837 s with one).
 reproduce: venv
 	$(BIN)/dragaware reproduce --out results
 

@@ -5,8 +5,9 @@ rotors, the one with the median saturated fraction (the lower middle one for an 
 index on ties): a typical saturating set. The rule looks at the baseline only, never at our result,
 so the showcase is not chosen for how well we do on it. (The first rule, the largest saturated
 fraction, picked keyframes that neither plan can fly: both lose the vehicle. ``pick_extreme`` keeps
-it for comparison.) Figure 2a also reports every saturating set; the tables and figure 2b all sets. Three flights of it: min-snap with ``se3`` ("minsnap"), min-snap with
-``se3-drag`` ("minsnap+drag") and ours with ``se3``, on the set's own noise stream.
+it for comparison.) Figure 2a also reports every saturating set; the tables and figure 2b all sets.
+Three flights of it: min-snap with ``se3`` ("minsnap"), min-snap with ``se3-drag`` ("minsnap+drag")
+and ours with ``se3``, on the set's own noise stream.
 """
 
 from __future__ import annotations
