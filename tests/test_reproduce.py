@@ -73,6 +73,14 @@ def test_tables_hand_the_ocp_comparison_resume_and_the_run_s_model(tmp_path, mon
         (2, False, None, 1), (2, True, retrained[0.0], 1), (2, False, None, 2)]
 
 
+def test_reproduce_with_an_unreachable_scheduler_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    out = tmp_path / "r"
+    assert main(["reproduce", "--quick", "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.startswith("error: cannot reach the Dask scheduler")
+    assert not out.exists()
+
+
 def test_reproduce_cli_reports_a_bad_output_folder(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")

@@ -16,6 +16,7 @@ import json
 import time
 from pathlib import Path
 
+from ..cluster import scheduler_client
 from ..errors import InputError
 from ..io import write_json
 from . import fig1a, fig1b, fig2a, fig2b, tables
@@ -64,6 +65,9 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
     unknown = [n for n in only if n not in EXPERIMENTS]
     if unknown:
         raise InputError(f"unknown experiment(s) {', '.join(unknown)}; choose from {', '.join(EXPERIMENTS)}")
+    if scheduler and "tables" in only and size.ocp_sets:
+        with scheduler_client(scheduler):  # reachable? asked before anything is written; the tables connect again
+            pass
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
