@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from dragaware.sim.closed_loop import ClosedLoop
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from rotorpy_oracle import fly_rotorpy  # noqa: E402
+from dragaware.rotorpy_oracle import fly_rotorpy  # noqa: E402
 
 from dragaware import dynamics, spline  # noqa: E402
 from dragaware.learned.sampling import SamplerConfig, sample_plans  # noqa: E402
@@ -33,7 +35,7 @@ def rotorpy_seconds_per_flight(n_flights=5):
     t0 = time.perf_counter()
     for i in range(n_flights):
         x0 = dynamics.hover_state(CRAZYFLIE_PAPER, pts[i, 0], yaw[i, 0])
-        n = int(np.ceil(d[i].sum() / 0.01 - 1e-9)) + 1
+        n = ClosedLoop().n_samples(d[i].sum())
         fly_rotorpy(CRAZYFLIE_PAPER, C[i], spline.knot_times(d[i]), n, integrator_kwargs={"method": "RK45"}, x0=x0)
     return (time.perf_counter() - t0) / n_flights
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state  # noqa: E402
+from dragaware.rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state  # noqa: E402
 
 from dragaware import dynamics  # noqa: E402
 from dragaware.vehicle import CRAZYFLIE_PAPER  # noqa: E402

@@ -13,12 +13,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import random_keyframes  # noqa: E402
-from rotorpy_oracle import fly_rotorpy  # noqa: E402
+from dragaware.rotorpy_oracle import fly_rotorpy  # noqa: E402
 from test_closed_loop import _hopf_yaw, _labels_from  # noqa: E402
 
 from dragaware import dynamics, spline  # noqa: E402
-from dragaware.layered.minsnap import minsnap_coefficients  # noqa: E402
-from dragaware.layered.rollout import rollout  # noqa: E402
+from dragaware.planners.minsnap import minsnap_coefficients  # noqa: E402
+from dragaware.sim.closed_loop import ClosedLoop  # noqa: E402
+from dragaware.sim.rollout import rollout  # noqa: E402
 from dragaware.vehicle import CRAZYFLIE_PAPER  # noqa: E402
 
 
@@ -40,7 +41,7 @@ def main(n_flights: int = 20):
         worst = max(worst, float(np.abs(ours - theirs).max()))
     out["minsnap_max_abs_error"] = worst
     for controller in ("se3", "se3-drag"):
-        r = rollout(C, d, controller=controller)
+        r = rollout(C, d, ClosedLoop(controller=controller))
         stats = {"calm": [], "saturating": [], "label_rel": [], "crash_flags_agree": True}
         for i in range(n_flights):
             n = int(r.n_total[i])

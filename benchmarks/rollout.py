@@ -15,12 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from dragaware.sim.closed_loop import ClosedLoop
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import random_keyframes  # noqa: E402
 
 from dragaware import dynamics, spline  # noqa: E402
-from dragaware.layered.minsnap import minsnap_coefficients  # noqa: E402
-from dragaware.layered.rollout import rollout  # noqa: E402
+from dragaware.planners.minsnap import minsnap_coefficients  # noqa: E402
+from dragaware.sim.rollout import RolloutOptions, rollout  # noqa: E402
 from dragaware.vehicle import CRAZYFLIE_PAPER  # noqa: E402
 
 
@@ -31,19 +33,19 @@ def _plans(n, seed=0):
 
 
 def _rate(C, d, backend, **kw):
-    rollout(C[:1], d[:1], backend=backend, record=False)  # build / load the compiled code first
+    rollout(C[:1], d[:1], options=RolloutOptions(record=False, backend=backend))  # build / load the compiled code first
     t0 = time.perf_counter()
-    r = rollout(C, d, backend=backend, record=False, **kw)
+    r = rollout(C, d, options=RolloutOptions(record=False, backend=backend, **kw))
     return float(r.n_flown.sum() / (time.perf_counter() - t0))
 
 
 def _rotorpy_rate(C, d, n_flights):
-    from rotorpy_oracle import fly_rotorpy
+    from dragaware.rotorpy_oracle import fly_rotorpy
 
     steps, t0 = 0, time.perf_counter()
     for i in range(n_flights):
         x0 = dynamics.hover_state(CRAZYFLIE_PAPER, C[i, 0, :3, 0], C[i, 0, 3, 0])
-        n = int(np.ceil(d[i].sum() / 0.01 - 1e-9)) + 1
+        n = ClosedLoop().n_samples(d[i].sum())
         X, _ = fly_rotorpy(CRAZYFLIE_PAPER, C[i], spline.knot_times(d[i]), n, integrator_kwargs={"method": "RK45"}, x0=x0)
         steps += len(X)
     return steps / (time.perf_counter() - t0)

@@ -7,14 +7,14 @@
 """
 
 from .api import Plan, Rollout, plan, simulate
-from .layered.backends import single_threaded_blas
+from .control import SE3, Controller, SE3Drag, SE3Gains
 from .errors import InputError
+from .sim.closed_loop import ClosedLoop
 from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
 
-single_threaded_blas()  # the same bits from IPOPT locally, in worker processes and on Dask workers
-
 __version__ = "0.1.0"
-__all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle", "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD"]
+__all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle",
+           "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "ClosedLoop", "Controller", "SE3", "SE3Drag", "SE3Gains"]
 
 
 def __getattr__(name):  # the learning parts load only when asked for

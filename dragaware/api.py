@@ -1,7 +1,12 @@
-"""The Python API of CONTRACTS.md: ``plan``, ``simulate``, ``Plan``, ``Rollout``."""
+"""The Python API (see the interfaces page of the docs): ``plan``, ``simulate``, ``Plan``, ``Rollout``.
+
+This is where a model file is loaded and handed to a planner as its penalty; the planners
+themselves (:mod:`dragaware.planners`) never import the learned models.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -10,21 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from . import io, spline
+from .control import get_controller
 from .errors import InputError
 from .keyframes import validate_keyframes
-from .layered.closed_loop import SAMPLE
-from .layered.minsnap import minsnap_coefficients
-from .layered.rollout import FlightBatch, rho_index, rollout
-from .layered.se3 import CONTROLLERS
+from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem, true_objective
+from .sim.closed_loop import SAMPLE, ClosedLoop
+from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rollout
 from .vehicle import get_vehicle
 
 PLANNERS = ("minsnap", "pgd", "ipopt", "exact")
-# w chosen by experiments/planner_evaluation.py (1,000 test sets, experiments/results/): with the
-# default bundled model (rho_bar = 0) the paper's w = 1 leaves the plan at min-snap (median ratio
-# 1.000); w = 1000 is the largest weight that still improves at least 70% of the sets (PGD: median
-# position-error ratio 0.920, 71.8% improved, no crash); w = 10000 lowers the median to 0.892 but
-# improves only 65%.
-DEFAULT_WEIGHT = 1000.0
 _MODELS: dict = {}
 
 
@@ -109,42 +108,104 @@ class Plan:
 
 
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False,
-         iterations: int | None = None, form: str | None = None, hessian: str | None = None,
+         controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
          start: str | None = None, smoothing="default") -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
     A c = b with g the learned penalty ``model`` (a model folder, a TrackingCostModel, or None for
     the bundled rho_bar = 0 model); or ``exact``, which puts the simulated noiseless flight's own
-    cost(rho_bar) in place of g (layered/exact.py; ``model`` then only picks rho_bar, vehicle and
-    controller, default 0, crazyflie-paper, se3). ``verify`` flies the candidate and min-snap (nominal vehicle, no
-    noise) and returns the one with the lower true objective c'Hc + weight * cost(rho_bar).
-    ``iterations``: PGD iterations (default 30) or IPOPT's iteration limit (default 30); ``form``
-    (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant,
-    ``start`` its start (``pgd``, the default, or ``minsnap``) and ``smoothing`` the softplus beta that
-    smooths the network's ReLU for IPOPT (None: as trained); the result is judged by the network as
-    trained (layered/planner.py).
+    cost(rho_bar) in place of g (``model`` then only picks rho_bar and the closed loop, default 0
+    and the paper's). ``controller`` (a Controller or ``se3`` / ``se3-drag``; default: the model's,
+    else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
+    ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and returns the one with
+    the lower true objective c'Hc + weight * cost(rho_bar). ``iterations``: PGD iterations (default
+    30) or IPOPT's iteration limit (30; exact planner 50); ``form`` (``reduced`` | ``full``) and
+    ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant, ``start`` its start (``pgd``,
+    the default, or ``minsnap``) and ``smoothing`` the softplus beta that smooths a ReLU network for
+    IPOPT (None: as trained); the result is judged by the network as trained.
     """
-    if planner not in PLANNERS:
-        raise InputError(f"unknown planner {planner!r}; available: {', '.join(PLANNERS)}")
+    try:
+        spec = get_planner(planner)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
     kf = validate_keyframes(points, yaw, v_avg)
     d = spline.time_allocation(kf.points, kf.v_avg)
-    if planner == "minsnap":
-        if model is not None or weight is not None or verify:
-            raise InputError("the min-snap planner takes no model, weight or verification")
-        t0 = time.perf_counter()
-        C = minsnap_coefficients(kf.points, kf.yaw, d)
-        elapsed = time.perf_counter() - t0
-        c = spline.coefficients_to_vector(C)
-        snap = float(c @ spline.snap_cost_matrix(d) @ c)
-        return Plan(
-            planner, kf.points, kf.yaw, d, C,
-            objective={"snap": snap, "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
-            status={"success": True, "fallback": False, "iterations": 0, "solve_time_s": elapsed, "message": ""},
-        )
-    if planner == "exact":
-        return _plan_exact(kf, d, model, weight, verify, iterations)
-    return _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian, start, smoothing)
+    if spec.penalty == "none" and (model is not None or weight is not None or verify):
+        raise InputError("the min-snap planner takes no model, weight or verification")
+    given = {"pgd": {"iterations": iterations}, "ipopt": {"max_iter": iterations, "form": form, "hessian": hessian,
+             "start": start, "smoothing": None if smoothing == "default" else smoothing},
+             "exact": {"max_iter": iterations}}.get(planner, {})
+    if planner == "ipopt" and smoothing is None:
+        given["smoothing"] = _AS_TRAINED
+    try:
+        options = spec.make_options(**given)
+        if getattr(options, "smoothing", None) is _AS_TRAINED:
+            options = dataclasses.replace(options, smoothing=None)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    t0 = time.perf_counter()
+    problem = planning_problem(kf.points[None], kf.yaw[None], d[None])
+    w = _weight(weight, spec.default_weight) if spec.penalty != "none" else 0.0
+    loop, penalty, model_info = _penalty(spec, model, controller, len(d))
+    try:
+        C, statuses, _ = plan_problem(planner, problem, penalty, w, options)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    status = statuses[0]
+    if spec.penalty == "none":
+        status["solve_time_s"] = time.perf_counter() - t0
+        return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(C[0], len(d)),
+                    objective={"snap": status["snap"], "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
+                    status={k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")})
+    if spec.penalty == "exact":
+        status["tracking_cost_true"] = status.pop("tracking_cost_predicted")
+        if verify:  # the fallback rule has already compared true (noiseless, nominal) objectives
+            status["verify"] = {"candidate_true_objective": status["objective"],
+                                "minsnap_true_objective": status["minsnap_objective"],
+                                "kept": "minsnap" if status["fallback"] else "candidate"}
+        objective = {"snap": status["snap"], "tracking_cost_predicted": None,
+                     "tracking_cost_true": status["tracking_cost_true"], "weight": w}
+        return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(C[0], len(d)), objective, status, model_info)
+    chosen = C[0]
+    if verify:
+        chosen, status = _verify(problem, chosen, status, loop, penalty.rho_bar, w)
+    objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": float(penalty.predict(chosen[None])[0]),
+                 "weight": w}
+    return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
+
+
+_AS_TRAINED = object()  # smoothing=None asked for explicitly (None elsewhere means "the default")
+
+
+def _penalty(spec, model, controller, segments: int):
+    """(closed loop, penalty, the plan's ``model`` entry) for a planner spec: the API is where models
+    are loaded and handed to the planners."""
+    if spec.penalty == "none":
+        return None, ZeroPenalty(), None
+    if spec.penalty == "exact":
+        rho_bar, loop = 0.0, None
+        if model is not None:
+            learned = load_model(model)
+            rho_bar = learned.rho_bar
+            loop = learned.closed_loop() if controller is None else None
+        loop = loop or _closed_loop(controller)
+        return loop, ExactPenalty(loop, rho_bar), {
+            "path": None, "sha256": None, "rho_bar": rho_bar, "exact": True, "vehicle": loop.vehicle.name,
+            "controller": loop.controller.name, "closed_loop_digest": loop.digest()}
+    learned = load_model(model)
+    learned.check_fits(segments=segments, degree=7)
+    loop = learned.closed_loop() if controller is None else _closed_loop(controller)
+    learned.check_closed_loop(loop)
+    meta = learned.meta
+    return loop, learned, {"path": meta.get("path"), "sha256": meta.get("weights_sha256"), "rho_bar": learned.rho_bar}
+
+
+def _closed_loop(controller) -> ClosedLoop:
+    try:
+        return ClosedLoop(controller=get_controller("se3" if controller is None else controller))
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
 
 
 def load_model(model=None):
@@ -162,129 +223,44 @@ def load_model(model=None):
     return _MODELS[key]
 
 
-# The exact planner's default weight, chosen by experiments/learned_vs_exact.py (200 test sets, noiseless):
-# median position error / min-snap's 0.678 at w = 1000, 0.471 at w = 1e4, never above 1 at either.
-EXACT_DEFAULT_WEIGHT = 1e4
-
-
-def _weight(weight, default: float = DEFAULT_WEIGHT) -> float:
+def _weight(weight, default: float) -> float:
     w = default if weight is None else weight
     if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
         raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
     return float(w)
 
 
-def _plan_exact(kf, d, model, weight, verify, iterations) -> Plan:
-    """The exact planner: the tracking cost of the simulated flight itself, differentiated (layered/exact.py).
-    ``model``, if given, only chooses rho_bar, vehicle and controller (its network is not used)."""
-    from .layered import planner as pl
-    from .layered.exact import EXACT_MAX_ITER, TrueCost, solve_exact
-
-    rho_bar, vehicle, controller = 0.0, get_vehicle("crazyflie-paper"), "se3"
-    if model is not None:
-        meta = load_model(model).meta
-        rho_bar = float(meta["rho_bar"])
-        vehicle = get_vehicle(meta.get("vehicle", {}).get("name", "crazyflie-paper"))
-        controller = meta.get("controller", "se3")
-    w = _weight(weight, EXACT_DEFAULT_WEIGHT)
-    m = len(d)
-    problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
-    C, info = solve_exact(problem, w, vehicle, controller, rho_bar, iterations or EXACT_MAX_ITER)
-    judge = TrueCost(vehicle, controller, rho_bar, problem.durations)
-    C, statuses = pl.finalize(problem, judge, w, C, info)
-    status = statuses[0]
-    status["tracking_cost_true"] = status.pop("tracking_cost_predicted")
-    if verify:  # the fallback rule has already compared true (noiseless, nominal) objectives
-        status["verify"] = {"candidate_true_objective": status["objective"],
-                            "minsnap_true_objective": status["minsnap_objective"],
-                            "kept": "minsnap" if status["fallback"] else "candidate"}
-    coefficients = spline.vector_to_coefficients(C[0], m)
-    return Plan(
-        "exact", kf.points, kf.yaw, d, coefficients,
-        objective={"snap": status["snap"], "tracking_cost_predicted": None, "tracking_cost_true": status["tracking_cost_true"],
-                   "weight": w},
-        status=status,
-        model={"path": None, "sha256": None, "rho_bar": rho_bar, "exact": True,
-               "vehicle": vehicle.name, "controller": controller},
-    )
-
-
-def _plan_drag_aware(kf, d, planner, model, weight, verify, iterations, form, hessian, start, smoothing) -> Plan:
-    from .layered import planner as pl
-
-    model = load_model(model)
-    m = len(d)
-    model.check_fits(segments=m, degree=7)
-    w = _weight(weight)
-    if start is not None and start not in pl.IPOPT_STARTS:
-        raise InputError(f"unknown IPOPT start {start!r}; available: {', '.join(pl.IPOPT_STARTS)}")
-    problem = pl.planning_problem(kf.points[None], kf.yaw[None], d[None])
-    if planner == "pgd":
-        C, info = pl.solve_pgd(problem, model, w, iterations or pl.PGD_ITERATIONS)
-    else:
-        g = model_casadi(model, pl.IPOPT_SMOOTHING if smoothing == "default" else smoothing)
-        solver = pl.ipopt_planner(g, m, 7, form or pl.IPOPT_FORM, hessian or pl.IPOPT_HESSIAN,
-                                  iterations or pl.IPOPT_MAX_ITER)
-        C, info = pl.solve_ipopt(problem, model, w, solver, start or pl.IPOPT_START)
-    C, statuses = pl.finalize(problem, model, w, C, info)
-    status = statuses[0]
-    coefficients = spline.vector_to_coefficients(C[0], m)
-    if verify:
-        coefficients, status = _verify(model, problem, coefficients, status, w)
-    chosen = spline.coefficients_to_vector(coefficients)
-    snap = float(problem.snap(chosen[None])[0])
-    predicted = float(model.predict(chosen[None])[0])
-    meta = model.meta
-    return Plan(
-        planner, kf.points, kf.yaw, d, coefficients,
-        objective={"snap": snap, "tracking_cost_predicted": predicted, "weight": w},
-        status=status,
-        model={"path": meta.get("path"), "sha256": meta.get("weights_sha256"), "rho_bar": model.rho_bar},
-    )
-
-
-def model_casadi(model, smoothing: float | None = None):
-    """The model's CasADi function (optionally ReLU-smoothed), built once per model object and smoothing
-    (so solvers built on it are reused)."""
-    cache = model.__dict__.setdefault("_casadi_functions", {})
-    if smoothing not in cache:
-        cache[smoothing] = model.to_casadi(smoothing=smoothing)
-    return cache[smoothing]
-
-
-def _verify(model, problem, coefficients, status, weight):
-    """Fly candidate and min-snap (nominal vehicle, no noise); keep the lower true objective."""
-    meta = model.meta
-    vehicle = get_vehicle(meta.get("vehicle", {}).get("name", "crazyflie-paper"))
-    controller = meta.get("controller", "se3")
-    C0 = spline.vector_to_coefficients(problem.c0[0], problem.m)
-    both = np.stack([coefficients, C0])
-    runs = rollout(both, np.repeat(problem.durations, 2, axis=0), vehicle, controller, 0.0, record=False,
-                   rho_bars=(model.rho_bar,))
-    vectors = spline.coefficients_to_vector(both)
-    snaps = np.einsum("bi,ij,bj->b", vectors, problem.H[0], vectors)
-    true = snaps + weight * runs.labels[:, 0]
+def _verify(problem, candidate, status, loop, rho_bar, weight):
+    """Fly candidate and min-snap (the closed loop, nominal vehicle, no noise); keep the lower true objective."""
+    both = np.stack([candidate, problem.c0[0]])
+    pair = dataclasses.replace(problem, **{k: np.repeat(getattr(problem, k), 2, axis=0) for k in _BATCHED})
+    true, _, flights = true_objective(pair, both, loop, rho_bar, weight)
+    cost, err = flights.labels[:, 0], flights.position_error
     keep_candidate = bool(true[0] < true[1])
     status = dict(status)
     status["verify"] = {
-        "candidate_true_cost": float(runs.labels[0, 0]), "minsnap_true_cost": float(runs.labels[1, 0]),
+        "candidate_true_cost": float(cost[0]), "minsnap_true_cost": float(cost[1]),
         "candidate_true_objective": float(true[0]), "minsnap_true_objective": float(true[1]),
-        "candidate_position_error": float(runs.position_error[0]), "minsnap_position_error": float(runs.position_error[1]),
+        "candidate_position_error": float(err[0]), "minsnap_position_error": float(err[1]),
         "kept": "candidate" if keep_candidate else "minsnap",
-        "vehicle": vehicle.name, "controller": controller, "rho_bar": model.rho_bar,
+        "vehicle": loop.vehicle.name, "controller": loop.controller.name, "rho_bar": rho_bar,
     }
     if not keep_candidate and not status["fallback"]:
         status["fallback"] = True
         status["message"] = "verification: min-snap flies with a lower true objective; returned min-snap"
-    return (coefficients if keep_candidate else C0), status
+    return (candidate if keep_candidate else problem.c0[0]), status
+
+
+_BATCHED = ("points", "yaw", "durations", "H", "A", "b", "c0", "N", "P", "A_pinv")
 
 
 class Rollout:
     """One closed-loop flight of a plan: states, samples, labels and the evaluation metrics."""
 
-    def __init__(self, plan: Plan, batch: FlightBatch, controller: str, vehicle, motor_noise: float, seed: int):
+    def __init__(self, plan: Plan, batch: FlightBatch, loop: ClosedLoop, motor_noise: float, seed: int):
         n = int(batch.n_flown[0])
-        self.plan, self.controller, self.vehicle = plan, controller, vehicle
+        self.plan, self.closed_loop = plan, loop
+        self.controller, self.vehicle = loop.controller.name, loop.vehicle
         self.motor_noise, self.seed = motor_noise, seed
         self.t = batch.t[:n]
         self.states = batch.states[0, :n]
@@ -296,7 +272,7 @@ class Rollout:
         self.crashed = bool(batch.crashed[0])
 
     def cost(self, rho_bar: float) -> float:
-        """Tracking cost label cost(rho_bar) of DESIGN.md, rho_bar in (0, 0.1, 0.5, 1)."""
+        """Tracking cost label cost(rho_bar) (the docs' interfaces page), rho_bar in (0, 0.1, 0.5, 1)."""
         try:
             return float(self.labels[rho_index(self.rho_bars, rho_bar)])
         except ValueError as exc:
@@ -310,7 +286,7 @@ class Rollout:
         """Distance (m) between the vehicle and each keyframe at its keyframe time (NaN after a crash)."""
         out = []
         for tk, w in zip(self.plan.t_keyframes, self.plan.waypoints):
-            k = int(round(tk / 0.01))
+            k = int(round(tk / self.closed_loop.dt))
             out.append(float(np.linalg.norm(self.states[k, 0:3] - w)) if k < len(self.states) else float("nan"))
         return out
 
@@ -338,17 +314,16 @@ class Rollout:
         io.write_atomic(path, io.csv_text(io.LOG_COLUMNS, self.log_rows()))
 
 
-def simulate(plan: Plan, controller: str = "se3", motor_noise: float | None = 0.0, seed: int = 0,
+def simulate(plan: Plan, controller="se3", motor_noise: float | None = 0.0, seed: int = 0,
              vehicle="crazyflie-paper", backend: str = "auto") -> Rollout:
-    """Fly a plan closed-loop at 100 Hz. ``motor_noise`` in rad/s (None: the vehicle preset's value)."""
-    if controller not in CONTROLLERS:
-        raise InputError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
+    """Fly a plan closed-loop at 100 Hz. ``controller``: a Controller (``da.SE3(gains=...)``) or
+    ``se3`` / ``se3-drag``; ``motor_noise`` in rad/s (None: the vehicle preset's value)."""
     try:
-        vehicle = get_vehicle(vehicle)
+        loop = ClosedLoop(get_vehicle(vehicle), get_controller(controller))
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    noise = vehicle.motor_noise_std if motor_noise is None else float(motor_noise)
+    noise = loop.vehicle.motor_noise_std if motor_noise is None else float(motor_noise)
     if not math.isfinite(noise) or noise < 0:
         raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")
-    batch = rollout(plan.coefficients, plan.durations, vehicle, controller, noise, seed, backend=backend)
-    return Rollout(plan, batch, controller, vehicle, noise, seed)
+    batch = rollout(plan.coefficients, plan.durations, loop, MotorNoise(noise, seed), options=RolloutOptions(backend=backend))
+    return Rollout(plan, batch, loop, noise, seed)

@@ -30,7 +30,7 @@ def _finite_float(text: str) -> float:
 def _build_parser() -> argparse.ArgumentParser:
     from .api import PLANNERS
     from .ocp.guess import GUESSES
-    from .layered.se3 import CONTROLLERS
+    from .control import CONTROLLER_NAMES as CONTROLLERS
     from .vehicle import PRESETS
 
     p = _Parser(prog="dragaware", description="Drag-aware quadrotor trajectory planning.")
@@ -141,6 +141,7 @@ def _simulate(args) -> None:
 def _collect(args) -> None:
     from .learned.collect import CollectConfig, collect
     from .learned.sampling import SamplerConfig
+    from .sim.closed_loop import ClosedLoop
     from .vehicle import get_vehicle
 
     try:
@@ -153,8 +154,8 @@ def _collect(args) -> None:
         raise InputError("--rho-bar takes 1 to 16 non-negative numbers")
     try:
         config = CollectConfig(
-            n=args.n, seed=args.seed, shard_size=args.shard_size, vehicle=get_vehicle(args.vehicle),
-            controller=args.controller, rho_bars=rho, motor_noise=args.motor_noise,
+            n=args.n, seed=args.seed, shard_size=args.shard_size,
+            closed_loop=ClosedLoop(get_vehicle(args.vehicle), args.controller), rho_bars=rho, motor_noise=args.motor_noise,
             sampler=SamplerConfig.test_set() if args.test_set else SamplerConfig(),
         )
     except ValueError as exc:

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import api, io
 from .errors import InputError
+from .sim.closed_loop import SAMPLE_PERIOD_S
 
 EXAMPLE = "example_keyframes.json"
 DRAG_AWARE = ("pgd", "ipopt")
@@ -66,12 +67,12 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
           f"{plan.duration:.2f} s, vehicle crazyflie-paper, motor noise {runs['min-snap + se3'].motor_noise:g} rad/s, seed {seed}")
     print(table)
 
-    ref = plan.evaluate(np.arange(0, plan.duration + 1e-9, 0.01))
+    ref = plan.evaluate(np.arange(0, plan.duration + 1e-9, SAMPLE_PERIOD_S))
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*ref[:, :3].T, "k:", label="reference (min-snap)")
     for name in DRAG_AWARE:
-        ax.plot(*plans[name].evaluate(np.arange(0, plans[name].duration + 1e-9, 0.01))[:, :3].T, ":", label=f"reference ({name})")
+        ax.plot(*plans[name].evaluate(np.arange(0, plans[name].duration + 1e-9, SAMPLE_PERIOD_S))[:, :3].T, ":", label=f"reference ({name})")
     for c, r in runs.items():
         ax.plot(*r.states[:, :3].T, label=f"flown, {c}")
     ax.scatter(*kf.points.T, c="r", marker="o", label="keyframes")

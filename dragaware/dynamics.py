@@ -24,26 +24,11 @@ import math
 import casadi as ca
 import numpy as np
 
+from .geometry import quat_derivative, quat_to_rotmat, yaw_quaternion
 from .vehicle import Vehicle
 
 N_STATE = 17
 P, V, Q, W, ETA = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
-
-
-def quat_to_rotmat(q):
-    """Rotation matrix (body to world) of a unit quaternion (qx, qy, qz, qw)."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
-    )
-
-
-def quat_derivative(q, w):
-    """Time derivative of a scalar-last quaternion under body rates w (rad/s)."""
-    qv, qw = q[0:3], q[3]
-    return ca.vertcat(0.5 * (qw * w + ca.cross(qv, w)), -0.5 * ca.dot(qv, w))
 
 
 def norm_with_zero_derivative_at_zero(v):
@@ -157,10 +142,15 @@ def step_function(vehicle: Vehicle, dt: float = 0.01, substeps: int = 2, method:
     return ca.Function("step", [x, u], [x_next], ["x", "eta_cmd"], ["x_next"])
 
 
-def hover_state(vehicle: Vehicle, position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
-    """State (17,) hovering at ``position`` (m) with heading ``yaw`` (rad), rotors at hover speed."""
+def hover_state(vehicle: Vehicle, position=(0.0, 0.0, 0.0), yaw=0.0):
+    """State (17,) hovering at ``position`` (m) with heading ``yaw`` (rad), rotors at hover speed.
+
+    NumPy for numbers; a CasADi column for symbolic position or yaw (the exact planner's start)."""
+    if isinstance(position, (ca.SX, ca.MX)) or isinstance(yaw, (ca.SX, ca.MX)):
+        return ca.vertcat(position, ca.DM.zeros(3), *yaw_quaternion(yaw), ca.DM.zeros(3),
+                          ca.DM.ones(4) * vehicle.hover_rotor_speed)
     x = np.zeros(N_STATE)
     x[P] = position
-    x[Q] = (0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2))
+    x[Q] = yaw_quaternion(yaw)
     x[ETA] = vehicle.hover_rotor_speed
     return x

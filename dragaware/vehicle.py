@@ -156,19 +156,4 @@ def get_vehicle(name: str | Vehicle) -> Vehicle:
         raise ValueError(f"unknown vehicle {name!r}; presets: {', '.join(PRESETS)}") from None
 
 
-@dataclass(frozen=True)
-class SE3Gains:
-    """Gains of the paper's SE(3) controller (Lee et al.), as RotorPy's defaults with kp_att 544."""
-
-    kp_pos: tuple[float, float, float] = (6.5, 6.5, 15.0)
-    kd_pos: tuple[float, float, float] = (4.0, 4.0, 9.0)
-    kp_att: float = 544.0
-    kd_att: float = 46.64
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-PAPER_GAINS = SE3Gains()
-
-__all__ = ["Vehicle", "SE3Gains", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "PRESETS", "PAPER_GAINS", "get_vehicle", "GRAVITY"]
+__all__ = ["Vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "PRESETS", "get_vehicle", "GRAVITY"]

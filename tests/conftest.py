@@ -9,7 +9,7 @@ from hypothesis import settings
 sys.path.insert(0, str(Path(__file__).parent))
 
 from dragaware import spline  # noqa: E402
-from dragaware.layered.minsnap import minsnap_coefficients  # noqa: E402
+from dragaware.planners.minsnap import minsnap_coefficients  # noqa: E402
 
 # `make test` draws the same hypothesis examples on every run, so CI passes or fails on the code
 # alone; HYPOTHESIS_PROFILE=explore draws fresh ones, 20 times as many, to hunt for new cases.

@@ -3,16 +3,17 @@
 import numpy as np
 import pytest
 
-from rotorpy_oracle import fly_rotorpy
+from dragaware.rotorpy_oracle import fly_rotorpy
 from dragaware import dynamics, spline
-from dragaware.layered.closed_loop import SAMPLE
-from dragaware.layered.rollout import RHO_BARS, rollout
+from dragaware.sim.closed_loop import SAMPLE
+from dragaware.sim.closed_loop import ClosedLoop
+from dragaware.sim.rollout import RHO_BARS, SUMMARY_ONLY, MotorNoise, RolloutOptions, rollout
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
 
 def _picks(flight_pool):
     pts, yaw, dur, C = flight_pool
-    r = rollout(C, dur, record=False)
+    r = rollout(C, dur, options=SUMMARY_ONLY)
     calm = [i for i in range(len(C)) if r.saturated_fraction[i] == 0][:2]
     saturating = [i for i in range(len(C)) if r.saturated_fraction[i] > 0.02][:2]
     assert len(calm) == 2 and len(saturating) == 2
@@ -48,7 +49,7 @@ def test_closed_loop_matches_rotorpy(flight_pool, controller):
     calm, saturating = _picks(flight_pool)
     for i in calm + saturating:
         tk = spline.knot_times(dur[i])
-        ours = rollout(C[i], dur[i], controller=controller, backend="compiled")
+        ours = rollout(C[i], dur[i], ClosedLoop(controller=controller), options=RolloutOptions(backend="compiled"))
         n = int(ours.n_total[0])
         x0 = dynamics.hover_state(CRAZYFLIE_PAPER, C[i, 0, :3, 0], C[i, 0, 3, 0])
         X, controls = fly_rotorpy(CRAZYFLIE_PAPER, C[i], tk, n, controller == "se3-drag", x0=x0)
@@ -65,8 +66,8 @@ def test_closed_loop_matches_rotorpy(flight_pool, controller):
 
 def test_compiled_equals_evaluator_with_noise(flight_pool):
     pts, yaw, dur, C = flight_pool
-    a = rollout(C[:12], dur[:12], motor_noise=100.0, seed=7, backend="compiled")
-    b = rollout(C[:12], dur[:12], motor_noise=100.0, seed=7, backend="casadi")
+    a = rollout(C[:12], dur[:12], noise=MotorNoise(100.0, 7), options=RolloutOptions(backend="compiled"))
+    b = rollout(C[:12], dur[:12], noise=MotorNoise(100.0, 7), options=RolloutOptions(backend="casadi"))
     np.testing.assert_array_equal(a.n_flown, b.n_flown)
     np.testing.assert_allclose(a.labels, b.labels, rtol=1e-9)
     scale = np.nanmax(np.abs(b.states), axis=(0, 1))
@@ -76,12 +77,12 @@ def test_compiled_equals_evaluator_with_noise(flight_pool):
 
 def test_noise_stream_does_not_depend_on_batch_layout(flight_pool):
     pts, yaw, dur, C = flight_pool
-    whole = rollout(C[:10], dur[:10], motor_noise=100.0, seed=3, record=False)
-    part = rollout(C[4:7], dur[4:7], motor_noise=100.0, seed=3, flight_index=np.arange(4, 7), record=False)
+    whole = rollout(C[:10], dur[:10], noise=MotorNoise(100.0, 3), options=SUMMARY_ONLY)
+    part = rollout(C[4:7], dur[4:7], noise=MotorNoise(100.0, 3, np.arange(4, 7)), options=SUMMARY_ONLY)
     np.testing.assert_array_equal(whole.labels[4:7], part.labels)
-    again = rollout(C[:10], dur[:10], motor_noise=100.0, seed=3, record=False, threads=1)
+    again = rollout(C[:10], dur[:10], noise=MotorNoise(100.0, 3), options=RolloutOptions(record=False, threads=1))
     np.testing.assert_array_equal(whole.labels, again.labels)
-    other = rollout(C[:10], dur[:10], motor_noise=100.0, seed=4, record=False)
+    other = rollout(C[:10], dur[:10], noise=MotorNoise(100.0, 4), options=SUMMARY_ONLY)
     assert not np.array_equal(whole.labels, other.labels)
 
 
@@ -93,11 +94,11 @@ def test_crash_is_flagged_and_label_completed():
     strong = dataclasses.replace(CRAZYFLIE_PAPER, rotor_speed_max=1e5)
     pts = np.array([[0, 0, 0], [30.0, 0, 0], [30, 0.5, 0], [30, 0.5, 0.6]])
     d = np.array([0.5, 0.5, 0.5])
-    from dragaware.layered.minsnap import minsnap_coefficients
+    from dragaware.planners.minsnap import minsnap_coefficients
 
     C = minsnap_coefficients(pts, np.zeros(4), d)
     for backend in ("compiled", "casadi"):
-        r = rollout(C, d, vehicle=strong, backend=backend)
+        r = rollout(C, d, ClosedLoop(strong), options=RolloutOptions(backend=backend))
         assert r.crashed[0] and r.n_flown[0] < r.n_total[0]
         assert np.isfinite(r.labels).all() and np.isfinite(r.position_error).all()
         flown = r.samples[0, : r.n_flown[0]]
@@ -109,14 +110,14 @@ def test_crash_is_flagged_and_label_completed():
 
 def test_hummingbird_flies_as_in_rotorpy():
     """Nothing is wired to the Crazyflie: the 0.5 kg Hummingbird, with translational lift, agrees too."""
-    from dragaware.layered.minsnap import minsnap_coefficients
+    from dragaware.planners.minsnap import minsnap_coefficients
     from dragaware.vehicle import HUMMINGBIRD
 
     pts = np.array([[0, 0, 1.0], [1.5, 0.5, 1.5], [2.5, 2.0, 1.0], [1.0, 3.0, 2.0]])
     yaw = np.array([0, 0.4, -0.3, 0.2])
     d = spline.time_allocation(pts, 1.5)
     C = minsnap_coefficients(pts, yaw, d)
-    ours = rollout(C, d, vehicle=HUMMINGBIRD)
+    ours = rollout(C, d, ClosedLoop(HUMMINGBIRD))
     x0 = dynamics.hover_state(HUMMINGBIRD, pts[0], yaw[0])
     X, _ = fly_rotorpy(HUMMINGBIRD, C, spline.knot_times(d), int(ours.n_total[0]), x0=x0)
     assert len(X) == ours.n_flown[0] and not ours.crashed[0]
@@ -124,7 +125,7 @@ def test_hummingbird_flies_as_in_rotorpy():
 
 
 def test_no_compiler_falls_back_to_the_evaluator(flight_pool, monkeypatch, tmp_path):
-    from dragaware.layered import flyers
+    from dragaware.sim import flyers
 
     pts, yaw, dur, C = flight_pool
     monkeypatch.setenv("CC", "no-such-compiler")
@@ -132,12 +133,12 @@ def test_no_compiler_falls_back_to_the_evaluator(flight_pool, monkeypatch, tmp_p
     flyers.flyer.cache_clear()
     try:
         with pytest.warns(RuntimeWarning, match="falling back"):
-            slow = rollout(C[:3], dur[:3], backend="auto", substeps=3)
+            slow = rollout(C[:3], dur[:3], ClosedLoop(substeps=3), options=RolloutOptions(backend="auto"))
         with pytest.raises(RuntimeError, match="no C compiler"):
-            rollout(C[:3], dur[:3], backend="compiled", substeps=3)
+            rollout(C[:3], dur[:3], ClosedLoop(substeps=3), options=RolloutOptions(backend="compiled"))
     finally:
         flyers.flyer.cache_clear()
     monkeypatch.delenv("CC")
-    fast = rollout(C[:3], dur[:3], backend="compiled", substeps=3)
+    fast = rollout(C[:3], dur[:3], ClosedLoop(substeps=3), options=RolloutOptions(backend="compiled"))
     np.testing.assert_allclose(slow.labels, fast.labels, rtol=1e-9)
     assert list(tmp_path.glob("rollout_*.so"))  # compiled into the cache folder, once CC works

@@ -18,7 +18,8 @@ from dragaware.cli import main
 from dragaware.learned.collect import CollectConfig, collect, compute_shard
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.vehicle import CRAZYFLIE_PAPER
-from rotorpy_oracle import fly_rotorpy
+from dragaware.rotorpy_oracle import fly_rotorpy
+from dragaware.sim.closed_loop import ClosedLoop
 from test_closed_loop import _hopf_yaw, _labels_from
 
 DRAGAWARE = os.path.join(os.path.dirname(sys.executable), "dragaware")
@@ -124,7 +125,7 @@ def _alive(pid):
 
 def test_diverging_flights_get_finite_labels():
     strong = dataclasses.replace(CRAZYFLIE_PAPER, rotor_speed_max=1e5, name="crazyflie-unbounded")
-    cfg = CollectConfig(n=40, seed=0, shard_size=40, vehicle=strong, motor_noise=0.0,
+    cfg = CollectConfig(n=40, seed=0, shard_size=40, closed_loop=ClosedLoop(strong), motor_noise=0.0,
                         sampler=SamplerConfig(spacing_m=(25.0, 30.0), box_m=20.0, v_avg=60.0))
     records = compute_shard(cfg, 0)
     assert records["crashed"].mean() > 0.5
@@ -138,7 +139,7 @@ def test_labels_equal_rotorpy(tmp_path):
     for i in range(len(data)):
         C = spline.vector_to_coefficients(data.vectors[i], 3)
         tk = spline.knot_times(data.durations[i])
-        n = int(np.ceil(tk[-1] / 0.01 - 1e-9)) + 1
+        n = ClosedLoop().n_samples(tk[-1])
         x0 = dynamics.hover_state(CRAZYFLIE_PAPER, data.keyframes[i, 0, :3], data.keyframes[i, 0, 3])
         X, controls = fly_rotorpy(CRAZYFLIE_PAPER, C, tk, n, x0=x0)
         ts = np.arange(len(X)) * 0.01

@@ -1,15 +1,15 @@
 import numpy as np
 import pytest
 
-from rotorpy_oracle import PaperSE3, rotorpy_params, to_rotorpy_state
-from dragaware.layered.se3 import controller_function
+from dragaware.rotorpy_oracle import PaperSE3, rotorpy_params, to_rotorpy_state
+from dragaware.control import controller_function, get_controller
 from dragaware.vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD
 
 
 @pytest.mark.parametrize("controller", ["se3", "se3-drag"])
 @pytest.mark.parametrize("vehicle", [CRAZYFLIE_PAPER, HUMMINGBIRD], ids=lambda v: v.name)
 def test_commands_equal_paper_variant_of_rotorpy(vehicle, controller):
-    ours = controller_function(vehicle, controller)
+    ours = controller_function(vehicle, get_controller(controller))
     theirs = PaperSE3(rotorpy_params(vehicle), drag_compensation=(controller == "se3-drag"))
     rng = np.random.default_rng(2)
     for _ in range(200):
@@ -31,7 +31,7 @@ def test_hopf_guard_when_thrust_points_straight_down():
     """Reference acceleration of -2 g: b3_des = -e3; the guarded chart still gives a rotation."""
     import casadi as ca
 
-    from dragaware.layered.se3 import hopf_tilt, hopf_yaw, rotz
+    from dragaware.geometry import hopf_tilt, hopf_yaw, rotz
 
     b = ca.SX.sym("b", 3)
     tilt = ca.Function("t", [b], [hopf_tilt(b)])
@@ -43,7 +43,7 @@ def test_hopf_guard_when_thrust_points_straight_down():
         np.testing.assert_allclose(R[:, 2], v, atol=1e-12)
     yaw = ca.Function("y", [b], [hopf_yaw(hopf_tilt(b) @ rotz(0.7))])
     assert abs(float(yaw(np.array([0.3, 0.2, 0.9]) / np.linalg.norm([0.3, 0.2, 0.9]))) - 0.7) < 1e-12
-    f = controller_function(CRAZYFLIE_PAPER)
+    f = controller_function(CRAZYFLIE_PAPER, get_controller("se3"))
     x = np.zeros(17)
     x[9] = 1.0
     out = f(x, np.array([0, 0, 0, 0, 0, 0, 0, 0, -2 * 9.81, 0.3, 0]))

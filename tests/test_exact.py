@@ -6,9 +6,10 @@ import pytest
 
 import dragaware as da
 from dragaware import spline
-from dragaware.layered import planner as pl
-from dragaware.layered.exact import flight_function
-from dragaware.layered.rollout import rollout
+from dragaware import planners as pl
+from dragaware.planners.exact import flight_function
+from dragaware.sim.closed_loop import ClosedLoop
+from dragaware.sim.rollout import SUMMARY_ONLY, rollout
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
@@ -25,11 +26,11 @@ def test_flight_function_equals_the_simulator(controller):
     for i in range(6):
         prob = _problem(2000, i, SamplerConfig())  # training distribution: yaw too
         C = spline.vector_to_coefficients(prob.c0, 3)
-        sim = rollout(C, prob.durations, CRAZYFLIE_PAPER, controller, 0.0, record=False, rho_bars=(0.0, 0.5))
+        sim = rollout(C, prob.durations, ClosedLoop(CRAZYFLIE_PAPER, controller), None, (0.0, 0.5), SUMMARY_ONLY)
         if sim.crashed[0]:
             continue
         saturating += sim.saturated_fraction[0] > 0
-        labels, pos = flight_function(CRAZYFLIE_PAPER, prob.durations[0], controller, (0.0, 0.5))(prob.c0[0])
+        labels, pos = flight_function(ClosedLoop(CRAZYFLIE_PAPER, controller), prob.durations[0], (0.0, 0.5))(prob.c0[0])
         np.testing.assert_allclose(np.asarray(labels).ravel(), sim.labels[0], rtol=1e-9)
         assert float(pos) == pytest.approx(sim.position_error[0], rel=1e-9)
     assert saturating >= 1  # the clipping is exercised too
@@ -39,9 +40,9 @@ def test_gradient_matches_central_differences_on_a_calm_flight():
     pts = np.array([[0.0, 0.0, 0.0], [0.6, 0.3, 0.1], [1.0, 0.8, 0.2], [1.2, 1.4, 0.1]])
     d = spline.time_allocation(pts, 1.0)
     prob = pl.planning_problem(pts[None], np.zeros((1, 4)), d[None])
-    sim = rollout(spline.vector_to_coefficients(prob.c0, 3), d[None], CRAZYFLIE_PAPER, "se3", 0.0, record=False)
+    sim = rollout(spline.vector_to_coefficients(prob.c0, 3), d[None], options=SUMMARY_ONLY)
     assert sim.saturated_fraction[0] == 0
-    f = flight_function(CRAZYFLIE_PAPER, d, "se3", (0.1,))
+    f = flight_function(ClosedLoop(CRAZYFLIE_PAPER, "se3"), d, (0.1,))
     c = ca.MX.sym("c", prob.c0.shape[1])
     grad = ca.Function("grad", [c], [ca.gradient(f(c)[0][0], c)])
     g = np.asarray(grad(prob.c0[0])).ravel()
@@ -62,7 +63,7 @@ def test_exact_plans_meet_the_constraints_and_lower_the_true_objective():
     st = plan.status
     assert st["objective"] < st["minsnap_objective"] and not st["fallback"]
     assert st["verify"]["kept"] == "candidate" and plan.model["exact"] is True
-    true = rollout(plan.coefficients, plan.durations[None], CRAZYFLIE_PAPER, "se3", 0.0, record=False).cost(0.0)[0]
+    true = rollout(plan.coefficients, plan.durations[None], options=SUMMARY_ONLY).cost(0.0)[0]
     assert st["tracking_cost_true"] == pytest.approx(true, rel=1e-12)
 
 

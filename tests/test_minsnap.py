@@ -5,7 +5,7 @@ from rotorpy.trajectories.minsnap import MinSnap
 
 from conftest import examples, meets_constraints, normalised_columns, random_keyframes
 from dragaware import spline
-from dragaware.layered.minsnap import minsnap_coefficients
+from dragaware.planners.minsnap import minsnap_coefficients
 
 
 def test_minsnap_equals_rotorpy_on_dense_samples():

@@ -100,7 +100,7 @@ def test_model_files_are_not_pickles_and_tampering_is_refused(small_model, tmp_p
             with pytest.raises((pickle.UnpicklingError, ValueError, Exception)):
                 torch.load(p, weights_only=True)
     meta = json.loads((folder / "model.json").read_text())
-    for key in ("input_layout", "normalisation", "output_transform", "rho_bar", "vehicle", "controller", "segments",
+    for key in ("input_layout", "normalisation", "output_transform", "rho_bar", "closed_loop", "closed_loop_digest", "segments",
                 "degree", "time_allocation", "dataset", "training", "metrics", "weights_sha256", "format"):
         assert key in meta, key
     assert len(meta["metrics"]["history"]["validation_loss"]) == 4
@@ -114,9 +114,11 @@ def test_model_files_are_not_pickles_and_tampering_is_refused(small_model, tmp_p
         TrackingCostModel.load(bad)
     with pytest.raises(da.InputError, match="segments"):
         model.check_fits(segments=4, degree=7)
-    model.check_fits(segments=3, degree=7, vehicle="crazyflie-paper", controller="se3")
+    model.check_fits(segments=3, degree=7)
+    model.check_closed_loop(da.ClosedLoop("crazyflie-paper", "se3"))
     with pytest.raises(da.InputError, match="controller"):
-        model.check_fits(segments=3, degree=7, controller="se3-drag")
+        model.check_closed_loop(da.ClosedLoop(controller="se3-drag"))
+    assert meta["closed_loop"]["controller"]["parameters"]["gains"]["kp_att"] == 544.0
     with pytest.raises(da.InputError, match="length 96"):
         model.predict(np.zeros((2, 128)))
 
@@ -156,7 +158,9 @@ def test_model_quality_experiment_runs(small_model, tmp_path):
 def test_bundled_models_load_and_fit_the_paper_problem():
     for r in (0, 0.1, 0.5, 1):
         model = da.TrackingCostModel.load(da.bundled_model(r))
-        model.check_fits(segments=3, degree=7, vehicle="crazyflie-paper", controller="se3")
+        model.check_fits(segments=3, degree=7)
+        model.check_closed_loop(da.ClosedLoop("crazyflie-paper", "se3"))
+        assert model.closed_loop() == da.ClosedLoop()
         assert model.rho_bar == r and model.layer_sizes == [96, 100, 100, 20, 1]
     with pytest.raises(da.InputError):
         da.bundled_model(0.3)

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
+from dragaware.rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
 
 from dragaware import dynamics, spline
 from dragaware.cli import main

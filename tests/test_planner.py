@@ -13,7 +13,7 @@ from conftest import examples, meets_constraints
 from dragaware import spline
 from dragaware.cli import main
 from dragaware.errors import InputError
-from dragaware.layered import planner as pl
+from dragaware import planners as pl
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.learned.training import TrainConfig, train
@@ -63,23 +63,34 @@ def test_failed_solves_fall_back_to_minsnap():
     d = spline.time_allocation(pts, 2.0)
     problem = pl.planning_problem(pts[None], yaw[None], d[None])
 
-    def broken(C):
-        return np.full(len(C), np.nan), np.full(C.shape, np.nan)
+    class Broken(pl.ZeroPenalty):
+        def value(self, C, durations=None):
+            return np.full(len(C), np.nan)
 
-    C, info = pl.solve_pgd(problem, broken, 1.0, iterations=3)
-    C, status = pl.finalize(problem, lambda C: (np.ones(len(C)), np.zeros(C.shape)), 1.0, C, info)
+        def value_and_grad(self, C, durations=None):
+            return np.full(len(C), np.nan), np.full(C.shape, np.nan)
+
+    class One(pl.ZeroPenalty):
+        def value(self, C, durations=None):
+            return np.ones(len(C))
+
+    C, info = pl.solve_pgd(problem, Broken(), 1.0, pl.PGDOptions(iterations=3))
+    C, status = pl.finalize(problem, One(), 1.0, C, info)
     assert status[0]["fallback"] and "min-snap" in status[0]["message"]
     np.testing.assert_array_equal(C[0], problem.c0[0])
     info = {"success": np.array([True]), "iterations": np.array([1]), "solve_time_s": np.array([0.0]), "message": np.array([""], dtype=object)}
     worse = problem.c0 + 0.01 * problem.N[:, :, 0]  # feasible but with more snap
-    C, status = pl.finalize(problem, lambda C: (np.ones(len(C)), np.zeros(C.shape)), 1.0, worse, info)
+    C, status = pl.finalize(problem, One(), 1.0, worse, info)
     assert status[0]["fallback"] and "did not lower" in status[0]["message"]
 
 
 def test_verify_reports_both_true_costs(model_dir):
     plan = da.plan(KF, planner="pgd", model=model_dir, weight=100.0, verify=True)
     v = plan.status["verify"]
-    assert v["kept"] in ("candidate", "minsnap") and v["minsnap_true_cost"] > 0 and v["candidate_true_cost"] > 0
+    assert v["minsnap_true_cost"] > 0 and v["candidate_true_cost"] > 0
+    assert v["kept"] == ("candidate" if v["candidate_true_objective"] < v["minsnap_true_objective"] else "minsnap")
+    w = plan.objective["weight"]
+    assert v["candidate_true_objective"] == pytest.approx(plan.status["snap"] + w * v["candidate_true_cost"], rel=1e-9)
     minsnap = da.simulate(da.plan(KF), motor_noise=0.0)
     assert v["minsnap_true_cost"] == pytest.approx(minsnap.cost(0.0), rel=1e-9)
     if v["kept"] == "minsnap":
@@ -120,7 +131,14 @@ def test_planner_evaluation_experiment_runs(model_dir, tmp_path):
                              progress=False)
     names = [r["method"] for r in res["rows"]]
     assert names == ["minsnap", "minsnap+drag", "pgd rho_bar=0 w=100", "ipopt rho_bar=0 w=100"]
-    assert res["rows"][0]["median_ratio"] == 1.0
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.experiments.toolkit import fly
+
+    pts, yaw, d = evaluation_sets(6, 2000)
+    c0 = pl.planning_problem(pts, yaw, d).c0
+    base, drag = (fly(c0, d, c, 100.0, 2000).position_error for c in ("se3", "se3-drag"))
+    assert res["rows"][1]["median_ratio"] == pytest.approx(float(np.median(drag / base)), rel=1e-12)
+    assert res["rows"][1]["fraction_improved"] == pytest.approx(float(np.mean(drag < base)))
     assert res["rotorpy_check"]["max_relative_difference_position_error"] < 1e-3
     assert {"results.json", "table.md", "table.csv", "boxplot.png"} <= {p.name for p in (tmp_path / "pe").iterdir()}
 

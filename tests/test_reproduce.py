@@ -12,7 +12,7 @@ import pytest
 from dragaware.cli import main
 from dragaware.experiments.paper_setup import TINY, fly, evaluation_sets
 from dragaware.experiments.reproduce import EXPERIMENTS, reproduce
-from dragaware.layered.planner import planning_problem
+from dragaware.planners import planning_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +26,13 @@ def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
     with open(tmp_path / "tables.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "exact"]
-    assert float(rows[0]["median_ratio_to_minsnap"]) == 1.0 and rows[0]["sets"] == "3" and rows[-1]["sets"] == "1"
+    assert rows[0]["sets"] == "3" and rows[-1]["sets"] == "1"
+    pts, yaw, d = evaluation_sets(TINY.test_sets)
+    c0 = planning_problem(pts, yaw, d).c0
+    base, drag = fly(c0, d), fly(c0, d, "se3-drag")
+    assert float(rows[0]["position_error_median_m2"]) == pytest.approx(float(np.median(base.position_error)), rel=1e-12)
+    assert float(rows[1]["median_ratio_to_minsnap"]) == pytest.approx(
+        float(np.median(drag.position_error / base.position_error)), rel=1e-12)
     assert "| minsnap |" in (tmp_path / "tables.md").read_text()
     fig2a = json.loads((tmp_path / "fig2a.json").read_text())
     f = fig2a["flights"]

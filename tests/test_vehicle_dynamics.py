@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
+from dragaware.rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
 from dragaware import dynamics
 from dragaware.vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, PRESETS, get_vehicle
 
@@ -67,7 +67,7 @@ def test_jacobians_are_finite_at_hover():
     """|v| v is C1 at v = 0 with derivative 0; the model's AD must not give NaN there (OCP and exact planner start at hover)."""
     import casadi as ca
 
-    from dragaware.layered.se3 import controller_function
+    from dragaware.control import controller_function, get_controller
 
     for vehicle in PRESETS.values():
         x, u = ca.SX.sym("x", 17), ca.SX.sym("u", 4)
@@ -80,6 +80,6 @@ def test_jacobians_are_finite_at_hover():
                         - np.array(dynamics.ode_function(vehicle)(x0 - h * e, x0[13:])).ravel()) / (2 * h) for e in np.eye(17)]).T
         np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-6 * np.abs(J).max())
         ref = ca.SX.sym("r", 11)
-        f = controller_function(vehicle, "se3-drag")
+        f = controller_function(vehicle, get_controller("se3-drag"))
         Jc = ca.Function("Jc", [x, ref], [ca.jacobian(f(x, ref)[0], x)])
         assert np.isfinite(np.array(Jc(x0, np.zeros(11)))).all()

@@ -24,7 +24,7 @@ import numpy as np
 import dragaware as da
 from dragaware import io
 from dragaware.demo import example_keyframes_path
-from dragaware.layered.rollout import rollout
+from dragaware.sim.rollout import SUMMARY_ONLY, MotorNoise, rollout
 
 v = da.CRAZYFLIE_PAPER
 weight = v.mass_kg * v.gravity
@@ -51,7 +51,7 @@ print(f"min-snap: {plan.duration:.2f} s, peak speed {speed.max():.2f} m/s")
 no_drag = dataclasses.replace(v, name="crazyflie-no-drag", parasitic_drag=(0.0, 0.0, 0.0), k_d=0.0, k_z=0.0)
 runs = {}
 for label, vehicle in (("with drag", v), ("drag removed", no_drag)):
-    batch = rollout(plan.coefficients, plan.durations[None], vehicle, "se3", 0.0, record=True)
+    batch = rollout(plan.coefficients, plan.durations[None], da.ClosedLoop(vehicle, "se3"))
     runs[label] = batch
     print(f"{label:13s}: position error {batch.position_error[0]:7.3f} m^2, saturated {batch.saturated_fraction[0]:5.1%}")
 
@@ -73,6 +73,6 @@ plt.show()
 # ``seed`` picks the stream. Planners are compared on the same streams.
 
 # %%
-noisy = rollout(np.repeat(plan.coefficients[None], 5, axis=0), np.repeat(plan.durations[None], 5, axis=0), v, "se3",
-                v.motor_noise_std, seed=0, record=False)
+noisy = rollout(np.repeat(plan.coefficients[None], 5, axis=0), np.repeat(plan.durations[None], 5, axis=0),
+                da.ClosedLoop(v, "se3"), MotorNoise(v.motor_noise_std, seed=0), options=SUMMARY_ONLY)
 print("position error over 5 noise streams:", noisy.position_error.round(3))

@@ -25,7 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from dragaware import spline
-from dragaware.layered.minsnap import minsnap_coefficients
+from dragaware.planners.minsnap import minsnap_coefficients
 
 points = np.array([[0.0, 0.0, 1.0], [1.5, 1.0, 2.0], [3.0, -0.5, 1.5], [4.0, 0.5, 1.0]])
 yaw = np.zeros(4)

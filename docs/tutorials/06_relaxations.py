@@ -29,14 +29,14 @@ import matplotlib.pyplot as plt
 
 import dragaware as da
 from dragaware import spline
-from dragaware.experiments.ocp_comparison import keyframe_sets
+from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.ocp.full import solve_full
 from dragaware.ocp.grid import keyframe_grid
 from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
 from dragaware.ocp.relaxed import rho_sweep
 
-points, yaw = keyframe_sets(1, seed=3000)[0]
+points, yaw = sample_keyframes(SamplerConfig.test_set(spacing_m=(1.0, 2.0)), 3000, 0)  # the OCP comparison's first set
 grid = keyframe_grid(spline.time_allocation(points, 2.0))
 print(f"{len(points)} keyframes, {grid.N} intervals of about {grid.h.mean() * 1e3:.1f} ms")
 

@@ -2,7 +2,7 @@
 
 Fresh test sets (the paper's evaluation distribution: 4 keyframes, yaw zero). Planners: min-snap;
 PGD and IPOPT with each bundled model (rho_bar in 0, 0.1, 0.5, 1; default weight w = 1000) and
-with the rho_bar = 0 model at w = 1e4; the exact planner (layered/exact.py: the simulated flight's
+with the rho_bar = 0 model at w = 1e4; the exact planner (planners/exact.py: the simulated flight's
 own cost(0) in place of g) at w = 1000 and 1e4. The share of the exact improvement is taken
 against the exact planner at w = 1000 (the learned planners' default). Every
 plan is flown in our simulator (nominal vehicle) noiselessly, and with the preset's motor noise for
@@ -18,8 +18,6 @@ plan time. Writes rows.csv, table.md, results.json and boxplot.png.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import time
 from pathlib import Path
 
@@ -29,11 +27,12 @@ import dragaware as da
 from dragaware import bundled_model
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
-from dragaware.io import write_atomic, write_json
-from dragaware.layered.rollout import RHO_BARS, rollout
+from dragaware.io import write_json
+from dragaware.planners import LEARNED_DEFAULT_WEIGHT
 from dragaware.processes import process_pool
+from dragaware.sim.rollout import RHO_BARS
 from dragaware.experiments.paper_setup import evaluation_sets
-from dragaware.vehicle import CRAZYFLIE_PAPER
+from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
 
 
 def planners():
@@ -60,7 +59,7 @@ def plan_set(pts, yaw):
 
 
 def _fly(C, d, noise, seed, index):
-    r = rollout(C, d, CRAZYFLIE_PAPER, "se3", noise, seed, flight_index=index, record=False)
+    r = fly(C, d, "se3", noise, seed, index)
     return r.position_error, r.crashed
 
 
@@ -102,7 +101,7 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
     crashed = {k: v[1] for k, v in noiseless.items()}
     noisy = {}
     for k in names:  # the same noise streams for every planner: flight index (set, seed) -> n * s + set
-        e = np.stack([_fly(C[k], d, CRAZYFLIE_PAPER.motor_noise_std, seed, idx + n * (s + 1))[0] for s in range(noise_seeds)])
+        e = np.stack([_fly(C[k], d, VEHICLE.motor_noise_std, seed, idx + n * (s + 1))[0] for s in range(noise_seeds)])
         noisy[k] = e.mean(axis=0)
     ratio = {k: err[k] / err["minsnap"] for k in names}
     ratio_noisy = {k: noisy[k] / noisy["minsnap"] for k in names}
@@ -116,19 +115,9 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
                      "median_ratio_noisy": float(np.median(ratio_noisy[k])), "max_ratio_noisy": float(ratio_noisy[k].max()),
                      "crashes": int(crashed[k].sum()), "fallback_fraction": float(fallback[k].mean()),
                      "median_plan_time_s": float(np.median(times[k]))})
-    cols = list(rows[0])
-    buf = io.StringIO()
-    wr = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-    wr.writeheader()
-    wr.writerows(rows)
-    write_atomic(out / "rows.csv", buf.getvalue())
-    md = ["| " + " | ".join(cols) + " |", "|---" * len(cols) + "|"]
-    for r in rows:
-        md.append("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
-    table = "\n".join(md) + "\n"
-    write_atomic(out / "table.md", table)
-    write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "weight": da.api.DEFAULT_WEIGHT,
-                                      "motor_noise": CRAZYFLIE_PAPER.motor_noise_std, "rows": rows})
+    table = write_tables(rows, out / "table.md", out / "rows.csv")
+    write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "weight": LEARNED_DEFAULT_WEIGHT,
+                                      "motor_noise": VEHICLE.motor_noise_std, "rows": rows})
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
     for ax, data, title in ((axes[0], ratio, "noiseless"), (axes[1], ratio_noisy, f"motor noise, mean of {noise_seeds} seeds")):
         ax.boxplot([data[k] for k in names[1:]], showfliers=False)

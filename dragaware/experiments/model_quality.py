@@ -19,7 +19,7 @@ from scipy.stats import spearmanr
 
 import dragaware as da
 from dragaware.io import write_json
-from dragaware.layered.rollout import RHO_BARS
+from dragaware.sim.rollout import RHO_BARS
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.sampling import SamplerConfig
 

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
-import io
 import json
 import time
 from pathlib import Path
@@ -41,7 +40,7 @@ from dragaware import dynamics, spline
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import read_json, write_atomic, write_json
-from dragaware.layered.minsnap import minsnap_coefficients
+from dragaware.planners.minsnap import minsnap_coefficients
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.ocp.full import solve_full
 from dragaware.ocp.grid import keyframe_grid
@@ -50,6 +49,8 @@ from dragaware.ocp.objective import paper_objective
 from dragaware.ocp.relaxed import rho_sweep
 from dragaware.processes import pool_results_as_completed, process_pool
 from dragaware.vehicle import CRAZYFLIE_PAPER
+from dragaware.experiments.toolkit import csv_table
+from dragaware.planners import LEARNED_DEFAULT_WEIGHT
 
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
 SPACING_M = (1.0, 2.0)
@@ -103,14 +104,6 @@ def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000, model=None):
         rows.append(_ocp_row(i, f"relaxed rho={s.rho:g}", s))
     rows.append(_ocp_row(i, "full", solve_full(pts, yaw, max_iter=max_iter)))
     return rows
-
-
-def _csv(rows):
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
 
 
 def _ok(row) -> bool:
@@ -225,7 +218,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
 
     out = Path(out)
     config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
-              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": da.api.DEFAULT_WEIGHT}
+              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": LEARNED_DEFAULT_WEIGHT}
     with contextlib.ExitStack() as stack:
         client = stack.enter_context(scheduler_client(scheduler))  # before anything is written
         per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")
@@ -248,10 +241,10 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
             # NaN allowed: a failed solve's figures are kept as they came (read_json reads them back)
             write_atomic(_set_path(out / "sets", i), json.dumps({"config": config, "rows": per_set[i]}, indent=1) + "\n")
             rows = [r for k in sorted(per_set) for r in per_set[k]]
-            write_atomic(out / "rows.csv", _csv(rows))
+            write_atomic(out / "rows.csv", csv_table(rows, COLUMNS))
             bar.update()
     rows = [r for k in sorted(per_set) for r in per_set[k]]
-    write_atomic(out / "rows.csv", _csv(rows))
+    write_atomic(out / "rows.csv", csv_table(rows, COLUMNS))
     write_json(out / "config.json", {"n": n, **config})
     table, per_set_md = write_summaries(rows, out)
     return rows, table, per_set_md

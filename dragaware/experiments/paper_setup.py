@@ -19,16 +19,16 @@ import numpy as np
 
 import dragaware as da
 from .. import spline
-from ..api import DEFAULT_WEIGHT, load_model
+from ..api import load_model
 from ..errors import InputError
-from ..layered import planner as pl
-from ..layered.rollout import RHO_BARS, FlightBatch, rollout
 from ..learned.sampling import SamplerConfig, sample_keyframes
-from ..vehicle import CRAZYFLIE_PAPER
+from ..planners import LEARNED_DEFAULT_WEIGHT, PlanningProblem, planning_problem
+from ..sim.rollout import RHO_BARS, FlightBatch
+from . import toolkit
+from .toolkit import VEHICLE, solve_configuration
 
 SEED = 2000
-OURS = {"planner": "pgd", "rho_bar": 0.0, "weight": DEFAULT_WEIGHT}
-VEHICLE = CRAZYFLIE_PAPER
+OURS = {"planner": "pgd", "rho_bar": 0.0, "weight": LEARNED_DEFAULT_WEIGHT}
 
 
 @dataclass(frozen=True)
@@ -66,15 +66,6 @@ def evaluation_sets(n: int, seed: int = SEED):
     return pts, yaw, spline.time_allocation(pts, 2.0)
 
 
-def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", index=None, record: bool = False) -> FlightBatch:
-    """Fly plans C (B, 96) or (B, m, 4, 8) on durations d (B, m), test set i on noise stream i."""
-    C = np.asarray(C, float)
-    if C.ndim == 2:
-        C = spline.vector_to_coefficients(C, d.shape[1])
-    index = np.arange(len(d)) if index is None else np.asarray(index)
-    return rollout(C, d, VEHICLE, controller, VEHICLE.motor_noise_std, SEED, flight_index=index, record=record)
-
-
 @dataclass(frozen=True)
 class Baseline:
     """The first n test sets, their planning problem (min-snap's c0 included) and min-snap's SE(3) flights."""
@@ -82,7 +73,7 @@ class Baseline:
     points: np.ndarray  # (n, 4, 3) m
     yaw: np.ndarray  # (n, 4) rad
     durations: np.ndarray  # (n, 3) s
-    problem: pl.PlanningProblem
+    problem: PlanningProblem
     flights: FlightBatch
 
 
@@ -91,16 +82,20 @@ def minsnap_baseline(n: int) -> Baseline:
     """:class:`Baseline` of the first n test sets, computed once per n and shared (read-only) by the
     experiments of a run."""
     pts, yaw, d = evaluation_sets(n)
-    problem = pl.planning_problem(pts, yaw, d)
+    problem = planning_problem(pts, yaw, d)
     return Baseline(pts, yaw, d, problem, fly(problem.c0, d))
+
+
+def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", index=None, record: bool = False) -> FlightBatch:
+    """Fly plans C (B, 96) or (B, m, 4, 8) on durations d (B, m) with the preset's motor noise, test
+    set i on noise stream i of ``SEED`` (every method shares the streams: a paired comparison)."""
+    return toolkit.fly(C, d, controller, VEHICLE.motor_noise_std, SEED, index, record)
 
 
 @functools.lru_cache(maxsize=16)
 def learned_plans(n: int, planner: str, model: str, weight: float):
     """(C, statuses, info) of ``planner`` with the model in folder ``model`` on the first n test sets,
     after the safety rules; computed once per arguments and shared (read-only)."""
-    from .planner_evaluation import solve_configuration
-
     return solve_configuration(planner, load_model(model), minsnap_baseline(n).problem, weight)
 
 

@@ -15,29 +15,26 @@ RotorPy 3.0.0 (noiseless, tight RK45) and compared with our noiseless flights.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 import dragaware as da
-from dragaware import dynamics, spline
-from dragaware.api import load_model, model_casadi
+from dragaware import spline
+from dragaware.api import load_model
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
-from dragaware.io import write_atomic, write_json
-from dragaware.layered import planner as pl
-from dragaware.layered.rollout import RHO_BARS, rollout
+from dragaware.io import write_json
+from dragaware.planners import planning_problem, true_objective
+from dragaware.sim.closed_loop import ClosedLoop
+from dragaware.sim.rollout import RHO_BARS
 from dragaware.experiments.paper_setup import evaluation_sets
-from dragaware.vehicle import CRAZYFLIE_PAPER
+from dragaware.experiments.toolkit import VEHICLE, fly, ratio_summary, solve_configuration, write_tables
 
 
 def _fly(C, d, controller, noise, seed):
-    r = rollout(spline.vector_to_coefficients(C, d.shape[1]), d, CRAZYFLIE_PAPER, controller, noise, seed, record=False)
+    r = fly(C, d, controller, noise, seed)
     return r.position_error, r.crashed, r.saturated_fraction
 
 
@@ -49,45 +46,26 @@ def _setup(n, seed, out):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     pts, yaw, d = evaluation_sets(n, seed)
-    return out, CRAZYFLIE_PAPER.motor_noise_std, d, pl.planning_problem(pts, yaw, d)
-
-
-def solve_configuration(planner, model, problem, weight):
-    """Plans of one configuration after the safety rules: (C, statuses, info)."""
-    t0 = time.perf_counter()
-    if planner == "pgd":
-        C, info = pl.solve_pgd(problem, model, weight)
-        info["solve_time_s"] = np.full(problem.B, (time.perf_counter() - t0) / problem.B)
-    else:
-        solver = pl.ipopt_planner(model_casadi(model, pl.IPOPT_SMOOTHING), problem.m)
-        C, info = pl.solve_ipopt(problem, model, weight, solver)  # its time includes the batched PGD start
-    C, status = pl.finalize(problem, model, weight, C, info)
-    return C, status, info
+    return out, VEHICLE.motor_noise_std, d, planning_problem(pts, yaw, d)
 
 
 def configuration_flights(n, seed, planner, model_path, weight):
     """Plans and flights of one configuration on the first n test sets (a pure function of its
     arguments, the work unit of a cluster run): (C, (err, crashed, sat), fallback, plan times)."""
     pts, yaw, d = evaluation_sets(n, seed)
-    return _configuration(pl.planning_problem(pts, yaw, d), d, seed, planner, model_path, weight)
+    return _configuration(planning_problem(pts, yaw, d), d, seed, planner, model_path, weight)
 
 
 def _configuration(problem, d, seed, planner, model_path, weight):
     C, status, info = solve_configuration(planner, load_model(model_path), problem, weight)
-    flown = _fly(C, d, "se3", CRAZYFLIE_PAPER.motor_noise_std, seed)
+    flown = _fly(C, d, "se3", VEHICLE.motor_noise_std, seed)
     return C, flown, [s["fallback"] for s in status], info["solve_time_s"]
 
 
 def _summary(name, err, crashed, sat, base_err, base_crashed, fallback=None, times=None):
-    ratio = err / base_err
-    q25, q50, q75 = np.quantile(ratio, [0.25, 0.5, 0.75])
-    return {
-        "method": name, "median_ratio": float(q50), "q25_ratio": float(q25), "q75_ratio": float(q75),
-        "fraction_improved": float(np.mean(ratio < 1)), "crashes": int(crashed.sum()),
-        "new_crashes": int((crashed & ~base_crashed).sum()), "saturated_fraction": float(np.mean(sat)),
-        "fallback_fraction": None if fallback is None else float(np.mean(fallback)),
-        "median_plan_time_s": None if times is None else float(np.median(times)),
-    }
+    return ratio_summary(name, err, crashed, base_err, base_crashed, saturated_fraction=float(np.mean(sat)),
+                         fallback_fraction=None if fallback is None else float(np.mean(fallback)),
+                         median_plan_time_s=None if times is None else float(np.median(times)))
 
 
 def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rho_bars=RHO_BARS,
@@ -135,17 +113,7 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
     if best is not None and rotorpy_sample:
         results["rotorpy_check"] = _rotorpy_check(plans[best["method"]][:rotorpy_sample], d[:rotorpy_sample])
     write_json(out / "results.json", results)
-    cols = ["method", "median_ratio", "q25_ratio", "q75_ratio", "fraction_improved", "crashes", "new_crashes",
-            "saturated_fraction", "fallback_fraction", "median_plan_time_s"]
-    buf = io.StringIO()
-    w_ = csv.writer(buf)
-    w_.writerow(cols)
-    for r in rows:
-        w_.writerow([r[c] for c in cols])
-    write_atomic(out / "table.csv", buf.getvalue())
-    fmt = lambda v: "" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))  # noqa: E731
-    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)] + ["| " + " | ".join(fmt(r[c]) for c in cols) + " |" for r in rows]
-    write_atomic(out / "table.md", "\n".join(md) + "\n")
+    write_tables(rows, out / "table.md", out / "table.csv")
     fig, ax = plt.subplots(figsize=(max(6, 0.45 * len(ratios)), 4.5))
     ax.boxplot(list(ratios.values()), showfliers=False)
     ax.set_xticks(range(1, len(ratios) + 1), list(ratios), rotation=80, fontsize=7)
@@ -169,9 +137,8 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
     err, _, _ = _fly(C, d, "se3", noise, seed)
     ratio = err / base_err
     # verify-before-commit, batched: the noiseless true objective decides between candidate and min-snap
-    cand = rollout(spline.vector_to_coefficients(C, 3), d, CRAZYFLIE_PAPER, "se3", 0.0, record=False, rho_bars=(rho_bar,))
-    mins = rollout(spline.vector_to_coefficients(problem.c0, 3), d, CRAZYFLIE_PAPER, "se3", 0.0, record=False, rho_bars=(rho_bar,))
-    keep = problem.snap(C) + weight * cand.labels[:, 0] < problem.snap(problem.c0) + weight * mins.labels[:, 0]
+    loop = ClosedLoop(VEHICLE, "se3")
+    keep = true_objective(problem, C, loop, rho_bar, weight)[0] < true_objective(problem, problem.c0, loop, rho_bar, weight)[0]
     verified = np.where(keep[:, None], C, problem.c0)
     v_ratio = _fly(verified, d, "se3", noise, seed)[0] / base_err
     edges = np.quantile(base_err, [0, 0.25, 0.5, 0.75, 1.0])
@@ -203,21 +170,21 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
 
 
 def _rotorpy_check(C, d):
-    """Our noiseless position error against RotorPy's (tight RK45) on the same plans."""
-    tests = Path(__file__).resolve().parents[2] / "tests"
-    if not (tests / "rotorpy_oracle.py").exists():
-        raise InputError("the RotorPy check needs the source tree's tests/ (run from a clone, or --rotorpy-sample 0)")
-    sys.path.insert(0, str(tests))
-    from rotorpy_oracle import fly_rotorpy
+    """Our noiseless position error against RotorPy's (tight RK45) on the same plans (needs the test
+    extra: rotorpy==3.0.0)."""
+    try:
+        from dragaware.rotorpy_oracle import fly_rotorpy
+    except ImportError:
+        raise InputError("the RotorPy check needs rotorpy==3.0.0 (the test extra), or --rotorpy-sample 0") from None
 
-    ours = rollout(spline.vector_to_coefficients(C, d.shape[1]), d, CRAZYFLIE_PAPER, "se3", 0.0, record=True)
+    ours = fly(C, d, record=True)
+    loop = ClosedLoop(VEHICLE, "se3")
     rel = []
     for i in range(len(C)):
         Ci = spline.vector_to_coefficients(C[i], d.shape[1])
         tk = spline.knot_times(d[i])
-        x0 = dynamics.hover_state(CRAZYFLIE_PAPER, Ci[0, :3, 0], Ci[0, 3, 0])
-        X, _ = fly_rotorpy(CRAZYFLIE_PAPER, Ci, tk, int(ours.n_total[i]), x0=x0)
-        ref = spline.evaluate(Ci, tk, np.arange(len(X)) * 0.01)[:, :3]
+        X, _ = fly_rotorpy(VEHICLE, Ci, tk, int(ours.n_total[i]), x0=loop.start_state(Ci))
+        ref = spline.evaluate(Ci, tk, loop.sample_times(len(X)))[:, :3]
         theirs = float(np.sum((X[:, :3] - ref) ** 2))
         rel.append(abs(ours.position_error[i] - theirs) / theirs)
     return {"flights": len(C), "max_relative_difference_position_error": float(np.max(rel)),

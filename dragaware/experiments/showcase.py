@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import dragaware as da
-from ..layered.closed_loop import SAMPLE
+from ..sim.closed_loop import SAMPLE
 from ..io import write_json
 from .paper_setup import OURS, RunSize, fly, minsnap_baseline, models_or_bundled, save_figure, use_agg
 

@@ -18,8 +18,6 @@ Writes tables.md and tables.csv (and ocp_comparison/ when it runs).
 
 from __future__ import annotations
 
-import csv
-import io
 import time
 from pathlib import Path
 
@@ -27,8 +25,9 @@ import numpy as np
 
 import dragaware as da
 from ..io import write_atomic, write_json
-from ..layered.minsnap import minsnap_coefficients
+from ..planners.minsnap import minsnap_coefficients
 from .cli_common import figure_main
+from .toolkit import csv_table, markdown_table
 from .paper_setup import FULL, OURS, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled
 
 COLUMNS = ("method", "sets", "position_error_median_m2", "position_error_q25_m2", "position_error_q75_m2",
@@ -43,23 +42,6 @@ def _row(name, flown, base_err, times):
             "position_error_q75_m2": float(q75), "median_ratio_to_minsnap": float(np.median(ratio)),
             "fraction_improved": float(np.mean(ratio < 1)), "crashes": int(flown.crashed.sum()),
             "saturated_fraction": float(np.mean(flown.saturated_fraction)), "median_plan_time_s": float(np.median(times))}
-
-
-def _markdown(rows, columns=COLUMNS) -> str:
-    def fmt(v):
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(fmt(r[c]) for c in columns) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
-
-
-def _csv(rows, columns=COLUMNS) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=columns)
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
 
 
 def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = True) -> list[dict]:
@@ -100,7 +82,7 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
     md = [f"# Comparison tables ({size.name} run)", "",
           f"## Test sets ({size.test_sets}, the paper's evaluation distribution; motor noise, paired streams)", "",
           "Learned planners: bundled rho_bar = 0 model, w = "
-          f"{OURS['weight']:g}; exact planner: its default weight." + exact_note, "", _markdown(rows)]
+          f"{OURS['weight']:g}; exact planner: its default weight." + exact_note, "", markdown_table(rows, COLUMNS)]
     res = {"size": size.name, "rows": rows}
     if size.ocp_sets:
         from . import ocp_comparison
@@ -115,7 +97,7 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
     else:
         md += ["## OCP comparison", "", f"Not part of the {size.name} run (the full run solves the OCPs on 10 sets).", ""]
     write_atomic(out / "tables.md", "\n".join(md))
-    write_atomic(out / "tables.csv", _csv(rows))
+    write_atomic(out / "tables.csv", csv_table(rows, COLUMNS))
     write_json(out / "tables.json", res)
     return res
 

@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..io import write_json
-from ..layered.rollout import RHO_BARS
+from ..sim.rollout import RHO_BARS
 from ..processes import process_pool
 from .collect import CollectConfig, collect
 from .dataset import Dataset

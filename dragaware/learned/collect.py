@@ -3,7 +3,7 @@
 ``compute_shard(config, index)`` is a pure function of the configuration and the shard index: it
 samples the shard's flights (indices ``index * shard_size ...``), plans them with min-snap, flies
 them closed-loop and returns one structured array. Every flight's randomness derives from
-(seed, flight index) alone (:mod:`dragaware.learned.sampling`, :mod:`dragaware.layered.rollout`),
+(seed, flight index) alone (:mod:`dragaware.learned.sampling`, :mod:`dragaware.sim.rollout`),
 so a dataset does not depend on the shard size, the worker count or the order shards finish in.
 
 ``collect(config, folder)`` runs the shards (in this process or in ``workers`` processes) and
@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import spline
-from ..layered.rollout import RHO_BARS, rollout
-from ..vehicle import CRAZYFLIE_PAPER, Vehicle
+from ..sim.closed_loop import PAPER_CLOSED_LOOP, ClosedLoop
+from ..sim.rollout import RHO_BARS, MotorNoise, RolloutOptions, rollout
 from ..errors import InputError
 from ..cluster import results_as_completed, scheduler_client
 from ..processes import pool_results_as_completed, process_pool
@@ -40,33 +40,27 @@ class CollectConfig:
         n: number of flights.
         seed: the dataset's seed.
         shard_size: flights per shard (the last shard may be shorter).
-        vehicle: the vehicle flown.
-        controller: ``se3`` or ``se3-drag``.
+        closed_loop: what flies (vehicle, controller with its gains, integrator, crash rule).
         rho_bars: effort weights labelled.
         motor_noise: rotor-speed noise std, rad/s (default: the vehicle preset's).
         sampler: the keyframe distribution.
         degree: polynomial degree of the min-snap references.
-        substeps: integrator sub-steps per 100 Hz control step (see :mod:`dragaware.dynamics`).
-        integrator: the integration scheme (see :mod:`dragaware.dynamics`).
     """
 
     n: int
     seed: int = 0
     shard_size: int = 5000
-    vehicle: Vehicle = CRAZYFLIE_PAPER
-    controller: str = "se3"
+    closed_loop: ClosedLoop = PAPER_CLOSED_LOOP
     rho_bars: tuple[float, ...] = RHO_BARS
     motor_noise: float | None = None
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     degree: int = 7
-    substeps: int = 2
-    integrator: str = "rk4-exact-motor"
 
     def __post_init__(self):
         if self.n < 1 or self.shard_size < 1:
             raise ValueError("n and shard_size must be positive")
         if self.motor_noise is None:
-            object.__setattr__(self, "motor_noise", float(self.vehicle.motor_noise_std))
+            object.__setattr__(self, "motor_noise", float(self.closed_loop.vehicle.motor_noise_std))
         if not (math.isfinite(self.motor_noise) and self.motor_noise >= 0):
             raise ValueError("motor noise must be finite and non-negative")
         object.__setattr__(self, "rho_bars", tuple(float(r) for r in self.rho_bars))
@@ -85,10 +79,9 @@ class CollectConfig:
     def to_dict(self) -> dict:
         return {
             "format": FORMAT, "n": self.n, "seed": self.seed, "shard_size": self.shard_size,
-            "vehicle": self.vehicle.to_dict(), "controller": self.controller, "rho_bars": list(self.rho_bars),
-            "motor_noise": self.motor_noise, "sampler": self.sampler.to_dict(), "segments": self.n_segments,
-            "degree": self.degree, "substeps": self.substeps, "integrator": self.integrator,
-            "dt": 0.01, "start": "hover at the first keyframe, heading its yaw",
+            "closed_loop": self.closed_loop.to_dict(), "closed_loop_digest": self.closed_loop.digest(),
+            "rho_bars": list(self.rho_bars), "motor_noise": self.motor_noise, "sampler": self.sampler.to_dict(),
+            "segments": self.n_segments, "degree": self.degree,
         }
 
 
@@ -113,9 +106,8 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     if len(flights) == 0:
         raise ValueError(f"shard {index} is out of range (n_shards = {config.n_shards})")
     points, yaw, durations, C = sample_plans(config.sampler, config.seed, flights, config.degree)
-    result = rollout(C, durations, config.vehicle, config.controller, config.motor_noise, config.seed,
-                     flight_index=np.asarray(flights), record=False, substeps=config.substeps,
-                     integrator=config.integrator, threads=threads, rho_bars=config.rho_bars)
+    result = rollout(C, durations, config.closed_loop, MotorNoise(config.motor_noise, config.seed, flights),
+                     config.rho_bars, RolloutOptions(record=False, threads=threads))
     out = np.zeros(len(flights), dtype=shard_dtype(config))
     out["index"] = np.asarray(flights)
     out["vector"] = spline.coefficients_to_vector(C)
@@ -202,7 +194,6 @@ def _collect(config: CollectConfig, folder, workers: int, progress: bool, client
 
 def _warm_compile(config: CollectConfig) -> None:
     """Build the compiled simulator once here, so worker processes only load it from the cache."""
-    from ..layered.flyers import flyer
-    from ..vehicle import PAPER_GAINS
+    from ..sim.flyers import flyer
 
-    flyer(config.vehicle, config.controller, PAPER_GAINS, config.degree, config.substeps, config.integrator)
+    flyer(config.closed_loop, config.degree)

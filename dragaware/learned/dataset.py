@@ -151,7 +151,7 @@ class Dataset:
 
     def cost(self, rho_bar: float) -> np.ndarray:
         """Labels cost(rho_bar), (n,)."""
-        from ..layered.rollout import rho_index
+        from ..sim.rollout import rho_index
 
         try:
             return self.labels[:, rho_index(self.rho_bars, rho_bar)]

@@ -10,9 +10,10 @@ The paper's network is 96 -> 100 -> 100 -> 20 -> 1 with ReLU. A model folder hol
 model safely, with the sha256 of the weights file). Loading verifies format and hash; a model is
 used only for the problem it was trained on (:meth:`TrackingCostModel.check_fits`).
 
-This module needs only NumPy: ``predict`` runs the network in float64 NumPy, ``to_casadi`` builds
-it as a CasADi graph (:mod:`dragaware.learned.to_casadi`); training uses torch
-(:mod:`dragaware.learned.training`).
+The layers are written once (:meth:`TrackingCostModel.log_cost`) over two backends: float64 NumPy
+for ``predict`` and CasADi for ``to_casadi`` (:mod:`dragaware.learned.to_casadi`); the activations
+come from one table (:mod:`dragaware.learned.activations`) that training in torch uses too. A model
+is a penalty of the planners (``value``, ``value_and_grad``, ``casadi_function``).
 """
 
 from __future__ import annotations
@@ -28,33 +29,12 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import write_json
+from .activations import ACTIVATIONS, get_activation
 
 MODEL_FORMAT = "dragaware.model/1"
-ACTIVATIONS = ("relu", "softplus", "tanh")
-SOFTPLUS_THRESHOLD = 20.0  # as torch.nn.Softplus: linear above it
 WEIGHTS = "weights.npz"
 META = "model.json"
-
-
-def activation_numpy(name: str, z: np.ndarray) -> np.ndarray:
-    if name == "relu":
-        return np.maximum(z, 0.0)
-    if name == "softplus":
-        return np.where(z > SOFTPLUS_THRESHOLD, z, np.log1p(np.exp(np.minimum(z, SOFTPLUS_THRESHOLD))))
-    if name == "tanh":
-        return np.tanh(z)
-    raise ValueError(f"unknown activation {name!r}; use one of {', '.join(ACTIVATIONS)}")
-
-
-def activation_derivative(name: str, z: np.ndarray) -> np.ndarray:
-    """d act / dz, with the convention of torch and CasADi at the kinks (relu'(0) = 0)."""
-    if name == "relu":
-        return (z > 0).astype(np.float64)
-    if name == "softplus":
-        return np.where(z > SOFTPLUS_THRESHOLD, 1.0, 1.0 / (1.0 + np.exp(-np.minimum(z, SOFTPLUS_THRESHOLD))))
-    if name == "tanh":
-        return 1.0 - np.tanh(z) ** 2
-    raise ValueError(f"unknown activation {name!r}")
+DEFAULT_SMOOTHING = 100.0  # softplus beta for a ReLU network in second-order solvers (IPOPT)
 
 
 @dataclass
@@ -81,38 +61,59 @@ class TrackingCostModel:
     def rho_bar(self) -> float:
         return float(self.meta.get("rho_bar", float("nan")))
 
+    def log_cost(self, z, affine, act, const=np.asarray):
+        """The network: log cost = layers((c - mean) / std) * out_std + out_mean.
+
+        ``z`` is the decision vector(s) c, ``affine(W, b, z)`` one layer's W z + b, ``act(a)`` the
+        activation and ``const`` the conversion of an array in the caller's backend (NumPy rows, or
+        a CasADi column with ``casadi.DM``)."""
+        z = (z - const(self.input_mean)) / const(self.input_std)
+        for W, b in self.weights[:-1]:
+            z = act(affine(W, b, z))
+        W, b = self.weights[-1]
+        return affine(W, b, z) * self.output_std + self.output_mean
+
     def predict_log(self, C) -> np.ndarray:
         """Predicted log cost (n,) for decision vectors C (n, n_inputs)."""
-        C = self._inputs(C)
-        z = (C - self.input_mean) / self.input_std
-        for W, b in self.weights[:-1]:
-            z = activation_numpy(self.activation, z @ W.T + b)
-        W, b = self.weights[-1]
-        return (z @ W.T + b)[:, 0] * self.output_std + self.output_mean
+        act = get_activation(self.activation).numpy
+        return self.log_cost(self._inputs(C), lambda W, b, z: z @ W.T + b, act)[:, 0]
 
     def predict(self, C) -> np.ndarray:
         """Predicted cost(rho_bar) (n,) for decision vectors C (n, 4 m (n+1)) ordered as Plan.vector()."""
         return np.exp(self.predict_log(C))
 
-    def value(self, C) -> np.ndarray:
-        """Same as :meth:`predict` (the name the planners look for)."""
+    # -- the planners' penalty interface (durations: the keyframe sets', unused by this model) -----
+
+    def value(self, C, durations=None) -> np.ndarray:
+        """Same as :meth:`predict`."""
         return self.predict(C)
 
-    def value_and_grad(self, C) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted cost (n,) and its gradient with respect to C (n, n_inputs), by backpropagation."""
-        C = self._inputs(C)
-        z = (C - self.input_mean) / self.input_std
+    def value_and_grad(self, C, durations=None) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted cost (n,) and its gradient with respect to C (n, n_inputs), by backpropagation
+        through the layers of :meth:`log_cost` (pre-activations kept on the way forward)."""
+        act = get_activation(self.activation)
         pre = []
-        for W, b in self.weights[:-1]:
-            a = z @ W.T + b
+
+        def keep(a):
             pre.append(a)
-            z = activation_numpy(self.activation, a)
-        W, b = self.weights[-1]
-        cost = np.exp((z @ W.T + b)[:, 0] * self.output_std + self.output_mean)
-        delta = np.broadcast_to(W, (len(C), W.shape[1])) * (cost * self.output_std)[:, None]
+            return act.numpy(a)
+
+        cost = np.exp(self.log_cost(self._inputs(C), lambda W, b, z: z @ W.T + b, keep)[:, 0])
+        W = self.weights[-1][0]
+        delta = np.broadcast_to(W, (len(cost), W.shape[1])) * (cost * self.output_std)[:, None]
         for (W, _), a in zip(reversed(self.weights[:-1]), reversed(pre)):
-            delta = (delta * activation_derivative(self.activation, a)) @ W
+            delta = (delta * act.derivative(a)) @ W
         return cost, delta / self.input_std
+
+    def casadi_function(self, durations=None, smoothing="default"):
+        """:meth:`to_casadi` for the planners, built once per smoothing and kept with the model
+        (``"default"``: beta = 100 for a ReLU network, none for smooth activations)."""
+        if smoothing == "default":
+            smoothing = DEFAULT_SMOOTHING if get_activation(self.activation).has_kink else None
+        cache = self.__dict__.setdefault("_casadi_functions", {})
+        if smoothing not in cache:
+            cache[smoothing] = self.to_casadi(smoothing=smoothing)
+        return cache[smoothing]
 
     def _inputs(self, C) -> np.ndarray:
         C = np.atleast_2d(np.asarray(C, dtype=np.float64))
@@ -129,20 +130,40 @@ class TrackingCostModel:
 
         return model_function(self, kind, smoothing)
 
-    def check_fits(self, segments: int, degree: int, vehicle: str | None = None, controller: str | None = None) -> None:
-        """Refuse (InputError) a request this model was not trained for."""
+    def check_fits(self, segments: int, degree: int) -> None:
+        """Refuse (InputError) a spline shape this model was not trained for."""
         m = self.meta
         problems = []
         if m.get("segments") != segments:
             problems.append(f"{m.get('segments')} segments, not {segments}")
         if m.get("degree") != degree:
             problems.append(f"degree {m.get('degree')}, not {degree}")
-        if vehicle is not None and m.get("vehicle", {}).get("name") != vehicle:
-            problems.append(f"vehicle {m.get('vehicle', {}).get('name')!r}, not {vehicle!r}")
-        if controller is not None and m.get("controller") != controller:
-            problems.append(f"controller {m.get('controller')!r}, not {controller!r}")
         if problems:
             raise InputError("the model does not fit this problem: it was trained for " + "; ".join(problems))
+
+    def check_closed_loop(self, loop) -> None:
+        """Refuse (InputError) a closed loop (:class:`~dragaware.sim.closed_loop.ClosedLoop`) other than
+        the one this model's labels were flown in, naming what differs."""
+        from ..sim.closed_loop import differences
+
+        recorded = self.meta.get("closed_loop")
+        if not isinstance(recorded, dict):
+            raise InputError("the model does not record the closed loop it was trained on; retrain it")
+        if self.meta.get("closed_loop_digest") == loop.digest():
+            return
+        diff = differences(recorded, json.loads(json.dumps(loop.to_dict())))
+        raise InputError("the model was trained on another closed loop (differs in "
+                         + ", ".join(diff or ["its digest"]) + f"; trained with controller {recorded['controller']['name']!r}"
+                         + f" and vehicle {recorded['vehicle']['name']!r})")
+
+    def closed_loop(self):
+        """The closed loop this model was trained on (built-in controllers only)."""
+        from ..sim.closed_loop import closed_loop_from_dict
+
+        try:
+            return closed_loop_from_dict(self.meta["closed_loop"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the model's closed loop cannot be rebuilt: {exc}") from None
 
     # -- files -------------------------------------------------------------------------------------
 

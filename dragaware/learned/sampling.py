@@ -8,7 +8,7 @@ reference is the min-snap spline through them (batched KKT solve).
 
 Flight i of seed s draws from ``numpy.random.default_rng([s, i, KEYFRAME_STREAM])``, so its keyframes
 depend on (s, i) alone, never on batch, shard or worker layout. (Motor noise uses the separate
-stream ``[s, i]``; see :mod:`dragaware.layered.rollout`.)
+stream ``[s, i]``; see :mod:`dragaware.sim.rollout`.)
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .. import spline
-from ..layered.minsnap import minsnap_coefficients
+from ..planners.minsnap import minsnap_coefficients
 
 KEYFRAME_STREAM = 1
 MAX_REJECTIONS = 10_000

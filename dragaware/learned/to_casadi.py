@@ -5,38 +5,24 @@ expressions from the stored weights, so IPOPT gets exact first and second deriva
 AD. ``kind="mx"`` keeps each affine layer one matrix node (small graph, quick to build);
 ``kind="sx"`` expands to scalar operations (faster to evaluate, larger).
 
-``smoothing`` (beta > 0, per unit of pre-activation) replaces ReLU by softplus_beta(a) =
-log(1 + exp(beta a)) / beta, written as max(a, 0) + log1p(exp(-beta |a|)) / beta (no overflow). It
-differs from ReLU by at most log(2) / beta, at a = 0, and gives IPOPT the continuous second
-derivatives its convergence theory assumes; the ReLU network's Hessian is zero almost everywhere.
+``smoothing`` (beta > 0) replaces ReLU by softplus_beta (see :mod:`dragaware.learned.activations`),
+which gives IPOPT the continuous second derivatives its convergence theory assumes; the ReLU
+network's Hessian is zero almost everywhere. A smooth network refuses a smoothing.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-from .model import SOFTPLUS_THRESHOLD, TrackingCostModel
-
-
-def activation_casadi(name: str, z, smoothing: float | None = None):
-    if name == "relu":
-        if smoothing is not None:
-            return ca.fmax(z, 0) + ca.log1p(ca.exp(-smoothing * ca.fabs(z))) / smoothing
-        return ca.fmax(z, 0)
-    if name == "softplus":
-        return ca.if_else(z > SOFTPLUS_THRESHOLD, z, ca.log1p(ca.exp(ca.fmin(z, SOFTPLUS_THRESHOLD))))
-    if name == "tanh":
-        return ca.tanh(z)
-    raise ValueError(f"unknown activation {name!r}")
+from .activations import get_activation
+from .model import TrackingCostModel
 
 
 def log_cost_expression(model: TrackingCostModel, c, smoothing: float | None = None):
     """Predicted log cost as a CasADi expression of the decision vector c (n_inputs, 1)."""
-    z = (c - ca.DM(model.input_mean)) / ca.DM(model.input_std)
-    for W, b in model.weights[:-1]:
-        z = activation_casadi(model.activation, ca.mtimes(ca.DM(W), z) + ca.DM(b), smoothing)
-    W, b = model.weights[-1]
-    return (ca.mtimes(ca.DM(W), z) + ca.DM(b)) * model.output_std + model.output_mean
+    act = get_activation(model.activation)
+    return model.log_cost(c, lambda W, b, z: ca.mtimes(ca.DM(W), z) + ca.DM(b), lambda a: act.casadi_checked(a, smoothing),
+                          ca.DM)
 
 
 def model_function(model: TrackingCostModel, kind: str = "mx", smoothing: float | None = None) -> ca.Function:

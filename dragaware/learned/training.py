@@ -16,7 +16,8 @@ import numpy as np
 
 from ..errors import InputError
 from .dataset import Dataset
-from .model import ACTIVATIONS, TrackingCostModel
+from .activations import ACTIVATIONS, get_activation
+from .model import TrackingCostModel
 
 MIN_STD = 1e-12  # inputs with a smaller spread (constant coefficients) are only centred
 
@@ -51,7 +52,7 @@ class TrainConfig:
 
 
 def _network(torch, sizes, activation):
-    act = {"relu": torch.nn.ReLU, "softplus": torch.nn.Softplus, "tanh": torch.nn.Tanh}[activation]
+    act = getattr(torch.nn, get_activation(activation).torch_module)
     layers = []
     for k in range(len(sizes) - 1):
         layers.append(torch.nn.Linear(sizes[k], sizes[k + 1]))
@@ -135,8 +136,8 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
     resid = pred_val - y_all[val_idx]
     model.meta = {
         "rho_bar": float(rho_bar),
-        "vehicle": cfg["vehicle"],
-        "controller": cfg["controller"],
+        "closed_loop": cfg["closed_loop"],
+        "closed_loop_digest": cfg["closed_loop_digest"],
         "segments": cfg["segments"],
         "degree": cfg["degree"],
         "time_allocation": {"rule": "duration_i = |w_{i+1} - w_i| / v_avg", "v_avg": cfg["sampler"]["v_avg"]},

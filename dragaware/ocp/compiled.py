@@ -6,7 +6,7 @@ F(x, eta_cmd, h) and the map from a grid state to its acceleration and yaw (the 
 variables). Evaluated in CasADi's virtual machine they took most of an iteration's time. Here each
 function, its reverse and forward derivative, its Jacobian and the Jacobian of its reverse
 derivative are generated as C in one file, compiled with gcc and cached like the simulator
-(:func:`dragaware.layered.backends.compiled_path`), and loaded as a CasADi ``external``, which finds
+(:func:`dragaware.sim.backends.compiled_path`), and loaded as a CasADi ``external``, which finds
 those derivatives by their names (``adj1_``, ``fwd1_``, ``jac_``, ``jac_adj1_``). Same values and
 derivatives as the SX functions to rounding (tested).
 """
@@ -19,7 +19,7 @@ import warnings
 import casadi as ca
 
 from .. import dynamics
-from ..layered.backends import compiled_path, generated_source
+from ..sim.backends import compiled_path, generated_source
 from ..vehicle import Vehicle
 from .objective import acceleration_function, yaw_function
 

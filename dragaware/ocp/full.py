@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import dynamics, spline
 from ..keyframes import validate_keyframes
-from ..layered.minsnap import minsnap_coefficients
+from ..planners.minsnap import minsnap_coefficients
 from ..vehicle import Vehicle, get_vehicle
 from .grid import keyframe_grid
 from .guess import initial_guess
@@ -43,11 +43,11 @@ def constrain_start_and_end(tr, points, yaw, accel_at) -> None:
 
 
 def solve_full(points, yaw=None, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
-               guess: str = "closed-loop", controller: str = "se3", substeps: int = SUBSTEPS,
+               guess: str = "closed-loop", controller="se3", substeps: int = SUBSTEPS,
                max_iter: int = 3000, verbose: bool = False) -> OCPSolution:
     """Solve the full OCP through keyframes ``points`` (n, 3) m, ``yaw`` (n,) rad.
 
-    guess: ``closed-loop`` (SE(3) ``controller`` flying min-snap) or ``plain`` (see .guess).
+    guess: ``closed-loop`` (``controller``, a Controller or ``se3`` / ``se3-drag``, flying min-snap) or ``plain`` (see .guess).
     Non-convergence is reported in ``status`` (success false, IPOPT's message), never raised.
     """
     vehicle = get_vehicle(vehicle)

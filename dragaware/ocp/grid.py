@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DT = 0.01  # s, the nominal interval (the controller period)
+from ..sim.closed_loop import SAMPLE_PERIOD_S as DT  # s, the nominal interval (the controller period)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import dynamics, spline
-from ..layered.closed_loop import SAMPLE, closed_loop_step
+from ..sim.closed_loop import SAMPLE, ClosedLoop
 from ..vehicle import Vehicle
 from .grid import KeyframeGrid
 from .transcription import SUBSTEPS
@@ -22,16 +22,17 @@ from .transcription import SUBSTEPS
 GUESSES = ("closed-loop", "plain")
 
 
-def fly_on_grid(vehicle: Vehicle, grid: KeyframeGrid, coefficients: np.ndarray, controller: str = "se3",
+def fly_on_grid(vehicle: Vehicle, grid: KeyframeGrid, coefficients: np.ndarray, controller="se3",
                 substeps: int = SUBSTEPS):
-    """Fly spline ``coefficients`` (m, 4, n+1) closed loop on the grid from hover at its start.
+    """Fly spline ``coefficients`` (m, 4, n+1) closed loop on the grid from the closed loop's start
+    (hover at the first keyframe); ``controller`` a Controller or ``se3`` / ``se3-drag``.
 
     Returns (X (17, N+1), U (4, N) commanded rotor speeds after the motors' clip, saturated (N,) bool).
     """
     C = np.asarray(coefficients, float)
     degree = C.shape[2] - 1
-    yaw0 = float(C[0, 3, 0])
-    x = dynamics.hover_state(vehicle, C[0, 0:3, 0], yaw0)
+    loop = ClosedLoop(vehicle, controller, substeps=substeps)
+    x = loop.start_state(C)
     X = np.empty((dynamics.N_STATE, grid.N + 1))
     U = np.empty((4, grid.N))
     saturated = np.zeros(grid.N, bool)
@@ -40,7 +41,7 @@ def fly_on_grid(vehicle: Vehicle, grid: KeyframeGrid, coefficients: np.ndarray, 
     eta_cmd = [SAMPLE[f"eta_cmd{j}"] for j in range(1, 5)]
     k = 0
     for i, (n_i, h_i) in enumerate(zip(grid.intervals, grid.segment_step)):
-        step = closed_loop_step(vehicle, controller, degree=degree, dt=float(h_i), substeps=substeps)
+        step = loop.step_function(degree, dt=float(h_i))
         coef = C[i].ravel()
         for _ in range(int(n_i)):
             x_next, sample = step(x, coef, tau[k], np.zeros(4))

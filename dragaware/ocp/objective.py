@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics
-from ..layered.se3 import hopf_yaw
+from ..geometry import hopf_yaw
 from ..vehicle import Vehicle
 from .grid import KeyframeGrid
 

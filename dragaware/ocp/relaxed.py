@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import dynamics, spline
 from ..keyframes import validate_keyframes
-from ..layered.minsnap import minsnap_coefficients
+from ..planners.minsnap import minsnap_coefficients
 from ..vehicle import Vehicle, get_vehicle
 from .full import constrain_start_and_end
 from .grid import keyframe_grid
@@ -43,7 +43,7 @@ def _relaxed_terms(vehicle, tr, R, yaw_ref):
 
 
 def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
-                  guess: str = "closed-loop", controller: str = "se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
+                  guess: str = "closed-loop", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
                   verbose: bool = False, warm_start: OCPSolution | None = None) -> OCPSolution:
     """Solve the relaxed OCP for one rho (> 0) through keyframes ``points`` (n, 3) m, ``yaw`` (n,) rad.
 

@@ -22,7 +22,8 @@ import numpy as np
 
 from .. import dynamics
 from ..vehicle import Vehicle
-from ..layered.flyers import RATE_LIMIT, SPEED_LIMIT
+from ..sim.backends import single_threaded_blas
+from ..sim.closed_loop import PAPER_CLOSED_LOOP
 from .grid import KeyframeGrid
 from .compiled import grid_point, interval_step
 from .objective import grid_accelerations, grid_yaw
@@ -64,9 +65,9 @@ def state_bounds(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     """Box (17,) on the state: position free, |v_i| <= 20 m/s and |w_i| <= 100 rad/s (the simulator's
     crash limits), quaternion components in [-1, 1], rotor speeds in the rotors' range."""
     lo, hi = np.full(dynamics.N_STATE, -np.inf), np.full(dynamics.N_STATE, np.inf)
-    lo[dynamics.V], hi[dynamics.V] = -SPEED_LIMIT, SPEED_LIMIT
+    lo[dynamics.V], hi[dynamics.V] = -PAPER_CLOSED_LOOP.speed_limit, PAPER_CLOSED_LOOP.speed_limit
     lo[dynamics.Q], hi[dynamics.Q] = -1.0, 1.0
-    lo[dynamics.W], hi[dynamics.W] = -RATE_LIMIT, RATE_LIMIT
+    lo[dynamics.W], hi[dynamics.W] = -PAPER_CLOSED_LOOP.rate_limit, PAPER_CLOSED_LOOP.rate_limit
     lo[dynamics.ETA], hi[dynamics.ETA] = vehicle.rotor_speed_min, vehicle.rotor_speed_max
     return lo, hi
 
@@ -137,6 +138,7 @@ def solve_with_ipopt(tr: Transcription, objective, scale: float, max_iter: int =
     (iterations and time then count both attempts). A run that did not converge still returns its last
     iterate, marked unsuccessful.
     """
+    single_threaded_blas()
     opti = tr.opti
     opti.minimize(objective / scale)
     opts = dict(IPOPT_OPTIONS, max_iter=max_iter, print_level=5 if verbose else 0, sb="yes")

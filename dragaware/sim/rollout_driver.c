@@ -1,10 +1,12 @@
 /* Closed-loop rollout driver: flies each flight through all its samples with the generated step
- * function STEP_FN(x, coef, tau, noise) -> (x_next, sample). The bookkeeping mirrors
- * dragaware/layered/flyers.py::PythonFlyer step for step; the tests check the two agree.
+ * function STEP_FN(x, coef, tau, noise) -> (x_next, sample), at the segment and local time that
+ * the closed loop's schedule gives each sample (ClosedLoop.schedule, computed once in Python).
+ * The bookkeeping mirrors dragaware/sim/flyers.py::PythonFlyer step for step; the tests check
+ * the two agree.
  * Flights are independent, so the outer loop runs in parallel (OpenMP); each flight's state stays
  * in cache for its whole flight. Prepended at build time: the generated STEP_FN and the #defines
  * N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, IDX_SATURATED, SZ_ARG, SZ_RES,
- * SZ_IW, SZ_W, MAX_RHO, DT. */
+ * SZ_IW, SZ_W, MAX_RHO. */
 #include <math.h>
 #include <string.h>
 
@@ -14,7 +16,7 @@ static int all_finite(const double* v, int n) {
 }
 
 int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const double* coef,
-                      const double* knots, const long long* n_total, const double* x0,
+                      const int* segment, const double* local_time, const long long* n_total, const double* x0,
                       const double* noise, long long k_max, double speed_limit, double rate_limit,
                       int n_rho, const double* rho, double* labels, double* position_error, double* saturated,
                       long long* n_flown, unsigned char* crashed, double* states, double* samples) {
@@ -26,25 +28,21 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
     casadi_real* res[SZ_RES];
     casadi_int iw[SZ_IW > 0 ? SZ_IW : 1];
     casadi_real w[SZ_W > 0 ? SZ_W : 1];
-    double x[N_STATE], x_next[N_STATE], smp[N_SAMPLE], tau;
+    double x[N_STATE], x_next[N_STATE], smp[N_SAMPLE];
     static const double zero_noise[4] = {0, 0, 0, 0};
     long long b;
     #pragma omp for schedule(dynamic, 16)
     for (b = 0; b < n_flights; ++b) {
-      const double* kn = knots + b * (m + 1);
-      const double T = kn[m];
+      const int* seg_b = segment + b * k_max;
+      const double* tau_b = local_time + b * k_max;
+      const double* coef_b = coef + b * m * n_coef;
       double last_cost[MAX_RHO] = {0}, last_pos = 0.0;
       double* lab = labels + b * n_rho;
       for (int r = 0; r < n_rho; ++r) lab[r] = 0.0;
       position_error[b] = 0.0; saturated[b] = 0.0; n_flown[b] = 0; crashed[b] = 0;
       memcpy(x, x0 + b * N_STATE, sizeof(x));
       for (long long k = 0; k < n_total[b]; ++k) {
-        double t = k * DT;
-        if (t > T) t = T;
-        int seg = 0;
-        for (int i = 1; i < m; ++i) seg += (t >= kn[i]);
-        tau = t - kn[seg];
-        arg[0] = x; arg[1] = coef + (b * m + seg) * n_coef; arg[2] = &tau;
+        arg[0] = x; arg[1] = coef_b + seg_b[k] * n_coef; arg[2] = tau_b + k;
         arg[3] = noise ? noise + (b * k_max + k) * 4 : zero_noise;
         res[0] = x_next; res[1] = smp;
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }

@@ -1,4 +1,5 @@
-"""RotorPy 3.0.0 configured as the paper configured it: the test oracle (never imported by the package)."""
+"""RotorPy 3.0.0 configured as the paper configured it: the test oracle. Needs the test extra
+(rotorpy==3.0.0); the package imports it only where a RotorPy cross-check is asked for."""
 
 from __future__ import annotations
 

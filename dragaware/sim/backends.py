@@ -5,11 +5,13 @@
   by a hash of the source, the compiler flags, the CPU and CasADi's version. Compilation writes to
   a temporary name, then renames, so concurrent processes never load a half-written library.
 * :class:`EvaluatorBatch`: ``f.map(B)`` in CasADi's own virtual machine; needs no compiler.
+* :func:`single_threaded_blas`: the same bits from IPOPT in every process.
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
@@ -83,9 +85,10 @@ def compile_library(source: str, stem: str) -> ctypes.CDLL:
     return ctypes.CDLL(str(compiled_path(source, stem)))
 
 
+@functools.cache
 def single_threaded_blas() -> None:
-    """Run CasADi's own OpenBLAS (under IPOPT's MUMPS) on one thread; called once on import of
-    dragaware. Its default is one thread per core, and a different thread count changes MUMPS's sums
+    """Run CasADi's own OpenBLAS (under IPOPT's MUMPS) on one thread; called (once per process) by
+    every IPOPT solve of the package, not on import. Its default is one thread per core, and a different thread count changes MUMPS's sums
     in the last bits (measured: 1e-10 relative on the OCP comparison's objectives between a local run
     and a Dask worker, which sets one BLAS thread). One thread in every process gives every machine
     and worker the same bits; the KKT systems solved here are too small to gain from more."""

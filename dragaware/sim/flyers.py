@@ -1,14 +1,15 @@
-"""The two implementations that walk flights through time with the closed-loop step function.
+"""The two implementations that walk flights through their schedules with the closed-loop step.
 
-* :class:`CompiledFlyer`: the generated C of
-  :func:`~dragaware.layered.closed_loop.closed_loop_step` plus ``rollout_driver.c``, compiled and
-  cached (:func:`~dragaware.layered.backends.compile_library`); flights run in parallel threads,
+* :class:`CompiledFlyer`: the generated C of the closed loop's step
+  (:meth:`~dragaware.sim.closed_loop.ClosedLoop.step_function`) plus ``rollout_driver.c``, compiled
+  and cached (:func:`~dragaware.sim.backends.compile_library`); flights run in parallel threads,
   each through all its samples.
 * :class:`PythonFlyer`: the same bookkeeping in NumPy, one batched evaluation of the step per time
   step through CasADi's evaluator. It needs no compiler and is the reference the C driver is
   tested against.
 
-Both fill the same output arrays (see :func:`dragaware.layered.rollout.rollout`).
+Both take the flights' schedule (:class:`~dragaware.sim.closed_loop.Schedule`) from the closed
+loop and fill the same output arrays (see :func:`dragaware.sim.rollout.rollout`).
 """
 
 from __future__ import annotations
@@ -20,33 +21,29 @@ from importlib import resources
 
 import numpy as np
 
-from ..vehicle import SE3Gains, Vehicle
+from ..dynamics import N_STATE
 from .backends import BACKENDS, EvaluatorBatch, compile_library, default_threads, generated_source
-from .closed_loop import DT, N_SAMPLE, SAMPLE, closed_loop_step
-
-SPEED_LIMIT = 20.0  # m/s, per world axis (RotorPy's OVER_SPEED)
-RATE_LIMIT = 100.0  # rad/s, per body axis (RotorPy's OVER_SPIN)
+from .closed_loop import N_SAMPLE, SAMPLE, ClosedLoop, Schedule
 
 _P = ctypes.c_void_p
 MAX_RHO = 16  # rho_bar values labelled in one flight
 
 
 @functools.lru_cache(maxsize=16)
-def flyer(vehicle: Vehicle, controller: str, gains: SE3Gains, degree: int, substeps: int, integrator: str,
-          backend: str = "auto", threads: int | None = None):
-    """The flyer for this configuration, built (and compiled) once per process."""
+def flyer(loop: ClosedLoop, degree: int, backend: str = "auto", threads: int | None = None):
+    """The flyer for this closed loop and spline degree, built (and compiled) once per process."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
-    f = closed_loop_step(vehicle, controller, gains, degree, DT, substeps, integrator)
+    f = loop.step_function(degree)
     if backend == "casadi":
-        return PythonFlyer(f)
+        return PythonFlyer(f, loop)
     try:
-        return CompiledFlyer(f, threads)
+        return CompiledFlyer(f, loop, threads)
     except (RuntimeError, OSError) as exc:
         if backend == "compiled":
             raise
         warnings.warn(f"falling back to CasADi's evaluator: {exc}", RuntimeWarning, stacklevel=2)
-        return PythonFlyer(f)
+        return PythonFlyer(f, loop)
 
 
 class CompiledFlyer:
@@ -54,10 +51,11 @@ class CompiledFlyer:
 
     n_sample = N_SAMPLE
 
-    def __init__(self, f, threads: int | None = None):
+    def __init__(self, f, loop: ClosedLoop, threads: int | None = None):
         self.threads = threads or default_threads()
+        self.limits = (loop.speed_limit, loop.rate_limit)
         defines = {
-            "STEP_FN": f.name(), "N_STATE": 17, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO, "DT": repr(DT),
+            "STEP_FN": f.name(), "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"], "IDX_SATURATED": SAMPLE["saturated"],
             "SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w(),
@@ -67,20 +65,21 @@ class CompiledFlyer:
         self._lib = compile_library(source, "rollout")
         fn = self._lib.dragaware_rollout
         fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P,
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, _P,
                        ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, _P]
         self._fn = fn
 
-    def __call__(self, coef, knots, n_total, x0, noise, k_max, rho, out):
+    def __call__(self, coef, schedule: Schedule, x0, noise, rho, out):
         B, m, n_coef = coef.shape
         ptr = lambda a: None if a is None else a.ctypes.data  # noqa: E731
-        arrays = [np.ascontiguousarray(a) for a in (coef, knots, n_total, x0)]
+        segment = np.ascontiguousarray(schedule.segment, dtype=np.int32)
+        arrays = [np.ascontiguousarray(a) for a in (coef, schedule.tau, schedule.n_samples, x0)]
         noise = None if noise is None else np.ascontiguousarray(noise)
         rho = np.ascontiguousarray(rho, dtype=np.float64)
-        status = self._fn(B, self.threads, m, n_coef, *[ptr(a) for a in arrays], ptr(noise), k_max,
-                          SPEED_LIMIT, RATE_LIMIT, len(rho), ptr(rho), ptr(out["labels"]), ptr(out["position_error"]),
-                          ptr(out["saturated"]), ptr(out["n_flown"]), ptr(out["crashed"]),
-                          ptr(out["states"]), ptr(out["samples"]))
+        status = self._fn(B, self.threads, m, n_coef, ptr(arrays[0]), ptr(segment), *[ptr(a) for a in arrays[1:]],
+                          ptr(noise), schedule.tau.shape[1], *self.limits, len(rho), ptr(rho),
+                          ptr(out["labels"]), ptr(out["position_error"]), ptr(out["saturated"]), ptr(out["n_flown"]),
+                          ptr(out["crashed"]), ptr(out["states"]), ptr(out["samples"]))
         if status:
             raise RuntimeError("the compiled closed-loop step failed")
 
@@ -90,14 +89,14 @@ class PythonFlyer:
 
     n_sample = N_SAMPLE
 
-    def __init__(self, f):
+    def __init__(self, f, loop: ClosedLoop):
         self.step = EvaluatorBatch(f)
+        self.speed_limit, self.rate_limit = loop.speed_limit, loop.rate_limit
 
-    def __call__(self, coef, knots, n_total, x0, noise, k_max, rho, out):
-        B, m, _ = coef.shape
-        T = knots[:, -1]
-        interior = knots[:, 1:-1]
+    def __call__(self, coef, schedule: Schedule, x0, noise, rho, out):
+        B = coef.shape[0]
         rows = np.arange(B)
+        n_total = schedule.n_samples
         x = x0.copy()
         labels, pos_err, sat, n_flown = out["labels"], out["position_error"], out["saturated"], out["n_flown"]
         labels[:] = 0.0
@@ -108,17 +107,16 @@ class PythonFlyer:
         last_cost = np.zeros((B, len(rho)))
         last_pos = np.zeros(B)
         zero = np.zeros((B, 4))
-        for k in range(k_max):
+        for k in range(schedule.tau.shape[1]):
             live = ~crashed & (k < n_total)
             if not live.any():
                 break
-            t = np.minimum(k * DT, T)
-            seg = (t[:, None] >= interior).sum(axis=1)
-            tau = t - knots[rows, seg]
-            x_next, smp = self.step(x, coef[rows, seg], tau, zero if noise is None else noise[:, k])
+            seg = schedule.segment[:, k]
+            x_next, smp = self.step(x, coef[rows, seg], schedule.tau[:, k], zero if noise is None else noise[:, k])
 
             finite_x = np.isfinite(x).all(axis=1)
-            unsafe = ~finite_x | (np.abs(x[:, 3:6]) > SPEED_LIMIT).any(axis=1) | (np.abs(x[:, 10:13]) > RATE_LIMIT).any(axis=1)
+            unsafe = (~finite_x | (np.abs(x[:, 3:6]) > self.speed_limit).any(axis=1)
+                      | (np.abs(x[:, 10:13]) > self.rate_limit).any(axis=1))
             counted = live & finite_x & np.isfinite(smp).all(axis=1)
             cost_k = smp[:, SAMPLE["tracking"], None] + rho * smp[:, SAMPLE["effort"], None]
             labels[counted] += cost_k[counted]

@@ -1,0 +1,28 @@
+"""Tracking controllers: the :class:`Controller` interface, the paper's SE(3) controller and its
+drag-compensated variant. The strings ``"se3"`` and ``"se3-drag"`` are shorthands for
+``SE3()`` and ``SE3Drag()`` with the paper's gains."""
+
+from __future__ import annotations
+
+from .base import N_REF, Controller, controller_function, describe
+from .se3 import PAPER_GAINS, SE3, SE3Drag, SE3Gains
+
+SHORTHANDS = {"se3": SE3, "se3-drag": SE3Drag}
+CONTROLLER_NAMES = tuple(SHORTHANDS)
+
+
+def get_controller(controller: "Controller | str") -> Controller:
+    """A controller object from a shorthand (``se3``, ``se3-drag``) or the object itself."""
+    if isinstance(controller, str):
+        try:
+            return SHORTHANDS[controller]()
+        except KeyError:
+            raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(SHORTHANDS)} "
+                             "or a Controller object") from None
+    if not isinstance(controller, Controller):
+        raise ValueError(f"{controller!r} is not a controller (it needs name, parameters() and command())")
+    return controller
+
+
+__all__ = ["Controller", "SE3", "SE3Drag", "SE3Gains", "PAPER_GAINS", "N_REF", "CONTROLLER_NAMES",
+           "controller_function", "describe", "get_controller"]

@@ -1,0 +1,134 @@
+"""Planning against the exact closed loop: the noiseless flight of a spline as one CasADi function.
+
+:func:`flight_function` chains the closed loop's own step (reference, controller, drag, motor lag,
+rotor clipping) over the samples of the closed loop's schedule with ``mapaccum`` (one node per
+flight, not an unrolled graph), from its start state, and returns the labels as a function of
+the decision vector c: cost(rho_bar) = sum over the samples of tracking + rho_bar effort, and the
+position error. For a flight that does not crash the numbers equal the simulator's; the crash
+rule (stop and extrapolate) is not part of the function, which is why every result is judged
+again by the simulator itself. The rotor clipping is kept as it is (a kink, not smoothed):
+reverse mode gives its one-sided derivative.
+
+:class:`ExactPenalty` is that flight as a penalty: its value is the simulator's noiseless
+cost(rho_bar) (crash rule included), its gradient and CasADi function come from
+:func:`flight_function`. :func:`solve_exact` is the exact planner: IPOPT on the reduced
+(null-space) form of min_c c'Hc + w cost_rho_bar(flight(c)), limited-memory Hessian, warm start
+at min-snap.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..sim.backends import single_threaded_blas
+from .. import dynamics
+from ..sim.closed_loop import SAMPLE, ClosedLoop
+from .penalty import refuse_smoothing
+from .problem import PlanningProblem
+from .verdict import USABLE_STOPS, fly_noiseless, new_info
+
+
+@dataclass(frozen=True)
+class ExactOptions:
+    """max_iter: IPOPT's iteration limit."""
+
+    max_iter: int = 50
+
+    def __post_init__(self):
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ValueError("the exact planner's iteration limit must be a positive integer")
+
+
+def flight_function(loop: ClosedLoop, durations, rho_bars=(0.0,), degree: int = 7) -> ca.Function:
+    """``flight(c) -> (labels (len(rho_bars),), position_error)`` for splines of these durations (s)."""
+    return _flight_function(loop, tuple(float(d) for d in np.asarray(durations, float)),
+                            tuple(float(r) for r in rho_bars), degree)
+
+
+@functools.lru_cache(maxsize=64)
+def _flight_function(loop: ClosedLoop, durations: tuple, rho_bars: tuple, degree: int) -> ca.Function:
+    m, nc = len(durations), degree + 1
+    schedule = loop.schedule(np.array(durations))
+    seg, tau = schedule.segment, schedule.tau
+    step = loop.step_function(degree)
+    x, coef, t = ca.SX.sym("x", dynamics.N_STATE), ca.SX.sym("coef", 4 * nc), ca.SX.sym("tau")
+    x_next, smp = step(x, coef, t, ca.DM.zeros(4))
+    rho = ca.DM(list(rho_bars))
+    per_sample = ca.vertcat(smp[SAMPLE["tracking"]] + rho * smp[SAMPLE["effort"]], smp[SAMPLE["position_error"]])
+    stepper = ca.Function("flight_step", [x, coef, t], [x_next, per_sample])
+    walk = stepper.mapaccum("flight", len(seg))
+
+    c = ca.MX.sym("c", 4 * m * nc)
+    C = ca.reshape(c, nc, 4 * m)  # column v*m + i: variable v, segment i
+    seg_coef = [ca.vec(C[:, [v * m + i for v in range(4)]]) for i in range(m)]
+    counts = np.bincount(seg, minlength=m)
+    coefs = ca.horzcat(*[ca.repmat(seg_coef[i], 1, int(counts[i])) for i in range(m) if counts[i]])
+    _, Y = walk(loop.start_state_of_vector(c, m, degree), coefs, ca.DM(tau).T)
+    totals = ca.sum2(Y)
+    return ca.Function("exact_flight", [c], [totals[:-1], totals[-1]], ["c"], ["labels", "position_error"])
+
+
+class ExactPenalty:
+    """cost_rho_bar of the noiseless flight in ``loop`` as a penalty (module doc). Its value is the
+    simulator's, the judge of every plan."""
+
+    def __init__(self, loop: ClosedLoop, rho_bar: float = 0.0, degree: int = 7):
+        self.loop, self.rho_bar, self.degree = loop, float(rho_bar), degree
+
+    def value(self, C: np.ndarray, durations: np.ndarray) -> np.ndarray:
+        return fly_noiseless(C, durations, self.loop, self.rho_bar).labels[:, 0]
+
+    def value_and_grad(self, C: np.ndarray, durations: np.ndarray):
+        """The simulator's values and the flight function's gradients (one CasADi evaluation per set)."""
+        C = np.asarray(C, float)
+        grads = np.empty_like(C)
+        for i, (c, d) in enumerate(zip(C, np.asarray(durations, float))):
+            f = self.casadi_function(d)
+            c_sym = ca.MX.sym("c", len(c))
+            grads[i] = np.asarray(ca.Function("g", [c_sym], [ca.gradient(f(c_sym), c_sym)])(c)).ravel()
+        return self.value(C, durations), grads
+
+    def casadi_function(self, durations, smoothing=None) -> ca.Function:
+        refuse_smoothing("the exact closed loop's penalty (its kinks are the rotor limits, kept as they are)", smoothing)
+        durations = np.asarray(durations, float).reshape(-1)
+        f = flight_function(self.loop, durations, (self.rho_bar,), self.degree)
+        c = ca.MX.sym("c", f.size1_in(0))
+        return ca.Function("exact_cost", [c], [f(c)[0]])
+
+
+def solve_exact(problem: PlanningProblem, penalty, weight: float, options: ExactOptions = ExactOptions()):
+    """IPOPT on min_z (c'Hc + w g(c)) / J0, c = c0 + N z, for each set of ``problem``, with g the
+    penalty's CasADi function for that set's durations (the exact closed loop's for the exact planner).
+
+    Returns (C (B, n_c), info dict of arrays) like the other planners; judge the result with the
+    simulator (:func:`~dragaware.planners.verdict.finalize` with an :class:`ExactPenalty`).
+    """
+    single_threaded_blas()
+    B, n_free = problem.B, problem.N.shape[2]
+    C = np.empty_like(problem.c0)
+    info = new_info(B)
+    for i in range(B):
+        t0 = time.perf_counter()
+        g = penalty.casadi_function(problem.durations[i])
+        z = ca.MX.sym("z", n_free)
+        c = ca.DM(problem.c0[i]) + ca.mtimes(ca.DM(problem.N[i]), z)
+        J = ca.bilin(ca.DM(problem.H[i]), c, c) + weight * g(c)
+        J0 = float(problem.c0[i] @ problem.H[i] @ problem.c0[i]) + weight * float(g(problem.c0[i]))
+        opts = {"ipopt": {"print_level": 0, "sb": "yes", "max_iter": options.max_iter, "tol": 1e-6, "acceptable_tol": 1e-4,
+                          "acceptable_iter": 3, "hessian_approximation": "limited-memory"},
+                "print_time": False, "error_on_fail": False, "show_eval_warnings": False}
+        solver = ca.nlpsol("exact_planner", "ipopt", {"x": z, "f": J / max(J0, 1e-12)}, opts)
+        sol = solver(x0=np.zeros(n_free))
+        stats = solver.stats()
+        C[i] = problem.c0[i] + problem.N[i] @ np.asarray(sol["x"]).ravel()
+        info["solve_time_s"][i] = time.perf_counter() - t0
+        info["iterations"][i] = int(stats.get("iter_count", 0))
+        status = str(stats.get("return_status", ""))
+        info["message"][i] = status
+        info["success"][i] = bool(stats["success"]) or status in USABLE_STOPS  # every iterate is feasible
+    return C, info

@@ -1,0 +1,161 @@
+"""IPOPT on the drag-aware NLP, through CasADi ``nlpsol``.
+
+:class:`IpoptPlanner` is built once per (g, segments, form, Hessian option, iteration limit) with
+the problem data as parameters and reused:
+
+* ``reduced``: 16 null-space variables z, c = c0 + N z, N an orthonormal null-space basis of A in
+  each segment's normalised time (so z is well scaled);
+* ``full``: the 96 coefficients with the 80 equalities A c = b.
+
+The objective is divided by its min-snap value so IPOPT sees O(1) numbers. :func:`solve_ipopt` is
+the planner built on it: IPOPT on the penalty's CasADi function with its kinks smoothed (for a ReLU
+network: softplus, beta = ``smoothing``), started from the paper's PGD iterate (default) or from
+min-snap; the penalty as trained decides: a result that does not lower the objective below the
+start's returns the start. The defaults were chosen by measurement (``benchmarks/planner.py``; the
+figures are in the results README).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..sim.backends import single_threaded_blas
+from .. import spline
+from .pgd import PGDOptions, solve_pgd
+from .problem import PlanningProblem
+from .verdict import USABLE_STOPS, new_info, objective
+
+IPOPT_FORMS = ("reduced", "full")
+HESSIANS = ("exact", "limited-memory")
+IPOPT_STARTS = ("pgd", "minsnap")
+SMOOTHING = "default"  # the penalty's own choice: beta = 100 for a ReLU network, none for smooth ones
+
+
+@dataclass(frozen=True)
+class IpoptOptions:
+    """form ``reduced`` | ``full``; hessian ``exact`` | ``limited-memory``; max_iter; start ``pgd`` |
+    ``minsnap``; smoothing: ``"default"``, None (the penalty as it is) or a softplus beta > 0."""
+
+    form: str = "reduced"
+    hessian: str = "exact"
+    max_iter: int = 30
+    start: str = "pgd"
+    smoothing: float | str | None = SMOOTHING
+
+    def __post_init__(self):
+        if self.form not in IPOPT_FORMS:
+            raise ValueError(f"unknown IPOPT form {self.form!r}; available: {', '.join(IPOPT_FORMS)}")
+        if self.hessian not in HESSIANS:
+            raise ValueError(f"unknown Hessian option {self.hessian!r}; available: {', '.join(HESSIANS)}")
+        if self.start not in IPOPT_STARTS:
+            raise ValueError(f"unknown IPOPT start {self.start!r}; available: {', '.join(IPOPT_STARTS)}")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ValueError("IPOPT's iteration limit must be a positive integer")
+
+
+class IpoptPlanner:
+    """IPOPT on the drag-aware NLP, built once and reused for any keyframes of this segment count."""
+
+    def __init__(self, g: ca.Function, m: int, degree: int = 7, form: str = "reduced", hessian: str = "exact",
+                 max_iter: int = 30, tol: float = 1e-6):
+        if form not in IPOPT_FORMS:
+            raise ValueError(f"form must be one of {IPOPT_FORMS}")
+        if hessian not in HESSIANS:
+            raise ValueError(f"hessian must be one of {HESSIANS}")
+        nc_axis = m * (degree + 1)
+        n_c = 4 * nc_axis
+        n_eq = 4 * spline.n_constraints_per_var(m)
+        self.form, self.m, self.degree = form, m, degree
+        Hb = ca.MX.sym("H_axis", nc_axis, nc_axis)
+        w = ca.MX.sym("w")
+        J0 = ca.MX.sym("J0")
+        if form == "reduced":
+            c0 = ca.MX.sym("c0", n_c)
+            N = ca.MX.sym("N", n_c, n_c - n_eq)
+            z = ca.MX.sym("z", n_c - n_eq)
+            c = c0 + ca.mtimes(N, z)
+            x, params, g_con = z, [c0, ca.vec(N), ca.vec(Hb), w, J0], ca.MX(0, 1)
+        else:
+            A = ca.MX.sym("A", n_eq, n_c)
+            b = ca.MX.sym("b", n_eq)
+            c = ca.MX.sym("c", n_c)
+            x, params, g_con = c, [ca.vec(A), b, ca.vec(Hb), w, J0], ca.mtimes(A, c) - b
+        snap = sum(ca.bilin(Hb, c[v * nc_axis:(v + 1) * nc_axis], c[v * nc_axis:(v + 1) * nc_axis]) for v in range(4))
+        f = (snap + w * g(c)) / J0
+        opts = {"ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": tol,
+                          "acceptable_tol": 1e-4, "acceptable_iter": 3, "hessian_approximation": hessian},
+                "print_time": False, "error_on_fail": False, "show_eval_warnings": False}
+        single_threaded_blas()
+        self.solver = ca.nlpsol("drag_aware", "ipopt", {"x": x, "p": ca.vertcat(*params), "f": f, "g": g_con}, opts)
+        self.c_of = ca.Function("c_of", [x, ca.vertcat(*params)], [c])
+
+    def solve(self, problem: PlanningProblem, penalty, weight: float, C_start: np.ndarray | None = None):
+        """Solve every set of the problem in turn from C_start (B, n_c; feasible; default min-snap).
+
+        ``penalty`` (as trained) scales the objective by its min-snap value.
+        Returns (C (B, n_c), info dict of arrays)."""
+        B, nc_axis = problem.B, self.m * (self.degree + 1)
+        C = np.empty_like(problem.c0)
+        info = new_info(B)
+        J0 = objective(problem, penalty, weight, problem.c0)[0]
+        for i in range(B):
+            Hb = problem.H[i, :nc_axis, :nc_axis]
+            if self.form == "reduced":
+                p = np.concatenate([problem.c0[i], problem.N[i].ravel(order="F"), Hb.ravel(order="F"), [weight, J0[i]]])
+                x0 = (np.zeros(problem.N.shape[2]) if C_start is None
+                      else np.linalg.lstsq(problem.N[i], C_start[i] - problem.c0[i], rcond=None)[0])
+                kw = {}
+            else:
+                p = np.concatenate([problem.A[i].ravel(order="F"), problem.b[i], Hb.ravel(order="F"), [weight, J0[i]]])
+                x0 = problem.c0[i] if C_start is None else C_start[i]
+                kw = {"lbg": 0, "ubg": 0}
+            t0 = time.perf_counter()
+            sol = self.solver(x0=x0, p=p, **kw)
+            info["solve_time_s"][i] = time.perf_counter() - t0
+            stats = self.solver.stats()
+            C[i] = np.array(self.c_of(sol["x"], p)).ravel()
+            # the reduced form has no constraints: every iterate is a feasible plan, so one stopped at the
+            # iteration limit is usable when it lowers the objective (finalize checks that)
+            usable = stats["success"] or (self.form == "reduced" and stats.get("return_status") in USABLE_STOPS)
+            info["success"][i] = bool(usable)
+            info["iterations"][i] = int(stats.get("iter_count", 0))
+            info["message"][i] = str(stats.get("return_status", ""))
+        return C, info
+
+
+@functools.lru_cache(maxsize=8)
+def ipopt_planner(g: ca.Function, m: int, degree: int = 7, form: str = "reduced", hessian: str = "exact",
+                  max_iter: int = 30) -> IpoptPlanner:
+    """The IPOPT planner for (g, m, degree, form, hessian, max_iter), built on first use and reused
+    (the last few configurations are kept)."""
+    return IpoptPlanner(g, m, degree, form, hessian, max_iter)
+
+
+def solve_ipopt(problem: PlanningProblem, penalty, weight: float, options: IpoptOptions = IpoptOptions()):
+    """The IPOPT planner (module doc). Returns (C (B, n_c), info dict of arrays); solve times include
+    the PGD start."""
+    g = penalty.casadi_function(problem.durations, options.smoothing)
+    solver = ipopt_planner(g, problem.m, problem.degree, options.form, options.hessian, options.max_iter)
+    if options.start == "pgd":
+        C_start, info_start = solve_pgd(problem, penalty, weight, PGDOptions())
+        C_start = np.where(np.isfinite(C_start).all(axis=1)[:, None], C_start, problem.c0)
+        t_start = info_start["solve_time_s"]
+    else:
+        C_start, t_start = problem.c0, np.zeros(problem.B)
+    C, info = solver.solve(problem, penalty, weight, C_start)
+    info["solve_time_s"] = info["solve_time_s"] + t_start
+    if options.start == "pgd":
+        J_start = objective(problem, penalty, weight, C_start)[0]
+        finite = np.isfinite(C).all(axis=1)
+        J = np.where(finite, objective(problem, penalty, weight, np.where(finite[:, None], C, C_start))[0], np.inf)
+        keep = ~(info["success"] & (J < J_start))
+        C[keep] = C_start[keep]
+        info["success"] = info["success"] | keep
+        info["message"] = np.where(keep, "IPOPT did not lower the objective below its PGD start; returned the start",
+                                   info["message"]).astype(object)
+    return C, info

@@ -1,0 +1,68 @@
+"""The paper's planner: projected gradient descent on c'Hc + w g(c) onto {c : A c = b}.
+
+As jaxopt's ProjectedGradient, from min-snap c0: steps ``c <- c - t P grad J(c)`` with P the exact
+Euclidean projector onto the null space of A (precomputed per keyframe set from an SVD, float64),
+and a final exact projection onto {A c = b} against rounding drift. Step-size rule: backtracking
+(Armijo, factor 0.5, at most 15 halvings, sufficient decrease 1e-4 t |P grad|^2), each set's first
+trial step twice its last accepted one, starting from 1 / (2 lambda_max(P H P)). Batched: all
+keyframe sets step together, each with its own step size.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import PlanningProblem
+from .verdict import new_info
+
+
+@dataclass(frozen=True)
+class PGDOptions:
+    """iterations: gradient steps (the paper's text: 30)."""
+
+    iterations: int = 30
+
+    def __post_init__(self):
+        if not (isinstance(self.iterations, int) and self.iterations >= 0):
+            raise ValueError("PGD iterations must be a non-negative integer")
+
+
+def solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: PGDOptions = PGDOptions()):
+    """Projected gradient descent (module doc). Returns (C (B, n_c), info dict of arrays)."""
+    t0 = time.perf_counter()
+    d = problem.durations
+    C = problem.c0.copy()
+    nc = problem.H.shape[1] // 4  # P and H are block-diagonal with 4 equal blocks
+    Pa, Ha = problem.P[:, :nc, :nc], problem.H[:, :nc, :nc]
+    lam = np.linalg.eigvalsh(Pa @ Ha @ Pa)[:, -1]
+    step = 1.0 / (2.0 * np.maximum(lam, 1e-300))
+    gv, gg = penalty.value_and_grad(C, d)
+    J = problem.snap(C) + weight * gv
+    for _ in range(options.iterations):
+        grad = 2.0 * np.einsum("bij,bj->bi", problem.H, C) + weight * gg
+        direction = -np.einsum("bij,bj->bi", problem.P, grad)
+        dd = np.einsum("bi,bi->b", direction, direction)
+        t = 2.0 * step
+        accepted = np.zeros(problem.B, dtype=bool)
+        C_new, J_new = C.copy(), J.copy()
+        for _ls in range(15):
+            trial = C + t[:, None] * direction
+            with np.errstate(over="ignore", invalid="ignore"):  # a trial step far out may overflow: rejected below
+                Jt = problem.snap(trial) + weight * penalty.value(trial, d)
+            ok = ~accepted & np.isfinite(Jt) & (Jt <= J - 1e-4 * t * dd)
+            C_new[ok], J_new[ok], step[ok] = trial[ok], Jt[ok], t[ok]
+            accepted |= ok
+            if accepted.all():
+                break
+            t = np.where(accepted, t, 0.5 * t)
+        C, J = C_new, J_new
+        gv, gg = penalty.value_and_grad(C, d)
+    C = C - np.einsum("bij,bj->bi", problem.A_pinv, np.einsum("bij,bj->bi", problem.A, C) - problem.b)
+    info = new_info(problem.B)
+    info["success"] = np.isfinite(C).all(axis=1)
+    info["iterations"][:] = options.iterations
+    info["solve_time_s"][:] = (time.perf_counter() - t0) / problem.B
+    return C, info

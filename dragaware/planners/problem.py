@@ -1,0 +1,67 @@
+"""The drag-aware planning problem of B keyframe sets: min_c c'Hc + w g(c) s.t. A c = b.
+
+:func:`planning_problem` assembles the data every planner shares from the spline module: the snap
+cost H, the constraints A c = b, the min-snap solution c0 (where every planner starts), an
+orthonormal null-space basis N of A in each segment's normalised time (c = c0 + N z spans the
+feasible set, with z well scaled), the Euclidean projector P onto null(A) and A's pseudo-inverse
+(for the exact projection back onto A c = b).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import spline
+from .minsnap import minsnap_coefficients
+
+
+@dataclass
+class PlanningProblem:
+    """Data of B keyframe sets (leading axis B). Units: m, rad, s; c in ascending-power coefficients."""
+
+    points: np.ndarray  # (B, m+1, 3)
+    yaw: np.ndarray  # (B, m+1)
+    durations: np.ndarray  # (B, m)
+    degree: int
+    H: np.ndarray  # (B, n_c, n_c) snap cost
+    A: np.ndarray  # (B, n_eq, n_c)
+    b: np.ndarray  # (B, n_eq)
+    c0: np.ndarray  # (B, n_c) min-snap
+    N: np.ndarray  # (B, n_c, n_free) null-space basis (orthonormal in normalised time)
+    P: np.ndarray  # (B, n_c, n_c) Euclidean projector onto null(A)
+    A_pinv: np.ndarray  # (B, n_c, n_eq) pseudo-inverse of A, for the exact projection onto A c = b
+
+    @property
+    def B(self) -> int:
+        return self.c0.shape[0]
+
+    @property
+    def m(self) -> int:
+        return self.durations.shape[1]
+
+    def snap(self, c: np.ndarray) -> np.ndarray:
+        return np.einsum("bi,bij,bj->b", c, self.H, c)
+
+
+def planning_problem(points, yaw, durations, degree: int = 7) -> PlanningProblem:
+    """Build the problem data for B keyframe sets (arrays with a leading batch axis)."""
+    points, yaw, durations = (np.asarray(a, float) for a in (points, yaw, durations))
+    C0 = minsnap_coefficients(points, yaw, durations, degree)
+    c0 = spline.coefficients_to_vector(C0)
+    A, b = spline.constraint_system(points, yaw, durations, degree)
+    H = spline.snap_cost_matrix(durations, degree)
+    # A is block-diagonal with one block per variable (shared durations): null spaces per block
+    A_axis = spline.constraint_matrix_per_var(durations, degree)
+    scale = spline.normalised_time_scale(durations, degree)
+    n_eq = A_axis.shape[1]
+    _, _, vt = np.linalg.svd(A_axis * scale[:, None, :])
+    N_axis = scale[:, :, None] * np.swapaxes(vt[:, n_eq:], 1, 2)
+    u, sv, vt = np.linalg.svd(A_axis)
+    E_axis = np.swapaxes(vt[:, n_eq:], 1, 2)
+    N = spline.block_diag_vars(N_axis)
+    P = spline.block_diag_vars(E_axis @ np.swapaxes(E_axis, 1, 2))
+    pinv_axis = np.swapaxes(vt[:, :n_eq], 1, 2) @ (np.swapaxes(u, 1, 2) / sv[:, :, None])
+    A_pinv = spline.block_diag_vars(pinv_axis)
+    return PlanningProblem(points, yaw, durations, degree, H, A, b, c0, N, P, A_pinv)

@@ -1,0 +1,88 @@
+"""How a plan is judged: the objective J = c'Hc + w g(c), and the rule that no planner hands out a
+result worse than min-snap.
+
+:func:`objective` evaluates J with any penalty. With the exact closed loop's penalty
+(:class:`~dragaware.planners.exact.ExactPenalty`, the simulator flying each plan noiselessly) it is
+the **true objective**, :func:`true_objective`: the one measure that verification, the exact
+planner's judge and every evaluation use.
+
+:func:`finalize`: a solve that fails, returns non-finite numbers, leaves A c = b or does not lower
+the objective below min-snap's returns min-snap with ``fallback`` true and a message.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import PlanningProblem
+
+# IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
+# when it lowers the objective (finalize checks that)
+USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
+
+
+def objective(problem: PlanningProblem, penalty, weight: float, C: np.ndarray):
+    """(J, snap, g) (each (B,)) for decision vectors C (B, n_c) of the B sets."""
+    snap = problem.snap(C)
+    gv = penalty.value(C, problem.durations)
+    return snap + weight * gv, snap, gv
+
+
+def true_objective(problem: PlanningProblem, C: np.ndarray, loop, rho_bar: float, weight: float):
+    """(J, snap, flights): J = c'Hc + w cost_rho_bar of the noiseless flight of each row of C in the
+    closed loop ``loop`` (the simulator, crash rule included); ``flights`` the FlightBatch."""
+    flights = fly_noiseless(C, problem.durations, loop, rho_bar)
+    snap = problem.snap(C)
+    return snap + weight * flights.labels[:, 0], snap, flights
+
+
+def fly_noiseless(C: np.ndarray, durations: np.ndarray, loop, rho_bar: float):
+    """The simulator's noiseless flights (summaries only, cost(rho_bar) labelled) of decision vectors
+    C (B, n_c) on segment durations (B, m) (or (1, m) shared by all rows), s."""
+    from .. import spline
+    from ..sim.rollout import SUMMARY_ONLY, rollout
+
+    C = np.asarray(C, float)
+    d = np.asarray(durations, float)
+    d = d if len(d) == len(C) else np.repeat(d, len(C), axis=0)
+    return rollout(spline.vector_to_coefficients(C, d.shape[1]), d, loop, None, (float(rho_bar),), SUMMARY_ONLY)
+
+
+def new_info(B: int) -> dict:
+    """The per-set solver report every planner returns beside its result."""
+    return {"success": np.zeros(B, bool), "iterations": np.zeros(B, int), "solve_time_s": np.zeros(B),
+            "message": np.full(B, "", dtype=object)}
+
+
+def finalize(problem: PlanningProblem, penalty, weight: float, C: np.ndarray, info: dict):
+    """Apply the safety rules; returns (C, status list of dicts) with min-snap where a solve did not help."""
+    J0, snap0, g0 = objective(problem, penalty, weight, problem.c0)
+    finite = np.isfinite(C).all(axis=1)
+    Cs = np.where(finite[:, None], C, problem.c0)
+    J, snap, gv = objective(problem, penalty, weight, Cs)
+    residual = np.abs(np.einsum("bij,bj->bi", problem.A, Cs) - problem.b).max(axis=1)
+    scale = np.abs(problem.b).max(axis=1) + 1.0
+    out_C, statuses = Cs.copy(), []
+    for i in range(problem.B):
+        reason = ""
+        if not finite[i]:
+            reason = "the solver returned non-finite numbers"
+        elif not info["success"][i]:
+            reason = f"the solver failed ({info['message'][i] or 'no convergence'})"
+        elif not np.isfinite(J[i]) or J[i] >= J0[i]:
+            reason = "the solve did not lower the objective below min-snap's"
+        elif residual[i] > 1e-7 * scale[i]:
+            reason = "the solution left the constraint set A c = b"
+        fallback = bool(reason)
+        if fallback:
+            out_C[i] = problem.c0[i]
+        k = i if not fallback else None
+        statuses.append({
+            "success": not fallback, "fallback": fallback, "iterations": int(info["iterations"][i]),
+            "solve_time_s": float(info["solve_time_s"][i]),
+            "message": (reason + "; returned min-snap") if fallback else str(info["message"][i] or ""),
+            "objective": float(J0[i] if fallback else J[k]), "snap": float(snap0[i] if fallback else snap[k]),
+            "tracking_cost_predicted": float(g0[i] if fallback else gv[k]),
+            "minsnap_objective": float(J0[i]),
+        })
+    return out_C, statuses

@@ -1,0 +1,1 @@
+"""The simulator: the closed loop (what flies), its 10 ms step as one CasADi function, and the batched flyers."""

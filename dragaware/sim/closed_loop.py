@@ -1,0 +1,240 @@
+"""What flies: the closed loop of a spline reference, a tracking controller and the vehicle.
+
+:class:`ClosedLoop` is one frozen, serialisable specification: the vehicle, the controller, the
+integrator (scheme and sub-steps per sample), the sample period and the crash rule. Everything
+that flies a spline or reasons about its flight takes its facts from here:
+
+* the **schedule** (:meth:`ClosedLoop.schedule`): sample k flies at t_k = min(k dt, T),
+  k = 0..K-1 with K = ceil(T / dt) + 1, T the spline's duration (after T the reference holds its
+  final value); sample k lies in segment seg_k (the last one whose start is <= t_k) at local time
+  tau_k = t_k - t_seg_k;
+* the **start state** (:meth:`ClosedLoop.start_state`): hovering at the first keyframe, heading
+  its yaw, rotors at hover speed;
+* the **step** (:meth:`ClosedLoop.step_function`): one sample as one CasADi function
+  ``step(x[17], coef[4(n+1)], tau, noise[4]) -> (x_next[17], sample[N_SAMPLE])``. ``coef`` holds
+  the current segment's coefficients of (x, y, z, yaw), ascending powers, and ``tau`` the local
+  time in it (s). The controller runs at x, its rotor command is held for dt while the vehicle is
+  integrated (:func:`dragaware.dynamics.integrate_held_command`); then ``noise`` (rad/s) is added
+  to the rotor speeds, which are clipped to the vehicle's range, as RotorPy 3.0 does. ``sample``
+  records what was computed at x: see :data:`SAMPLE_FIELDS`;
+* the **crash rule**: a flight whose state is non-finite, or whose world velocity exceeds
+  ``speed_limit`` (m/s) or body rate ``rate_limit`` (rad/s) in any component (RotorPy's
+  OVER_SPEED and OVER_SPIN), is stopped there (see :mod:`dragaware.sim.rollout`);
+* the **identity** (:meth:`ClosedLoop.to_dict`, :meth:`ClosedLoop.digest`): datasets and models
+  record it, and a model refuses a closed loop other than the one it was trained on.
+
+Per-sample cost pieces (the labels of the project's interfaces page): ``tracking = |p - p_ref|^2 +
+|v - v_ref|^2 + wrap(yaw - yaw_cmd)^2`` with yaw read from the attitude by the Hopf decomposition
+and yaw_cmd the controller's (the difference wrapped to (-pi, pi]); ``effort = u1^2 + |u2|^2``;
+cost(rho_bar) = sum over samples of tracking + rho_bar * effort. ``saturated`` is 1 where a raw
+rotor command left [min, max].
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .. import dynamics, spline
+from ..control import SE3, SHORTHANDS, Controller, SE3Gains, describe, get_controller
+from ..dynamics import P, V
+from ..geometry import hopf_yaw, quat_to_rotmat, wrap_angle
+from ..vehicle import CRAZYFLIE_PAPER, Vehicle, get_vehicle
+
+SAMPLE_FIELDS = (
+    "x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "yaw_ref",
+    "yaw", "yaw_cmd", "thrust_cmd", "mx_cmd", "my_cmd", "mz_cmd",
+    "eta_cmd1", "eta_cmd2", "eta_cmd3", "eta_cmd4",
+    "tracking", "effort", "position_error", "saturated",
+)
+N_SAMPLE = len(SAMPLE_FIELDS)
+SAMPLE = {name: i for i, name in enumerate(SAMPLE_FIELDS)}
+
+SAMPLE_PERIOD_S = 0.01  # the controller period and the sample spacing (100 Hz, as the paper)
+INTEGRATORS = ("rk4-exact-motor", "rk4")
+START_RULE = "hover at the first keyframe, heading its yaw"
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Where every sample of B flights lies: ``segment`` (B, K) int, ``tau`` (B, K) local time (s),
+    ``n_samples`` (B,) each flight's own count (entries past it repeat its last sample)."""
+
+    segment: np.ndarray
+    tau: np.ndarray
+    n_samples: np.ndarray
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The closed loop that flies a reference (module doc). Units: s, m/s, rad/s."""
+
+    vehicle: Vehicle = CRAZYFLIE_PAPER
+    controller: Controller = field(default_factory=SE3)
+    integrator: str = "rk4-exact-motor"
+    substeps: int = 2
+    dt: float = SAMPLE_PERIOD_S
+    speed_limit: float = 20.0  # m/s per world axis (RotorPy's OVER_SPEED)
+    rate_limit: float = 100.0  # rad/s per body axis (RotorPy's OVER_SPIN)
+
+    def __post_init__(self):
+        object.__setattr__(self, "vehicle", get_vehicle(self.vehicle))
+        object.__setattr__(self, "controller", get_controller(self.controller))
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {self.integrator!r}; use one of {', '.join(INTEGRATORS)}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError("substeps must be a positive integer")
+        for name in ("dt", "speed_limit", "rate_limit"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be finite and positive")
+
+    # -- time ------------------------------------------------------------------------------------
+
+    def n_samples(self, duration_s) -> np.ndarray | int:
+        """Samples K of a flight of a spline lasting duration_s seconds (array in, array out)."""
+        K = np.ceil(np.asarray(duration_s, float) / self.dt - 1e-9).astype(np.int64) + 1
+        return int(K) if K.ndim == 0 else K
+
+    def schedule(self, durations) -> Schedule:
+        """The schedule (module doc) of flights of splines with segment durations (B, m) or (m,), s."""
+        d = np.asarray(durations, float)
+        d2 = d.reshape(-1, d.shape[-1])
+        knots = spline.knot_times(d2)
+        n = self.n_samples(knots[:, -1])
+        K = int(n.max())
+        t = np.minimum(np.arange(K)[None, :] * self.dt, knots[:, -1:])
+        seg = (t[:, :, None] >= knots[:, None, 1:-1]).sum(axis=2)
+        tau = t - np.take_along_axis(knots, seg, axis=1)
+        if d.ndim == 1:
+            return Schedule(seg[0], tau[0], n[:1])
+        return Schedule(seg, tau, n)
+
+    def sample_times(self, n: int) -> np.ndarray:
+        """t_k = k dt, k = 0..n-1, s."""
+        return np.arange(n) * self.dt
+
+    # -- state -----------------------------------------------------------------------------------
+
+    def start_state(self, coefficients):
+        """Start state(s) of flights of splines (..., m, 4, n+1): hovering at the first keyframe,
+        heading its yaw (NumPy (..., 17)). For a CasADi vector of the decision vector c
+        (``plan.vector()`` order, m segments) use :meth:`start_state_of_vector`."""
+        C = np.asarray(coefficients, float)
+        flat = C.reshape((-1,) + C.shape[-3:])
+        x0 = np.stack([dynamics.hover_state(self.vehicle, c[0, 0:3, 0], c[0, 3, 0]) for c in flat])
+        return x0.reshape(C.shape[:-3] + (dynamics.N_STATE,))
+
+    def start_state_of_vector(self, c, m: int, degree: int = 7):
+        """The start state as a CasADi expression of the decision vector c (4 m (n+1))."""
+        nc = m * (degree + 1)
+        return dynamics.hover_state(self.vehicle, ca.vertcat(c[0], c[nc], c[2 * nc]), c[3 * nc])
+
+    # -- the step --------------------------------------------------------------------------------
+
+    def step_function(self, degree: int = 7, dt: float | None = None) -> ca.Function:
+        """One sample of the closed loop as a CasADi SX function (module doc); ``dt`` overrides the
+        sample period (the OCP's guess flies its own grid)."""
+        return _step_function(self, degree, self.dt if dt is None else float(dt))
+
+    # -- identity --------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """Everything that determines a flight, JSON-serialisable."""
+        return {
+            "vehicle": self.vehicle.to_dict(),
+            "controller": describe(self.controller),
+            "integrator": self.integrator,
+            "substeps": self.substeps,
+            "dt": self.dt,
+            "crash": {"speed_limit_m_s": self.speed_limit, "rate_limit_rad_s": self.rate_limit},
+            "start": START_RULE,
+        }
+
+    def digest(self) -> str:
+        """sha256 of :meth:`to_dict`."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def closed_loop(vehicle: "Vehicle | str" = "crazyflie-paper", controller: "Controller | str" = "se3", **kw) -> ClosedLoop:
+    """A :class:`ClosedLoop` from presets or objects: ``closed_loop("crazyflie-paper", "se3-drag")``."""
+    return ClosedLoop(vehicle, controller, **kw)
+
+
+PAPER_CLOSED_LOOP = ClosedLoop()
+
+
+def closed_loop_from_dict(d: dict) -> ClosedLoop:
+    """The :class:`ClosedLoop` of :meth:`ClosedLoop.to_dict` (built-in controllers only: a controller
+    class of the user's is not known by name here; pass the object instead)."""
+    v = dict(d["vehicle"])
+    for key in ("inertia_kgm2", "rotor_directions", "parasitic_drag"):
+        v[key] = tuple(v[key])
+    v["rotor_positions_m"] = tuple(tuple(p) for p in v["rotor_positions_m"])
+    name, params = d["controller"]["name"], d["controller"]["parameters"]
+    if name not in SHORTHANDS:
+        raise ValueError(f"controller {name!r} is not built in")
+    controller = SHORTHANDS[name](gains=SE3Gains(**params["gains"]))
+    loop = ClosedLoop(Vehicle(**v), controller, d["integrator"], int(d["substeps"]), float(d["dt"]),
+                      float(d["crash"]["speed_limit_m_s"]), float(d["crash"]["rate_limit_rad_s"]))
+    if json.loads(json.dumps(loop.to_dict())) != json.loads(json.dumps(d)):
+        raise ValueError("the recorded closed loop does not round-trip")
+    return loop
+
+
+def differences(recorded: dict, wanted: dict, prefix: str = "") -> list[str]:
+    """Dotted names of the entries in which two closed-loop dicts differ (for error messages)."""
+    out = []
+    for key in sorted(set(recorded) | set(wanted)):
+        a, b = recorded.get(key), wanted.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}")
+    return out
+
+
+def reference_from_segment(coef, tau, degree: int):
+    """(p, v, a, yaw, yaw_dot) = ref[11] from one segment's coefficients (4(n+1)) at local time tau."""
+    nc = degree + 1
+    rows = {r: ca.vertcat(*spline.basis(tau, r, degree)) for r in (0, 1, 2)}
+    value = [ca.dot(coef[v * nc:(v + 1) * nc], rows[0]) for v in range(4)]
+    rate = [ca.dot(coef[v * nc:(v + 1) * nc], rows[1]) for v in range(4)]
+    accel = [ca.dot(coef[v * nc:(v + 1) * nc], rows[2]) for v in range(3)]
+    return ca.vertcat(*value[0:3], *rate[0:3], *accel, value[3], rate[3])
+
+
+@functools.lru_cache(maxsize=32)
+def _step_function(loop: ClosedLoop, degree: int, dt: float) -> ca.Function:
+    vehicle = loop.vehicle
+    x = ca.SX.sym("x", dynamics.N_STATE)
+    coef = ca.SX.sym("coef", 4 * (degree + 1))
+    tau = ca.SX.sym("tau")
+    noise = ca.SX.sym("noise", 4)
+
+    ref = reference_from_segment(coef, tau, degree)
+    cmd = loop.controller.command(vehicle, x, ref)
+    x_next = dynamics.integrate_held_command(vehicle, x, cmd["eta_cmd"], dt, loop.substeps, loop.integrator)
+    eta_next = ca.fmin(ca.fmax(x_next[13:17] + noise, vehicle.rotor_speed_min), vehicle.rotor_speed_max)
+    x_next = ca.vertcat(x_next[0:13], eta_next)
+
+    yaw = hopf_yaw(quat_to_rotmat(x[6:10]))
+    e_yaw = wrap_angle(yaw - cmd["yaw_cmd"])
+    position_error = ca.sumsqr(x[P] - ref[0:3])
+    tracking = position_error + ca.sumsqr(x[V] - ref[3:6]) + e_yaw**2
+    effort = cmd["thrust"] ** 2 + ca.sumsqr(cmd["moment"])
+    eta_cmd = cmd["eta_cmd"]
+    saturated = ca.logic_or(ca.mmax(eta_cmd) > vehicle.rotor_speed_max, ca.mmin(eta_cmd) < vehicle.rotor_speed_min)
+    sample = ca.vertcat(
+        ref[0:6], ref[9], yaw, cmd["yaw_cmd"], cmd["thrust"], cmd["moment"], eta_cmd,
+        tracking, effort, position_error, saturated,
+    )
+    return ca.Function(
+        "closed_loop_step", [x, coef, tau, noise], [x_next, sample],
+        ["x", "coef", "tau", "noise"], ["x_next", "sample"],
+    )
