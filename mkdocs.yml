@@ -15,6 +15,7 @@ nav:
       - 4. Data and the learned penalty: tutorials/04_learned_penalty.py
       - 5. Drag-aware planning: tutorials/05_drag_aware_planning.py
       - 6. Relaxations: tutorials/06_relaxations.py
+  - Interfaces: interfaces.md
   - Running on a Dask cluster: cluster.md
   - API reference: api.md
 plugins:

@@ -1,4 +1,4 @@
-"""The ``dragaware`` command (CONTRACTS.md). Bad input: exit 2 with one ``error: ...`` line, no traceback."""
+"""The ``dragaware`` command (see docs/interfaces.md). Bad input: exit 2 with one ``error: ...`` line, no traceback."""
 
 from __future__ import annotations
 

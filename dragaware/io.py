@@ -1,4 +1,4 @@
-"""The files of CONTRACTS.md: KEYFRAMES.json, PLAN.json, the Crazyflie CSV, LOG.csv, SUMMARY.json.
+"""The files of the public interface (docs/interfaces.md): KEYFRAMES.json, PLAN.json, the Crazyflie CSV, LOG.csv, SUMMARY.json.
 
 Every write goes to a temporary name in the target folder and is renamed into place, so a failed
 command never leaves a partial file. Reads validate and raise :class:`~dragaware.errors.InputError`.

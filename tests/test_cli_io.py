@@ -1,4 +1,4 @@
-"""Files, the command line and bad input (CONTRACTS.md): exit 2, one error line, no output file."""
+"""Files, the command line and bad input (see docs/interfaces.md): exit 2, one error line, no output file."""
 
 import csv
 import json

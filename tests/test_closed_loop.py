@@ -21,7 +21,7 @@ def _picks(flight_pool):
 
 
 def _labels_from(states, controls, flat_samples, yaw_of):
-    """Labels of DESIGN.md computed from RotorPy's trajectory (our definition, their numbers)."""
+    """Labels (docs/interfaces.md) computed from RotorPy's trajectory (our definition, their numbers)."""
     out = np.zeros(len(RHO_BARS))
     for x, c, (p_ref, v_ref) in zip(states, controls, flat_samples):
         e_yaw = yaw_of(x[6:10]) - yaw_of(c["R_des"])

@@ -1,4 +1,4 @@
-"""The result of an OCP solve and its OCP.json form (CONTRACTS.md)."""
+"""The result of an OCP solve and its OCP.json form (see docs/interfaces.md)."""
 
 from __future__ import annotations
 
