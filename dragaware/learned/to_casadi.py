@@ -15,17 +15,17 @@ from __future__ import annotations
 import casadi as ca
 
 from .activations import get_activation
-from .model import TrackingCostModel
 
 
-def log_cost_expression(model: TrackingCostModel, c, smoothing: float | None = None):
-    """Predicted log cost as a CasADi expression of the decision vector c (n_inputs, 1)."""
+def log_cost_expression(model, c, smoothing: float | None = None):
+    """Predicted log cost as a CasADi expression of the decision vector c (n_inputs, 1); ``model`` a
+    :class:`~dragaware.learned.model.TrackingCostModel` (which calls this module, so it is not imported here)."""
     act = get_activation(model.activation)
     return model.log_cost(c, lambda W, b, z: ca.mtimes(ca.DM(W), z) + ca.DM(b), lambda a: act.casadi_checked(a, smoothing),
                           ca.DM)
 
 
-def model_function(model: TrackingCostModel, kind: str = "mx", smoothing: float | None = None) -> ca.Function:
+def model_function(model, kind: str = "mx", smoothing: float | None = None) -> ca.Function:
     """``g(c) -> predicted cost`` as a casadi.Function; c is (n_inputs, 1), the result (1, 1).
 
     smoothing: None for the network as trained, or beta > 0 to smooth ReLU (module doc).
