@@ -6,7 +6,6 @@ themselves (:mod:`dragaware.planners`) never import the learned models.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -134,14 +133,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
     given = {"pgd": {"iterations": iterations}, "ipopt": {"max_iter": iterations, "form": form, "hessian": hessian,
-             "start": start, "smoothing": None if smoothing == "default" else smoothing},
-             "exact": {"max_iter": iterations}}.get(planner, {})
-    if planner == "ipopt" and smoothing is None:
-        given["smoothing"] = _AS_TRAINED
+             "start": start}, "exact": {"max_iter": iterations}}.get(planner, {})
+    given = {k: v for k, v in given.items() if v is not None}  # None: the planner's default
+    if planner == "ipopt" and smoothing != "default":
+        given["smoothing"] = smoothing  # None here means the network as trained
     try:
         options = spec.make_options(**given)
-        if getattr(options, "smoothing", None) is _AS_TRAINED:
-            options = dataclasses.replace(options, smoothing=None)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     t0 = time.perf_counter()
@@ -173,9 +170,6 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": float(penalty.predict(chosen[None])[0]),
                  "weight": w}
     return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
-
-
-_AS_TRAINED = object()  # smoothing=None asked for explicitly (None elsewhere means "the default")
 
 
 def _penalty(spec, model, controller, segments: int):
@@ -233,8 +227,7 @@ def _weight(weight, default: float) -> float:
 def _verify(problem, candidate, status, loop, rho_bar, weight):
     """Fly candidate and min-snap (the closed loop, nominal vehicle, no noise); keep the lower true objective."""
     both = np.stack([candidate, problem.c0[0]])
-    pair = dataclasses.replace(problem, **{k: np.repeat(getattr(problem, k), 2, axis=0) for k in _BATCHED})
-    true, _, flights = true_objective(pair, both, loop, rho_bar, weight)
+    true, _, flights = true_objective(problem.take([0, 0]), both, loop, rho_bar, weight)
     cost, err = flights.labels[:, 0], flights.position_error
     keep_candidate = bool(true[0] < true[1])
     status = dict(status)
@@ -249,9 +242,6 @@ def _verify(problem, candidate, status, loop, rho_bar, weight):
         status["fallback"] = True
         status["message"] = "verification: min-snap flies with a lower true objective; returned min-snap"
     return (candidate if keep_candidate else problem.c0[0]), status
-
-
-_BATCHED = ("points", "yaw", "durations", "H", "A", "b", "c0", "N", "P", "A_pinv")
 
 
 class Rollout:

@@ -9,6 +9,7 @@ feasible set, with z well scaled), the Euclidean projector P onto null(A) and A'
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,12 @@ class PlanningProblem:
     @property
     def m(self) -> int:
         return self.durations.shape[1]
+
+    def take(self, sets) -> "PlanningProblem":
+        """The problem of the keyframe sets ``sets`` (indices into the batch, repeats allowed)."""
+        sets = np.asarray(sets)
+        batched = {f.name: getattr(self, f.name)[sets] for f in dataclasses.fields(self) if f.name != "degree"}
+        return PlanningProblem(degree=self.degree, **batched)
 
     def snap(self, c: np.ndarray) -> np.ndarray:
         return np.einsum("bi,bij,bj->b", c, self.H, c)

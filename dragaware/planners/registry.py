@@ -51,13 +51,13 @@ class PlannerSpec:
     default_weight: float
 
     def make_options(self, **given) -> object:
-        """The options dataclass from the given fields (None: the default), with a clear error."""
+        """The options dataclass from the given fields (the rest at their defaults), with a clear error."""
         fields = self.options.__dataclass_fields__
-        unknown = sorted(k for k, v in given.items() if v is not None and k not in fields)
+        unknown = sorted(k for k in given if k not in fields)
         if unknown:
             raise ValueError(f"the {self.name} planner takes no option {', '.join(unknown)}"
                              + (f" (its options: {', '.join(fields)})" if fields else ""))
-        return self.options(**{k: v for k, v in given.items() if v is not None})
+        return self.options(**given)
 
 
 PLANNERS = {
