@@ -149,13 +149,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         C, statuses, _ = plan_problem(planner, problem, penalty, w, options)
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    status = statuses[0]
+    status, chosen = statuses[0], C[0]
     if spec.penalty == "none":
+        status = {k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")}
         status["solve_time_s"] = time.perf_counter() - t0
-        return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(C[0], len(d)),
-                    objective={"snap": status["snap"], "tracking_cost_predicted": None, "weight": 0.0},  # min-snap: w = 0
-                    status={k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")})
-    if spec.penalty == "exact":
+        objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
+    elif spec.penalty == "exact":
         status["tracking_cost_true"] = status.pop("tracking_cost_predicted")
         if verify:  # the fallback rule has already compared true (noiseless, nominal) objectives
             status["verify"] = {"candidate_true_objective": status["objective"],
@@ -163,12 +162,11 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
                                 "kept": "minsnap" if status["fallback"] else "candidate"}
         objective = {"snap": status["snap"], "tracking_cost_predicted": None,
                      "tracking_cost_true": status["tracking_cost_true"], "weight": w}
-        return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(C[0], len(d)), objective, status, model_info)
-    chosen = C[0]
-    if verify:
-        chosen, status = _verify(problem, chosen, status, loop, penalty.rho_bar, w)
-    objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": float(penalty.predict(chosen[None])[0]),
-                 "weight": w}
+    else:
+        if verify:
+            chosen, status = _verify(problem, chosen, status, loop, penalty.rho_bar, w)
+        objective = {"snap": float(problem.snap(chosen[None])[0]),
+                     "tracking_cost_predicted": float(penalty.predict(chosen[None])[0]), "weight": w}
     return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
 
 
@@ -178,12 +176,9 @@ def _penalty(spec, model, controller, segments: int):
     if spec.penalty == "none":
         return None, ZeroPenalty(), None
     if spec.penalty == "exact":
-        rho_bar, loop = 0.0, None
-        if model is not None:
-            learned = load_model(model)
-            rho_bar = learned.rho_bar
-            loop = learned.closed_loop() if controller is None else None
-        loop = loop or _closed_loop(controller)
+        learned = None if model is None else load_model(model)
+        rho_bar = 0.0 if learned is None else learned.rho_bar
+        loop = learned.closed_loop() if learned is not None and controller is None else _closed_loop(controller)
         return loop, ExactPenalty(loop, rho_bar), {
             "path": None, "sha256": None, "rho_bar": rho_bar, "exact": True, "vehicle": loop.vehicle.name,
             "controller": loop.controller.name, "closed_loop_digest": loop.digest()}

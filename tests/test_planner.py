@@ -150,3 +150,16 @@ def test_ipopt_from_minsnap_on_the_network_as_trained_is_available(model_dir):
     assert _feasible(plan) and plan.status["objective"] <= plan.status["minsnap_objective"]
     with pytest.raises(InputError, match="start"):
         da.plan(pts, yaw, planner="ipopt", model=model_dir, start="somewhere")
+
+
+def test_a_casadi_function_is_a_penalty_equal_to_the_model():
+    model = da.TrackingCostModel.load(da.bundled_model(0.0))
+    g = pl.as_penalty(model.to_casadi())
+    C = np.stack([da.plan(KF).vector(), da.plan(KF, planner="pgd").vector()])
+    np.testing.assert_allclose(g.value(C), model.value(C), rtol=1e-12)
+    v, grad = g.value_and_grad(C)
+    v_model, grad_model = model.value_and_grad(C)
+    np.testing.assert_allclose(v, v_model, rtol=1e-12)
+    np.testing.assert_allclose(grad, grad_model, rtol=1e-9, atol=1e-12 * np.abs(grad_model).max())
+    with pytest.raises(TypeError):
+        pl.as_penalty(lambda C: C)

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..sim.backends import single_threaded_blas
 from .. import dynamics
+from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import SAMPLE, ClosedLoop
 from .penalty import refuse_smoothing
 from .problem import PlanningProblem
@@ -88,17 +88,25 @@ class ExactPenalty:
         C = np.asarray(C, float)
         grads = np.empty_like(C)
         for i, (c, d) in enumerate(zip(C, np.asarray(durations, float))):
-            f = self.casadi_function(d)
-            c_sym = ca.MX.sym("c", len(c))
-            grads[i] = np.asarray(ca.Function("g", [c_sym], [ca.gradient(f(c_sym), c_sym)])(c)).ravel()
+            grads[i] = np.asarray(self._functions(d)[1](c)).ravel()
         return self.value(C, durations), grads
 
     def casadi_function(self, durations, smoothing=None) -> ca.Function:
         refuse_smoothing("the exact closed loop's penalty (its kinks are the rotor limits, kept as they are)", smoothing)
-        durations = np.asarray(durations, float).reshape(-1)
-        f = flight_function(self.loop, durations, (self.rho_bar,), self.degree)
-        c = ca.MX.sym("c", f.size1_in(0))
-        return ca.Function("exact_cost", [c], [f(c)[0]])
+        return self._functions(durations)[0]
+
+    def _functions(self, durations) -> tuple[ca.Function, ca.Function]:
+        """(cost(c), its gradient) for one set's durations, built once per durations."""
+        return _cost_functions(self.loop, tuple(float(x) for x in np.asarray(durations, float).reshape(-1)),
+                               self.rho_bar, self.degree)
+
+
+@functools.lru_cache(maxsize=64)
+def _cost_functions(loop: ClosedLoop, durations: tuple, rho_bar: float, degree: int) -> tuple[ca.Function, ca.Function]:
+    f = _flight_function(loop, durations, (rho_bar,), degree)
+    c = ca.MX.sym("c", f.size1_in(0))
+    cost = f(c)[0]
+    return ca.Function("exact_cost", [c], [cost]), ca.Function("exact_cost_gradient", [c], [ca.gradient(cost, c)])
 
 
 def solve_exact(problem: PlanningProblem, penalty, weight: float, options: ExactOptions = ExactOptions()):

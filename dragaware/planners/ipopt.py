@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..sim.backends import single_threaded_blas
 from .. import spline
+from ..sim.backends import single_threaded_blas
 from .pgd import PGDOptions, solve_pgd
 from .problem import PlanningProblem
 from .verdict import USABLE_STOPS, new_info, objective
@@ -63,10 +63,7 @@ class IpoptPlanner:
 
     def __init__(self, g: ca.Function, m: int, degree: int = 7, form: str = "reduced", hessian: str = "exact",
                  max_iter: int = 30, tol: float = 1e-6):
-        if form not in IPOPT_FORMS:
-            raise ValueError(f"form must be one of {IPOPT_FORMS}")
-        if hessian not in HESSIANS:
-            raise ValueError(f"hessian must be one of {HESSIANS}")
+        IpoptOptions(form, hessian, max_iter)  # validates the choices
         nc_axis = m * (degree + 1)
         n_c = 4 * nc_axis
         n_eq = 4 * spline.n_constraints_per_var(m)

@@ -70,6 +70,10 @@ class Schedule:
     tau: np.ndarray
     n_samples: np.ndarray
 
+    def rows(self, flights: slice) -> "Schedule":
+        """The schedule of the flights in ``flights`` (same sample count K)."""
+        return Schedule(self.segment[flights], self.tau[flights], self.n_samples[flights])
+
 
 @dataclass(frozen=True)
 class ClosedLoop:
@@ -159,11 +163,6 @@ class ClosedLoop:
     def digest(self) -> str:
         """sha256 of :meth:`to_dict`."""
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
-
-
-def closed_loop(vehicle: "Vehicle | str" = "crazyflie-paper", controller: "Controller | str" = "se3", **kw) -> ClosedLoop:
-    """A :class:`ClosedLoop` from presets or objects: ``closed_loop("crazyflie-paper", "se3-drag")``."""
-    return ClosedLoop(vehicle, controller, **kw)
 
 
 PAPER_CLOSED_LOOP = ClosedLoop()

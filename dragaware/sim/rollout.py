@@ -155,8 +155,7 @@ def rollout(
         bar = tqdm(total=B, desc="flying", unit="flight", leave=False)
     for s in range(0, B, FLIGHT_CHUNK):
         sl = slice(s, min(s + FLIGHT_CHUNK, B))
-        part = type(schedule)(schedule.segment[sl], schedule.tau[sl], schedule.n_samples[sl])
-        fly(coef[sl], part, x0[sl], noise.draw(B, K, sl), rho, {k: (v[sl] if v is not None else None) for k, v in out.items()})
+        fly(coef[sl], schedule.rows(sl), x0[sl], noise.draw(B, K, sl), rho, {k: (v[sl] if v is not None else None) for k, v in out.items()})
         if bar is not None:
             bar.update(sl.stop - sl.start)
     if bar is not None:
