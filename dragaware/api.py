@@ -108,7 +108,7 @@ class Plan:
 
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False,
          controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
-         start: str | None = None, smoothing="default") -> Plan:
+         start: str | None = None, smoothing="default", optimizer: str | None = None) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
@@ -119,10 +119,13 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
     ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and returns the one with
     the lower true objective c'Hc + weight * cost(rho_bar). ``iterations``: PGD iterations (default
-    30) or IPOPT's iteration limit (30; exact planner 50); ``form`` (``reduced`` | ``full``) and
-    ``hessian`` (``exact`` | ``limited-memory``) choose IPOPT's variant, ``start`` its start (``pgd``,
-    the default, or ``minsnap``) and ``smoothing`` the softplus beta that smooths a ReLU network for
-    IPOPT (None: as trained); the result is judged by the network as trained.
+    30) or IPOPT's iteration limit (30), or the exact planner's (150 trial points for BFGS, 50 IPOPT
+    iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
+    choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
+    ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the
+    result is judged by the network as trained. ``optimizer``: the exact planner's, ``bfgs`` (the
+    default: compiled flight gradients, about 25 ms a plan) or ``ipopt`` (CasADi's virtual machine,
+    the first path, about 1 s).
     """
     try:
         spec = get_planner(planner)
@@ -132,8 +135,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     d = spline.time_allocation(kf.points, kf.v_avg)
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
+    if optimizer is not None and planner != "exact":
+        raise InputError("optimizer chooses the exact planner's optimiser (bfgs or ipopt); the other planners take none")
     given = {"pgd": {"iterations": iterations}, "ipopt": {"max_iter": iterations, "form": form, "hessian": hessian,
-             "start": start}, "exact": {"max_iter": iterations}}.get(planner, {})
+             "start": start}, "exact": {"max_iter": iterations, "optimizer": optimizer}}.get(planner, {})
     given = {k: v for k, v in given.items() if v is not None}  # None: the planner's default
     if planner == "ipopt" and smoothing != "default":
         given["smoothing"] = smoothing  # None here means the network as trained

@@ -42,6 +42,8 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--model", default=None, help="model folder of the learned penalty (default: the bundled rho_bar = 0 model)")
     pl.add_argument("--weight", type=_finite_float, default=None, help="weight w of the learned penalty")
     pl.add_argument("--verify", action="store_true", help="fly candidate and min-snap; keep the better")
+    pl.add_argument("--optimizer", choices=("bfgs", "ipopt"), default=None,
+                    help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
     pl.add_argument("--out", required=True, help="PLAN.json to write")
     pl.add_argument("--crazyflie-csv", default=None, help="also write the Crazyflie polynomial CSV")
@@ -120,6 +122,10 @@ def _plan(args) -> None:
         extra = {"model": args.model, "weight": args.weight, "verify": args.verify}
     elif args.model or args.weight is not None or args.verify:
         raise InputError("--model, --weight and --verify need a drag-aware planner (pgd, ipopt or exact)")
+    if args.optimizer is not None:
+        if args.planner != "exact":
+            raise InputError("--optimizer needs --planner exact")
+        extra["optimizer"] = args.optimizer
     result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg, **extra)
     result.save(args.out, crazyflie_csv=args.crazyflie_csv)
     note = " (fallback: min-snap)" if result.status.get("fallback") else ""

@@ -75,3 +75,48 @@ def test_learned_vs_exact_experiment_runs(tmp_path):
     assert all(np.isfinite(r["median_ratio"]) for r in rows)
     for name in ("rows.csv", "table.md", "results.json", "boxplot.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_bfgs_never_ends_above_its_start_and_a_batch_plans_as_its_sets_do():
+    from dragaware.planners.bfgs import solve_bfgs
+    from dragaware.planners.verdict import true_objective
+    from dragaware.sim.closed_loop import PAPER_CLOSED_LOOP
+
+    kf = [sample_keyframes(SamplerConfig.test_set(), 2001, i) for i in range(4)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    prob = pl.planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
+    C, info = solve_bfgs(prob, PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40)
+    J0 = true_objective(prob, prob.c0, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]
+    J = true_objective(prob, C, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]
+    assert (J < J0).all() and (info["iterations"] <= 40).all()
+    assert np.abs(np.einsum("bij,bj->bi", prob.A, C) - prob.b).max() <= 1e-9 * (np.abs(prob.b).max() + 1)
+    for i in (0, 3):
+        Ci, _ = solve_bfgs(prob.take([i]), PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40)
+        np.testing.assert_allclose(Ci[0], C[i], rtol=1e-9, atol=1e-12)
+
+
+def test_the_first_optimizer_stays_selectable_and_options_are_checked():
+    pts, yaw = sample_keyframes(SamplerConfig.test_set(), 2000, 3)
+    plan = da.plan(pts, yaw, planner="exact", optimizer="ipopt", iterations=5)
+    assert plan.status["iterations"] <= 5 and "trial" not in plan.status["message"]
+    fast = da.plan(pts, yaw, planner="exact", iterations=30)
+    assert "trials" in fast.status["message"] and fast.status["objective"] < fast.status["minsnap_objective"]
+    with pytest.raises(ValueError, match="optimizer"):
+        pl.ExactOptions("newton")
+    with pytest.raises(da.InputError, match="optimizer"):
+        da.plan(pts, yaw, planner="pgd", optimizer="bfgs")
+    with pytest.raises(TypeError, match="ExactPenalty"):
+        pl.solve_exact(_problem(2000, 3), pl.ZeroPenalty(), 1.0)
+
+
+def test_without_a_compiler_the_exact_planner_warns_and_uses_ipopt(monkeypatch):
+    from dragaware.planners import exact
+
+    def no_compiler(*args, **kwargs):
+        raise RuntimeError("no C compiler found (set CC or install gcc)")
+
+    monkeypatch.setattr(exact, "solve_bfgs", no_compiler)
+    pts, yaw = sample_keyframes(SamplerConfig.test_set(), 2000, 3)
+    with pytest.warns(RuntimeWarning, match="optimizer='ipopt'"):
+        plan = da.plan(pts, yaw, planner="exact", iterations=3)
+    assert plan.status["iterations"] <= 50 and "trial" not in plan.status["message"]

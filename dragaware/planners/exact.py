@@ -10,38 +10,61 @@ again by the simulator itself. The rotor clipping is kept as it is (a kink, not 
 reverse mode gives its one-sided derivative.
 
 :class:`ExactPenalty` is that flight as a penalty: its value is the simulator's noiseless
-cost(rho_bar) (crash rule included), its gradient and CasADi function come from
-:func:`flight_function`. :func:`solve_exact` is the exact planner: IPOPT on the reduced
-(null-space) form of min_c c'Hc + w cost_rho_bar(flight(c)), limited-memory Hessian, warm start
-at min-snap.
+cost(rho_bar) (crash rule included), its gradient the compiled reverse-mode pass
+(:mod:`dragaware.sim.adjoint`) and its CasADi function :func:`flight_function`.
+
+:func:`solve_exact` is the exact planner, min_c c'Hc + w cost_rho_bar(flight(c)) on the null space
+of the constraints from min-snap, with one of two optimisers (:class:`ExactOptions`):
+
+* ``bfgs`` (default): BFGS from the Gauss-Newton matrix with a weak Wolfe line search on the
+  compiled flight and gradient (:mod:`dragaware.planners.bfgs`), all sets batched;
+* ``ipopt``: IPOPT with a limited-memory Hessian on :func:`flight_function` in CasADi's virtual
+  machine, one set at a time (the first path, kept for comparison; about 40 times slower).
 """
 
 from __future__ import annotations
 
 import functools
 import time
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from .. import dynamics
+from ..sim.adjoint import flight_gradients
 from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import SAMPLE, ClosedLoop
+from .bfgs import solve_bfgs
 from .penalty import refuse_smoothing
 from .problem import PlanningProblem
 from .verdict import USABLE_STOPS, fly_noiseless, new_info
 
 
+OPTIMIZERS = ("bfgs", "ipopt")
+DEFAULT_MAX_ITER = {"bfgs": 150, "ipopt": 50}
+
+
 @dataclass(frozen=True)
 class ExactOptions:
-    """max_iter: IPOPT's iteration limit."""
+    """``optimizer``: ``bfgs`` or ``ipopt`` (module doc); ``max_iter``: BFGS's limit of trial points
+    (flights) per set, or IPOPT's iteration limit (default 150 and 50); ``ftol``: BFGS stops a set
+    after three steps in a row that lower its objective by less than this fraction."""
 
-    max_iter: int = 50
+    optimizer: str = "bfgs"
+    max_iter: int | None = None
+    ftol: float = 1e-7
 
     def __post_init__(self):
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"unknown optimizer {self.optimizer!r} for the exact planner; use one of {', '.join(OPTIMIZERS)}")
+        if self.max_iter is None:
+            object.__setattr__(self, "max_iter", DEFAULT_MAX_ITER[self.optimizer])
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ValueError("the exact planner's iteration limit must be a positive integer")
+        if not (np.isfinite(self.ftol) and self.ftol >= 0):
+            raise ValueError("ftol must be finite and non-negative")
 
 
 def flight_function(loop: ClosedLoop, durations, rho_bars=(0.0,), degree: int = 7) -> ca.Function:
@@ -84,38 +107,51 @@ class ExactPenalty:
         return fly_noiseless(C, durations, self.loop, self.rho_bar).labels[:, 0]
 
     def value_and_grad(self, C: np.ndarray, durations: np.ndarray):
-        """The simulator's values and the flight function's gradients (one CasADi evaluation per set)."""
+        """The simulator's values and their gradients, by the compiled reverse-mode pass (batched)."""
         C = np.asarray(C, float)
-        grads = np.empty_like(C)
-        for i, (c, d) in enumerate(zip(C, np.asarray(durations, float))):
-            grads[i] = np.asarray(self._functions(d)[1](c)).ravel()
-        return self.value(C, durations), grads
+        d = np.asarray(durations, float)
+        d = d if len(d) == len(C) else np.repeat(d, len(C), axis=0)
+        out = flight_gradients(self.loop, self.degree)(C, d, self.rho_bar)
+        return out.value, out.gradient
 
     def casadi_function(self, durations, smoothing=None) -> ca.Function:
         refuse_smoothing("the exact closed loop's penalty (its kinks are the rotor limits, kept as they are)", smoothing)
-        return self._functions(durations)[0]
-
-    def _functions(self, durations) -> tuple[ca.Function, ca.Function]:
-        """(cost(c), its gradient) for one set's durations, built once per durations."""
-        return _cost_functions(self.loop, tuple(float(x) for x in np.asarray(durations, float).reshape(-1)),
-                               self.rho_bar, self.degree)
+        return _cost_function(self.loop, tuple(float(x) for x in np.asarray(durations, float).reshape(-1)),
+                              self.rho_bar, self.degree)
 
 
 @functools.lru_cache(maxsize=64)
-def _cost_functions(loop: ClosedLoop, durations: tuple, rho_bar: float, degree: int) -> tuple[ca.Function, ca.Function]:
+def _cost_function(loop: ClosedLoop, durations: tuple, rho_bar: float, degree: int) -> ca.Function:
+    """cost(c) of one set's durations in CasADi's virtual machine, built once per durations."""
     f = _flight_function(loop, durations, (rho_bar,), degree)
     c = ca.MX.sym("c", f.size1_in(0))
-    cost = f(c)[0]
-    return ca.Function("exact_cost", [c], [cost]), ca.Function("exact_cost_gradient", [c], [ca.gradient(cost, c)])
+    return ca.Function("exact_cost", [c], [f(c)[0]])
 
 
 def solve_exact(problem: PlanningProblem, penalty, weight: float, options: ExactOptions = ExactOptions()):
-    """IPOPT on min_z (c'Hc + w g(c)) / J0, c = c0 + N z, for each set of ``problem``, with g the
-    penalty's CasADi function for that set's durations (the exact closed loop's for the exact planner).
+    """min_z c'Hc + w g(c), c = c0 + N z, for every set of ``problem`` with the options' optimiser
+    (module doc). ``bfgs`` needs an :class:`ExactPenalty` (it differentiates the closed loop itself)
+    and a C compiler (without one it warns and uses ``ipopt``); ``ipopt`` takes any penalty with a
+    CasADi function.
 
     Returns (C (B, n_c), info dict of arrays) like the other planners; judge the result with the
     simulator (:func:`~dragaware.planners.verdict.finalize` with an :class:`ExactPenalty`).
     """
+    if options.optimizer == "bfgs":
+        if not isinstance(penalty, ExactPenalty):
+            raise TypeError("the exact planner's bfgs optimiser plans against the closed loop itself (an ExactPenalty); "
+                            "use optimizer='ipopt' for another penalty")
+        try:
+            return solve_bfgs(problem, penalty.loop, penalty.rho_bar, weight, options.max_iter, options.ftol)
+        except (RuntimeError, OSError) as exc:  # no working compiler: the evaluator path still plans
+            warnings.warn(f"the compiled exact planner is unavailable ({exc}); using optimizer='ipopt'",
+                          RuntimeWarning, stacklevel=2)
+            options = ExactOptions("ipopt")
+    return _solve_ipopt_vm(problem, penalty, weight, options)
+
+
+def _solve_ipopt_vm(problem: PlanningProblem, penalty, weight: float, options: ExactOptions):
+    """IPOPT on min_z (c'Hc + w g(c)) / J0 with g the penalty's CasADi function, one set at a time."""
     single_threaded_blas()
     B, n_free = problem.B, problem.N.shape[2]
     C = np.empty_like(problem.c0)

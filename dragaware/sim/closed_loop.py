@@ -55,6 +55,10 @@ SAMPLE_FIELDS = (
 )
 N_SAMPLE = len(SAMPLE_FIELDS)
 SAMPLE = {name: i for i, name in enumerate(SAMPLE_FIELDS)}
+# tracking = sum of the squares of the first seven, effort = of the last four (m, m/s, rad, N, N m)
+RESIDUAL_FIELDS = ("ex", "ey", "ez", "evx", "evy", "evz", "eyaw", "thrust", "mx", "my", "mz")
+N_RESIDUAL = len(RESIDUAL_FIELDS)
+N_TRACKING_RESIDUAL = 7
 
 SAMPLE_PERIOD_S = 0.01  # the controller period and the sample spacing (100 Hz, as the paper)
 INTEGRATORS = ("rk4-exact-motor", "rk4")
@@ -146,6 +150,13 @@ class ClosedLoop:
         sample period (the OCP's guess flies its own grid)."""
         return _step_function(self, degree, self.dt if dt is None else float(dt))
 
+    def core_function(self, dt: float | None = None) -> ca.Function:
+        """The step with the reference as its input: ``core(x[17], ref[11], noise[4]) -> (x_next,
+        sample, residual[N_RESIDUAL])``, ``ref`` = (p, v, a, yaw, yaw_dot) of
+        :func:`reference_from_segment`; ``residual`` (:data:`RESIDUAL_FIELDS`) holds the errors whose
+        squares sum to the sample's tracking (the first seven) and effort (the last four) terms."""
+        return _core_function(self, self.dt if dt is None else float(dt))
+
     # -- identity --------------------------------------------------------------------------------
 
     def to_dict(self) -> dict:
@@ -208,24 +219,20 @@ def reference_from_segment(coef, tau, degree: int):
     return ca.vertcat(*value[0:3], *rate[0:3], *accel, value[3], rate[3])
 
 
-@functools.lru_cache(maxsize=32)
-def _step_function(loop: ClosedLoop, degree: int, dt: float) -> ca.Function:
+def core_expressions(loop: ClosedLoop, x, ref, noise, dt: float):
+    """(x_next, sample, residual) of one sample as CasADi expressions of x, ref and noise (see
+    :meth:`ClosedLoop.core_function`)."""
     vehicle = loop.vehicle
-    x = ca.SX.sym("x", dynamics.N_STATE)
-    coef = ca.SX.sym("coef", 4 * (degree + 1))
-    tau = ca.SX.sym("tau")
-    noise = ca.SX.sym("noise", 4)
-
-    ref = reference_from_segment(coef, tau, degree)
     cmd = loop.controller.command(vehicle, x, ref)
     x_next = dynamics.integrate_held_command(vehicle, x, cmd["eta_cmd"], dt, loop.substeps, loop.integrator)
-    eta_next = ca.fmin(ca.fmax(x_next[13:17] + noise, vehicle.rotor_speed_min), vehicle.rotor_speed_max)
+    eta_next = dynamics.clip_rotor_command(vehicle, x_next[13:17] + noise)
     x_next = ca.vertcat(x_next[0:13], eta_next)
 
     yaw = hopf_yaw(quat_to_rotmat(x[6:10]))
+    e_pos, e_vel = x[P] - ref[0:3], x[V] - ref[3:6]
     e_yaw = wrap_angle(yaw - cmd["yaw_cmd"])
-    position_error = ca.sumsqr(x[P] - ref[0:3])
-    tracking = position_error + ca.sumsqr(x[V] - ref[3:6]) + e_yaw**2
+    position_error = ca.sumsqr(e_pos)
+    tracking = position_error + ca.sumsqr(e_vel) + e_yaw**2
     effort = cmd["thrust"] ** 2 + ca.sumsqr(cmd["moment"])
     eta_cmd = cmd["eta_cmd"]
     saturated = ca.logic_or(ca.mmax(eta_cmd) > vehicle.rotor_speed_max, ca.mmin(eta_cmd) < vehicle.rotor_speed_min)
@@ -233,6 +240,28 @@ def _step_function(loop: ClosedLoop, degree: int, dt: float) -> ca.Function:
         ref[0:6], ref[9], yaw, cmd["yaw_cmd"], cmd["thrust"], cmd["moment"], eta_cmd,
         tracking, effort, position_error, saturated,
     )
+    residual = ca.vertcat(e_pos, e_vel, e_yaw, cmd["thrust"], cmd["moment"])
+    return x_next, sample, residual
+
+
+@functools.lru_cache(maxsize=32)
+def _core_function(loop: ClosedLoop, dt: float) -> ca.Function:
+    x = ca.SX.sym("x", dynamics.N_STATE)
+    ref = ca.SX.sym("ref", 11)
+    noise = ca.SX.sym("noise", 4)
+    return ca.Function(
+        "closed_loop_core", [x, ref, noise], list(core_expressions(loop, x, ref, noise, dt)),
+        ["x", "ref", "noise"], ["x_next", "sample", "residual"],
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def _step_function(loop: ClosedLoop, degree: int, dt: float) -> ca.Function:
+    x = ca.SX.sym("x", dynamics.N_STATE)
+    coef = ca.SX.sym("coef", 4 * (degree + 1))
+    tau = ca.SX.sym("tau")
+    noise = ca.SX.sym("noise", 4)
+    x_next, sample, _ = _core_function(loop, dt)(x, reference_from_segment(coef, tau, degree), noise)
     return ca.Function(
         "closed_loop_step", [x, coef, tau, noise], [x_next, sample],
         ["x", "coef", "tau", "noise"], ["x_next", "sample"],

@@ -1,0 +1,139 @@
+"""The exact planner's fast optimiser: BFGS with a weak Wolfe line search on the compiled flight gradient.
+
+The objective of one keyframe set, on the null space c = c0 + N z of its constraints and scaled by
+its min-snap value J0, is F(z) = (c'Hc + w cost(c)) / J0 with cost the noiseless flight's
+cost(rho_bar) as the simulator labels it (crash rule included). Each trial point costs one
+reverse-mode pass (:mod:`dragaware.sim.adjoint`: the simulator's value, bit for bit, and the exact
+gradient). The rotor limits put kinks into F; BFGS with a weak Wolfe line search (bisection and
+doubling, as Lewis and Overton use it on nonsmooth functions) steps across them where Gauss-Newton
+stalls. The first Hessian approximation is the Gauss-Newton matrix at the start
+(:mod:`dragaware.sim.sensitivity`, exact for the snap term), so the first steps are Gauss-Newton
+steps. Every accepted point satisfies the Armijo condition, so F only decreases: the result is
+never worse than the start. All sets iterate in lockstep, their flights batched in one call per
+trial (parallel threads).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..sim.adjoint import flight_gradients
+from ..sim.sensitivity import flight_sensitivities
+from .problem import PlanningProblem
+from .verdict import new_info
+
+C1, C2 = 1e-4, 0.9  # Armijo and weak-curvature constants
+MAX_LINE_TRIALS = 20
+STOPS = {
+    "converged": "relative decrease below ftol",
+    "max_iter": "trial limit",
+    "line_search": "line search found no decrease",
+}
+
+
+def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 150, ftol: float = 1e-7,
+               patience: int = 3, gauss_newton_start: bool = True, threads: int | None = None):
+    """Minimise F (module doc) from z = 0 (min-snap) for every set of ``problem``.
+
+    ``max_iter`` bounds the trial points per set (each one flight and its gradient), ``ftol`` the
+    relative decrease of F per accepted step that ends a set after ``patience`` such steps in a row.
+    ``gauss_newton_start``: the first Hessian approximation is the Gauss-Newton matrix (else the
+    identity, rescaled after the first step). Returns (C (B, n_c), info) like the other planners;
+    info's ``solve_time_s`` is the batch's wall time shared equally between its sets.
+    """
+    t0 = time.perf_counter()
+    grads = flight_gradients(loop, problem.degree)
+    B, n_free = problem.B, problem.N.shape[2]
+    N, H, c0, d = problem.N, problem.H, problem.c0, problem.durations
+    eye = np.eye(n_free)
+
+    def evaluate(z, sets):
+        """Unscaled J and its z-gradient at z for the sets."""
+        C = c0[sets] + np.einsum("bcf,bf->bc", N[sets], z)
+        out = grads(C, d[sets], rho_bar, threads=threads)
+        HC = np.einsum("bcd,bd->bc", H[sets], C)
+        J = np.einsum("bc,bc->b", C, HC) + weight * out.value
+        g = np.einsum("bcf,bc->bf", N[sets], 2 * HC + weight * out.gradient)
+        return J, g
+
+    all_sets = np.arange(B)
+    z = np.zeros((B, n_free))
+    J0, g = evaluate(z, all_sets)
+    scale = 1.0 / np.maximum(J0, 1e-12)
+    F, g = J0 * scale, g * scale[:, None]
+    if gauss_newton_start:
+        sens = flight_sensitivities(loop, problem.degree)
+        gn = sens(c0, d, N, rho_bar, gauss_newton=True, threads=threads).gauss_newton
+        Hk = (2 * np.einsum("bci,bcd,bdj->bij", N, H, N) + weight * gn) * scale[:, None, None]
+        Hk += 1e-10 * np.einsum("bii->b", Hk)[:, None, None] * eye  # keep it positive definite
+    else:
+        Hk = np.broadcast_to(eye, (B, n_free, n_free)).copy()
+    first = ~np.full(B, gauss_newton_start)  # rescale an identity start after the first step
+    p = -np.linalg.solve(Hk, g[:, :, None])[:, :, 0]
+    alpha, lo, hi = np.ones(B), np.zeros(B), np.full(B, np.inf)
+    best_alpha, best_F, best_g = np.zeros(B), F.copy(), g.copy()  # best Armijo point of the current line search
+    line_trials, trials, accepted, quiet = np.zeros(B, int), np.zeros(B, int), np.zeros(B, int), np.zeros(B, int)
+    stop = np.full(B, "", dtype=object)
+    active = np.ones(B, bool)
+    while active.any():
+        s = np.flatnonzero(active)
+        z_try = z[s] + alpha[s, None] * p[s]
+        J_try, g_try = evaluate(z_try, s)
+        F_try, g_try = J_try * scale[s], g_try * scale[s, None]
+        trials[s] += 1
+        line_trials[s] += 1
+        slope = np.einsum("bi,bi->b", g[s], p[s])
+        armijo = np.isfinite(F_try) & (F_try <= F[s] + C1 * alpha[s] * slope)
+        curvature = np.einsum("bi,bi->b", g_try, p[s]) >= C2 * slope
+        better = armijo & (F_try < best_F[s])
+        best_alpha[s[better]], best_F[s[better]], best_g[s[better]] = alpha[s[better]], F_try[better], g_try[better]
+        wolfe = armijo & curvature
+        give_up = ~wolfe & (line_trials[s] >= MAX_LINE_TRIALS)
+        take = s[wolfe | (give_up & (best_alpha[s] > 0))]
+        # bracket the step of the sets still searching
+        search = ~wolfe & ~give_up
+        hi[s[search & ~armijo]] = alpha[s[search & ~armijo]]
+        lo[s[search & armijo]] = alpha[s[search & armijo]]
+        grow = search & armijo & ~np.isfinite(hi[s])
+        alpha[s[search]] = np.where(grow[search], 2 * alpha[s[search]], 0.5 * (lo[s[search]] + hi[s[search]]))
+        if take.size:
+            use_try = np.isin(take, s[wolfe])
+            idx = np.searchsorted(s, take)
+            a = np.where(use_try, alpha[take], best_alpha[take])
+            F_new = np.where(use_try, F_try[idx], best_F[take])
+            g_new = np.where(use_try[:, None], g_try[idx], best_g[take])
+            step = a[:, None] * p[take]
+            y = g_new - g[take]
+            decrease = (F[take] - F_new) / np.maximum(F[take], 1e-300)
+            z[take] += step
+            F[take], g[take] = F_new, g_new
+            accepted[take] += 1
+            sy = np.einsum("bi,bi->b", step, y)
+            ok = sy > 1e-12 * np.linalg.norm(step, axis=1) * np.linalg.norm(y, axis=1)
+            for j, i in enumerate(take):  # BFGS update of the Hessian approximation
+                if not ok[j]:
+                    continue
+                if first[i]:
+                    Hk[i] = eye * (np.dot(y[j], y[j]) / sy[j])
+                    first[i] = False
+                Hs = Hk[i] @ step[j]
+                Hk[i] += np.outer(y[j], y[j]) / sy[j] - np.outer(Hs, Hs) / np.dot(step[j], Hs)
+            p[take] = -np.linalg.solve(Hk[take], g[take][:, :, None])[:, :, 0]
+            alpha[take], lo[take], hi[take] = 1.0, 0.0, np.inf
+            best_alpha[take], best_F[take], best_g[take] = 0.0, F[take], g[take]
+            line_trials[take] = 0
+            quiet[take] = np.where(decrease < ftol, quiet[take] + 1, 0)
+            stop[take[quiet[take] >= patience]] = "converged"
+        failed = s[give_up & (best_alpha[s] == 0)]
+        stop[failed] = "line_search"
+        stop[s[(trials[s] >= max_iter) & (stop[s] == "")]] = "max_iter"
+        active[s] = stop[s] == ""
+    C = c0 + np.einsum("bcf,bf->bc", N, z)
+    info = new_info(B)
+    info["success"][:] = True  # every accepted point is feasible and lowers the true objective
+    info["iterations"][:] = trials
+    info["solve_time_s"][:] = (time.perf_counter() - t0) / B
+    info["message"][:] = [f"{STOPS[s]} after {t} trials, {k} steps" for s, t, k in zip(stop, trials, accepted)]
+    return C, info

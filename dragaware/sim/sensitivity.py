@@ -1,0 +1,155 @@
+"""The noiseless flight and its derivatives, compiled: value, gradient and Gauss-Newton matrix.
+
+For decision vectors c (the spline's coefficients, ``plan.vector()`` order) and directions D
+(n_c x n_d), :class:`FlightSensitivities` flies each spline through the closed loop's schedule
+(noiseless, the simulator's crash rule) and carries the state's derivative S_k = dx_k/dz along
+c + D z by forward sensitivities:
+
+    S_{k+1} = (d x_next/d x) S_k + (d x_next/d ref) (d ref/d z),   R_k = (d r/d x) S_k + (d r/d ref) (d ref/d z)
+
+with r_k the residuals of sample k (:data:`~dragaware.sim.closed_loop.RESIDUAL_FIELDS`, effort
+residuals scaled by sqrt(rho_bar)), so that the cost is sum_k |r_k|^2 and its gradient
+2 sum_k R_k' r_k; 2 sum_k R_k' R_k is the Gauss-Newton matrix. The value equals the simulator's
+noiseless label cost(rho_bar) to rounding (the same step, the same bookkeeping); the derivative is
+that of the flight as the simulator flies it (rotor clipping one-sided, as CasADi differentiates
+fmin/fmax; past a crash the last counted sample's terms are extrapolated, as its cost is).
+
+The per-sample function (:func:`sensitivity_step`) is CasADi SX with ``ND`` = 16 directions, its
+C generated once and compiled with ``sensitivity_driver.c`` (cached like the simulator's code,
+:func:`~dragaware.sim.backends.compile_library`); flights of different lengths share one build (the
+driver walks each flight's own schedule); B flights run on parallel threads. Fewer directions are
+padded with zeros. A pass costs about one flight per direction (the reverse-mode gradient of
+:mod:`dragaware.sim.adjoint` about four flights for all of c); the exact planner uses it once per
+plan, for the Gauss-Newton matrix it starts BFGS from.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from dataclasses import dataclass
+from importlib import resources
+
+import casadi as ca
+import numpy as np
+
+from .. import dynamics, spline
+from .adjoint import start_jacobian
+from .backends import compile_library, default_threads, generated_source
+from .closed_loop import (N_RESIDUAL, N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions,
+                           reference_from_segment)
+
+ND = 16  # directions carried in one pass (the exact planner's null space of 4 keyframes has 16)
+_P = ctypes.c_void_p
+
+
+@dataclass
+class FlightDerivatives:
+    """Per flight (leading axis B): ``value`` cost(rho_bar), ``position_error`` (m^2, summed over
+    samples), ``crashed``, ``gradient`` (B, n_d) d value/d z and ``gauss_newton`` (B, n_d, n_d) or None."""
+
+    value: np.ndarray
+    position_error: np.ndarray
+    crashed: np.ndarray
+    gradient: np.ndarray
+    gauss_newton: np.ndarray | None
+
+
+@functools.lru_cache(maxsize=8)
+def sensitivity_step(loop: ClosedLoop, degree: int = 7) -> ca.Function:
+    """``(x, S, coef, G, tau, sqrt_rho) -> (x_next, sample, r, S_next, R)`` for one noiseless sample
+    (module doc); S (17 x ND), G (4(n+1) x ND) = d coef/d z, R (N_RESIDUAL x ND)."""
+    x = ca.SX.sym("x", dynamics.N_STATE)
+    S = ca.SX.sym("S", dynamics.N_STATE, ND)
+    coef = ca.SX.sym("coef", 4 * (degree + 1))
+    G = ca.SX.sym("G", 4 * (degree + 1), ND)
+    tau, sqrt_rho = ca.SX.sym("tau"), ca.SX.sym("sqrt_rho")
+    ref = ca.SX.sym("ref", 11)
+    x_next, sample, residual = core_expressions(loop, x, ref, ca.DM.zeros(4), loop.dt)
+    r = ca.vertcat(residual[:N_TRACKING_RESIDUAL], sqrt_rho * residual[N_TRACKING_RESIDUAL:])
+    dref = ca.horzcat(*[reference_from_segment(G[:, j], tau, degree) for j in range(ND)])  # ref is linear in coef
+    # forward mode with ND directions (fewer operations than the Jacobian times S)
+    D = ca.jtimes(ca.vertcat(x_next, r), ca.vertcat(x, ref), ca.vertcat(S, dref))
+    body = ca.Function("sens_body", [x, S, ref, G, tau, sqrt_rho],
+                       [x_next, sample, r, D[:dynamics.N_STATE, :], D[dynamics.N_STATE:, :]])
+    res = body(x, S, reference_from_segment(coef, tau, degree), G, tau, sqrt_rho)
+    return ca.Function("flight_sensitivity_step", [x, S, coef, G, tau, sqrt_rho], list(res),
+                       ["x", "S", "coef", "G", "tau", "sqrt_rho"], ["x_next", "sample", "r", "S_next", "R"])
+
+
+@functools.lru_cache(maxsize=8)
+def flight_sensitivities(loop: ClosedLoop, degree: int = 7, threads: int | None = None) -> "FlightSensitivities":
+    """The compiled sensitivities of this closed loop and degree, built once per process."""
+    return FlightSensitivities(loop, degree, threads)
+
+
+class FlightSensitivities:
+    """Compiled value, gradient and Gauss-Newton matrix of noiseless flights (module doc)."""
+
+    def __init__(self, loop: ClosedLoop, degree: int = 7, threads: int | None = None):
+        self.loop, self.degree = loop, degree
+        self.threads = threads or default_threads()
+        f = sensitivity_step(loop, degree)
+        defines = {
+            "SENS_FN": f.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE, "N_RESIDUAL": N_RESIDUAL, "ND": ND,
+            "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
+            "IDX_POSITION_ERROR": SAMPLE["position_error"],
+            "SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w(),
+        }
+        driver = resources.files(__package__).joinpath("sensitivity_driver.c").read_text()
+        source = generated_source(f) + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
+        self._lib = compile_library(source, "sensitivity")
+        fn = self._lib.dragaware_sensitivities
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, ctypes.c_longlong,
+                       _P, _P, ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P]
+        self._fn = fn
+
+    def __call__(self, C, durations, directions, rho_bar: float = 0.0, gauss_newton: bool = True,
+                 threads: int | None = None) -> FlightDerivatives:
+        """Derivatives of the flights of decision vectors C (B, n_c) on durations (B, m) s, along
+        ``directions`` (B, n_c, n_d), n_d <= ND (fewer are padded with zeros)."""
+        C = np.ascontiguousarray(C, dtype=np.float64)
+        d = np.asarray(durations, float)
+        D = np.asarray(directions, float)
+        B, n_c = C.shape
+        m, n_d = d.shape[1], D.shape[2]
+        if d.shape[0] != B or D.shape[:2] != (B, n_c):
+            raise ValueError(f"{B} decision vectors of {n_c} need ({B}, m) durations and ({B}, {n_c}, n_d) directions")
+        if n_c != 4 * m * (self.degree + 1):
+            raise ValueError(f"a degree-{self.degree} spline of {m} segments has {4 * m * (self.degree + 1)} coefficients, not {n_c}")
+        if n_d > ND:
+            raise ValueError(f"at most {ND} directions in one pass, got {n_d}")
+        coefficients = spline.vector_to_coefficients(C, m, self.degree)
+        coef = np.ascontiguousarray(coefficients.reshape(B, m, -1))
+        x0 = np.ascontiguousarray(self.loop.start_state(coefficients))
+        Dc = np.zeros((B, n_c, ND))
+        Dc[:, :, :n_d] = D
+        J0 = start_jacobian(self.loop, m, self.degree)
+        S0 = np.stack([np.asarray(J0(c)) @ Di for c, Di in zip(C, Dc)])
+        value, position_error, crashed, grad, gn = self._pass(coef, Dc, m, self.loop.schedule(d), x0, S0, rho_bar,
+                                                              gauss_newton, threads)
+        return FlightDerivatives(value, position_error, crashed.astype(bool), grad[:, :n_d],
+                                 None if gn is None else gn[:, :n_d, :n_d])
+
+    def _pass(self, coef, D, m, schedule, x0, S0, rho_bar, gauss_newton, threads):
+        B = coef.shape[0]
+        # d coef_seg / d z per segment, column-major (n_coef x ND): the coefficients of D's columns
+        G = spline.vector_to_coefficients(np.swapaxes(D, 1, 2), m, self.degree)  # (B, ND, m, 4, n+1)
+        G = np.ascontiguousarray(np.moveaxis(G, 1, 2).reshape(B, m, ND, -1))
+        S0 = np.ascontiguousarray(np.swapaxes(S0, 1, 2))  # column-major 17 x ND
+        value, pos = np.empty(B), np.empty(B)
+        crashed = np.zeros(B, np.uint8)
+        grad = np.empty((B, ND))
+        gn = np.empty((B, ND, ND)) if gauss_newton else None
+        segment = np.ascontiguousarray(schedule.segment, dtype=np.int32)
+        tau = np.ascontiguousarray(schedule.tau, dtype=np.float64)
+        n_total = np.ascontiguousarray(schedule.n_samples, dtype=np.int64)
+        status = self._fn(B, threads or self.threads, m, coef.shape[2], coef.ctypes.data, G.ctypes.data,
+                          segment.ctypes.data, tau.ctypes.data, n_total.ctypes.data, tau.shape[1], x0.ctypes.data,
+                          S0.ctypes.data, self.loop.speed_limit, self.loop.rate_limit, float(rho_bar),
+                          value.ctypes.data, pos.ctypes.data, crashed.ctypes.data, grad.ctypes.data,
+                          None if gn is None else gn.ctypes.data)
+        if status:
+            raise RuntimeError("the compiled flight sensitivities failed")
+        return value, pos, crashed, grad, gn
