@@ -1,12 +1,16 @@
 """Time per plan of the drag-aware planners, side by side in one run (after warm-up).
 
-Prints one JSON line: median seconds per plan for IPOPT (each form and Hessian option on the network
-as trained from min-snap; the reduced form on the ReLU-smoothed network from min-snap and from PGD;
-one plan at a time) and for PGD at the paper's 30 and at 100 iterations, both one plan at a time (B = 1) and
-batched over all sets (time / B); the exact planner (planners/exact.py) on the first --exact-n sets;
-plus the objective relative to min-snap.
+Learned planners (the default): prints one JSON line: median seconds per plan for IPOPT (each form
+and Hessian option on the network as trained from min-snap; the reduced form on the ReLU-smoothed
+network from min-snap and from PGD; one plan at a time) and for PGD at the paper's 30 and at 100
+iterations, both one plan at a time (B = 1) and batched over all sets (time / B); the exact planner
+(default optimiser) on the first --exact-n sets; plus the objective relative to min-snap.
 
     .venv/bin/python benchmarks/planner.py [--model DIR] [--n 50] [--weight W]
+
+The exact planner's two optimisers (``--exact``, see benchmarks/exact_planner.py):
+
+    .venv/bin/python benchmarks/planner.py --exact [--n 50] [--quality-n 200] [--seed S]
 """
 
 import argparse
@@ -31,8 +35,17 @@ def main():
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--weight", type=float, default=pl.LEARNED_DEFAULT_WEIGHT)
     ap.add_argument("--ipopt-iterations", type=int, default=pl.IpoptOptions().max_iter)
-    ap.add_argument("--exact-n", type=int, default=10, help="sets for the (slow) exact planner's row")
+    ap.add_argument("--exact-n", type=int, default=10, help="sets for the exact planner's row")
+    ap.add_argument("--exact", action="store_true", help="only the exact planner: its two optimisers side by side")
+    ap.add_argument("--quality-n", type=int, default=200, help="--exact: sets for the quality comparison")
+    ap.add_argument("--seed", type=int, default=5151, help="--exact: seed of the test sets")
+    ap.add_argument("--out", default="out/benchmarks/exact_planner", help="--exact: folder for the table and figure")
     args = ap.parse_args()
+    if args.exact:
+        from exact_planner import run
+
+        run(args.n, args.quality_n, args.seed, args.out)
+        return
     model = load_model(args.model)
     kf = [sample_keyframes(SamplerConfig.test_set(), 4242, i) for i in range(args.n)]
     pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics, spline
-from .backends import compile_library, default_threads, generated_source
+from .backends import compile_library, driver_threads, generated_source
 from .closed_loop import N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions, reference_from_segment
 
 _P = ctypes.c_void_p
@@ -75,7 +75,7 @@ class FlightGradients:
 
     def __init__(self, loop: ClosedLoop, degree: int = 7, threads: int | None = None):
         self.loop, self.degree = loop, degree
-        self.threads = threads or default_threads()
+        self.threads = threads  # None: default_threads() at every call
         step, adj = loop.step_function(degree), adjoint_step(loop, degree)
         defines = {
             "STEP_FN": step.name(), "ADJ_FN": adj.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE,
@@ -113,7 +113,7 @@ class FlightGradients:
         value, pos = np.empty(B), np.empty(B)
         crashed = np.zeros(B, np.uint8)
         grad_coef, grad_x0 = np.empty((B, m, coef.shape[2])), np.empty((B, dynamics.N_STATE))
-        status = self._fn(B, threads or self.threads, m, coef.shape[2], coef.ctypes.data, segment.ctypes.data,
+        status = self._fn(B, driver_threads(threads or self.threads, B), m, coef.shape[2], coef.ctypes.data, segment.ctypes.data,
                           tau.ctypes.data, n_total.ctypes.data, tau.shape[1], x0.ctypes.data, self.loop.speed_limit,
                           self.loop.rate_limit, float(rho_bar), value.ctypes.data, pos.ctypes.data, crashed.ctypes.data,
                           grad_coef.ctypes.data, grad_x0.ctypes.data)

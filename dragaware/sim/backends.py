@@ -34,7 +34,21 @@ def cache_dir() -> Path:
 
 
 def default_threads() -> int:
-    return max(1, int(os.environ.get("DRAGAWARE_THREADS", os.cpu_count() or 1)))
+    """Threads of the compiled drivers: ``$DRAGAWARE_THREADS``, else the CPUs this process may run on
+    (its affinity mask, which taskset and container limits narrow), read at every call."""
+    given = os.environ.get("DRAGAWARE_THREADS")
+    if given is not None:
+        return max(1, int(given))
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity masks on this platform
+        return max(1, os.cpu_count() or 1)
+
+
+def driver_threads(requested: int | None, n_flights: int) -> int:
+    """Threads for one driver call: the requested number (default :func:`default_threads`), never
+    more than there are flights (an idle OpenMP thread spins on a core another process could use)."""
+    return max(1, min(requested or default_threads(), n_flights))
 
 
 def _cpu_tag() -> str:

@@ -22,7 +22,7 @@ from importlib import resources
 import numpy as np
 
 from ..dynamics import N_STATE
-from .backends import BACKENDS, EvaluatorBatch, compile_library, default_threads, generated_source
+from .backends import BACKENDS, EvaluatorBatch, compile_library, driver_threads, generated_source
 from .closed_loop import N_SAMPLE, SAMPLE, ClosedLoop, Schedule
 
 _P = ctypes.c_void_p
@@ -52,7 +52,7 @@ class CompiledFlyer:
     n_sample = N_SAMPLE
 
     def __init__(self, f, loop: ClosedLoop, threads: int | None = None):
-        self.threads = threads or default_threads()
+        self.threads = threads  # None: default_threads() at every call
         self.limits = (loop.speed_limit, loop.rate_limit)
         defines = {
             "STEP_FN": f.name(), "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
@@ -76,7 +76,7 @@ class CompiledFlyer:
         arrays = [np.ascontiguousarray(a) for a in (coef, schedule.tau, schedule.n_samples, x0)]
         noise = None if noise is None else np.ascontiguousarray(noise)
         rho = np.ascontiguousarray(rho, dtype=np.float64)
-        status = self._fn(B, self.threads, m, n_coef, ptr(arrays[0]), ptr(segment), *[ptr(a) for a in arrays[1:]],
+        status = self._fn(B, driver_threads(self.threads, B), m, n_coef, ptr(arrays[0]), ptr(segment), *[ptr(a) for a in arrays[1:]],
                           ptr(noise), schedule.tau.shape[1], *self.limits, len(rho), ptr(rho),
                           ptr(out["labels"]), ptr(out["position_error"]), ptr(out["saturated"]), ptr(out["n_flown"]),
                           ptr(out["crashed"]), ptr(out["states"]), ptr(out["samples"]))

@@ -35,7 +35,7 @@ import numpy as np
 
 from .. import dynamics, spline
 from .adjoint import start_jacobian
-from .backends import compile_library, default_threads, generated_source
+from .backends import compile_library, driver_threads, generated_source
 from .closed_loop import (N_RESIDUAL, N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions,
                            reference_from_segment)
 
@@ -88,7 +88,7 @@ class FlightSensitivities:
 
     def __init__(self, loop: ClosedLoop, degree: int = 7, threads: int | None = None):
         self.loop, self.degree = loop, degree
-        self.threads = threads or default_threads()
+        self.threads = threads  # None: default_threads() at every call
         f = sensitivity_step(loop, degree)
         defines = {
             "SENS_FN": f.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE, "N_RESIDUAL": N_RESIDUAL, "ND": ND,
@@ -145,7 +145,7 @@ class FlightSensitivities:
         segment = np.ascontiguousarray(schedule.segment, dtype=np.int32)
         tau = np.ascontiguousarray(schedule.tau, dtype=np.float64)
         n_total = np.ascontiguousarray(schedule.n_samples, dtype=np.int64)
-        status = self._fn(B, threads or self.threads, m, coef.shape[2], coef.ctypes.data, G.ctypes.data,
+        status = self._fn(B, driver_threads(threads or self.threads, B), m, coef.shape[2], coef.ctypes.data, G.ctypes.data,
                           segment.ctypes.data, tau.ctypes.data, n_total.ctypes.data, tau.shape[1], x0.ctypes.data,
                           S0.ctypes.data, self.loop.speed_limit, self.loop.rate_limit, float(rho_bar),
                           value.ctypes.data, pos.ctypes.data, crashed.ctypes.data, grad.ctypes.data,
