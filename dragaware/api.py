@@ -119,7 +119,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
     ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and returns the one with
     the lower true objective c'Hc + weight * cost(rho_bar). ``iterations``: PGD iterations (default
-    30) or IPOPT's iteration limit (30), or the exact planner's (150 trial points for BFGS, 50 IPOPT
+    30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
     iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
     ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the

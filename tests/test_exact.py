@@ -88,7 +88,10 @@ def test_bfgs_never_ends_above_its_start_and_a_batch_plans_as_its_sets_do():
     C, info = solve_bfgs(prob, PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40)
     J0 = true_objective(prob, prob.c0, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]
     J = true_objective(prob, C, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]
-    assert (J < J0).all() and (info["iterations"] <= 40).all()
+    assert (J < J0).all() and (info["iterations"] <= 2 * 40).all()  # 40 trial points per start
+    for start in ("gauss-newton", "identity"):  # the better of the two starts is kept
+        Cs, _ = solve_bfgs(prob, PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40, starts=(start,))
+        assert (J <= true_objective(prob, Cs, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]).all()
     assert np.abs(np.einsum("bij,bj->bi", prob.A, C) - prob.b).max() <= 1e-9 * (np.abs(prob.b).max() + 1)
     for i in (0, 3):
         Ci, _ = solve_bfgs(prob.take([i]), PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40)

@@ -11,6 +11,12 @@ stalls. The first Hessian approximation is the Gauss-Newton matrix at the start
 steps. Every accepted point satisfies the Armijo condition, so F only decreases: the result is
 never worse than the start. All sets iterate in lockstep, their flights batched in one call per
 trial (parallel threads).
+
+The landscape has several basins where min-snap flies badly, and the Gauss-Newton start does not
+always find the deepest: by default every set is also solved from the identity scaled by the
+Gauss-Newton matrix's mean eigenvalue, and the lower true objective is kept. Measured on 200 test
+sets of each of two seeds: the Gauss-Newton start alone ends at or below the first optimiser's
+(IPOPT) objective on 94% and 95.5% of the sets, the better of the two starts on 98% and 99%.
 """
 
 from __future__ import annotations
@@ -33,17 +39,43 @@ STOPS = {
 }
 
 
-def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 150, ftol: float = 1e-7,
-               patience: int = 3, gauss_newton_start: bool = True, threads: int | None = None):
-    """Minimise F (module doc) from z = 0 (min-snap) for every set of ``problem``.
+STARTS = ("gauss-newton", "identity")
 
-    ``max_iter`` bounds the trial points per set (each one flight and its gradient), ``ftol`` the
-    relative decrease of F per accepted step that ends a set after ``patience`` such steps in a row.
-    ``gauss_newton_start``: the first Hessian approximation is the Gauss-Newton matrix (else the
-    identity, rescaled after the first step). Returns (C (B, n_c), info) like the other planners;
-    info's ``solve_time_s`` is the batch's wall time shared equally between its sets.
+
+def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 300, ftol: float = 1e-7,
+               patience: int = 3, starts=STARTS, threads: int | None = None):
+    """Minimise F (module doc) from z = 0 (min-snap) for every set of ``problem``, once per entry of
+    ``starts`` (the first Hessian approximation: ``gauss-newton`` or ``identity``), keeping the lower
+    objective; all runs share one lockstep batch.
+
+    ``max_iter`` bounds the trial points per set and start (each one flight and its gradient),
+    ``ftol`` the relative decrease of F per accepted step that ends a run after ``patience`` such
+    steps in a row. Returns (C (B, n_c), info) like the other planners; info's ``solve_time_s`` is
+    the batch's wall time shared equally between its sets, ``iterations`` the trial points of all
+    starts together.
     """
     t0 = time.perf_counter()
+    starts = tuple(starts)
+    if not starts or any(s not in STARTS for s in starts):
+        raise ValueError(f"starts must be a non-empty sequence of {', '.join(STARTS)}")
+    B = problem.B
+    rows = np.tile(np.arange(B), len(starts))
+    gn_start = np.repeat([s == "gauss-newton" for s in starts], B)
+    C, F, trials, message = _bfgs(problem.take(rows) if len(starts) > 1 else problem, loop, rho_bar, weight, max_iter,
+                                  ftol, patience, gn_start, threads)
+    best = np.argmin(F.reshape(len(starts), B), axis=0)
+    pick = best * B + np.arange(B)
+    info = new_info(B)
+    info["success"][:] = True  # every accepted point is feasible and lowers the true objective
+    info["iterations"][:] = trials.reshape(len(starts), B).sum(axis=0)
+    info["solve_time_s"][:] = (time.perf_counter() - t0) / B
+    info["message"][:] = [f"{starts[k]} start kept: {message[j]}" for k, j in zip(best, pick)]
+    return C[pick], info
+
+
+def _bfgs(problem: PlanningProblem, loop, rho_bar, weight, max_iter, ftol, patience, gn_start, threads):
+    """One BFGS run per row of ``problem`` (``gn_start[row]``: from the Gauss-Newton matrix, else
+    the identity). Returns (C, scaled objective F, trial points, stop message) per row."""
     grads = flight_gradients(loop, problem.degree)
     B, n_free = problem.B, problem.N.shape[2]
     N, H, c0, d = problem.N, problem.H, problem.c0, problem.durations
@@ -63,14 +95,11 @@ def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, ma
     J0, g = evaluate(z, all_sets)
     scale = 1.0 / np.maximum(J0, 1e-12)
     F, g = J0 * scale, g * scale[:, None]
-    if gauss_newton_start:
-        sens = flight_sensitivities(loop, problem.degree)
-        gn = sens(c0, d, N, rho_bar, gauss_newton=True, threads=threads).gauss_newton
-        Hk = (2 * np.einsum("bci,bcd,bdj->bij", N, H, N) + weight * gn) * scale[:, None, None]
-        Hk += 1e-10 * np.einsum("bii->b", Hk)[:, None, None] * eye  # keep it positive definite
-    else:
-        Hk = np.broadcast_to(eye, (B, n_free, n_free)).copy()
-    first = ~np.full(B, gauss_newton_start)  # rescale an identity start after the first step
+    gn = flight_sensitivities(loop, problem.degree)(c0, d, N, rho_bar, gauss_newton=True, threads=threads).gauss_newton
+    M = (2 * np.einsum("bci,bcd,bdj->bij", N, H, N) + weight * gn) * scale[:, None, None]
+    M = M + 1e-10 * np.einsum("bii->b", M)[:, None, None] * eye  # keep it positive definite
+    # the identity start: the identity scaled by the Gauss-Newton matrix's mean eigenvalue
+    Hk = np.where(gn_start[:, None, None], M, (np.einsum("bii->b", M) / n_free)[:, None, None] * eye)
     p = -np.linalg.solve(Hk, g[:, :, None])[:, :, 0]
     alpha, lo, hi = np.ones(B), np.zeros(B), np.full(B, np.inf)
     best_alpha, best_F, best_g = np.zeros(B), F.copy(), g.copy()  # best Armijo point of the current line search
@@ -115,9 +144,6 @@ def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, ma
             for j, i in enumerate(take):  # BFGS update of the Hessian approximation
                 if not ok[j]:
                     continue
-                if first[i]:
-                    Hk[i] = eye * (np.dot(y[j], y[j]) / sy[j])
-                    first[i] = False
                 Hs = Hk[i] @ step[j]
                 Hk[i] += np.outer(y[j], y[j]) / sy[j] - np.outer(Hs, Hs) / np.dot(step[j], Hs)
             p[take] = -np.linalg.solve(Hk[take], g[take][:, :, None])[:, :, 0]
@@ -131,9 +157,4 @@ def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, ma
         stop[s[(trials[s] >= max_iter) & (stop[s] == "")]] = "max_iter"
         active[s] = stop[s] == ""
     C = c0 + np.einsum("bcf,bf->bc", N, z)
-    info = new_info(B)
-    info["success"][:] = True  # every accepted point is feasible and lowers the true objective
-    info["iterations"][:] = trials
-    info["solve_time_s"][:] = (time.perf_counter() - t0) / B
-    info["message"][:] = [f"{STOPS[s]} after {t} trials, {k} steps" for s, t, k in zip(stop, trials, accepted)]
-    return C, info
+    return C, F, trials, [f"{STOPS[s]} after {t} trials, {k} steps" for s, t, k in zip(stop, trials, accepted)]

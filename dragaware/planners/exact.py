@@ -36,25 +36,28 @@ from .. import dynamics
 from ..sim.adjoint import flight_gradients
 from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import SAMPLE, ClosedLoop
-from .bfgs import solve_bfgs
+from .bfgs import STARTS, solve_bfgs
 from .penalty import refuse_smoothing
 from .problem import PlanningProblem
 from .verdict import USABLE_STOPS, fly_noiseless, new_info
 
 
 OPTIMIZERS = ("bfgs", "ipopt")
-DEFAULT_MAX_ITER = {"bfgs": 150, "ipopt": 50}
+DEFAULT_MAX_ITER = {"bfgs": 300, "ipopt": 50}
 
 
 @dataclass(frozen=True)
 class ExactOptions:
     """``optimizer``: ``bfgs`` or ``ipopt`` (module doc); ``max_iter``: BFGS's limit of trial points
-    (flights) per set, or IPOPT's iteration limit (default 150 and 50); ``ftol``: BFGS stops a set
-    after three steps in a row that lower its objective by less than this fraction."""
+    (flights) per set and start, or IPOPT's iteration limit (default 300 and 50); ``ftol``: BFGS stops
+    a run after three steps in a row that lower its objective by less than this fraction;
+    ``starts``: BFGS's first Hessian approximations, the better result kept
+    (:func:`~dragaware.planners.bfgs.solve_bfgs`)."""
 
     optimizer: str = "bfgs"
     max_iter: int | None = None
     ftol: float = 1e-7
+    starts: tuple = ("gauss-newton", "identity")
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -65,6 +68,9 @@ class ExactOptions:
             raise ValueError("the exact planner's iteration limit must be a positive integer")
         if not (np.isfinite(self.ftol) and self.ftol >= 0):
             raise ValueError("ftol must be finite and non-negative")
+        object.__setattr__(self, "starts", tuple(self.starts))
+        if not self.starts or any(s not in STARTS for s in self.starts):
+            raise ValueError(f"starts must be a non-empty sequence of {', '.join(STARTS)}")
 
 
 def flight_function(loop: ClosedLoop, durations, rho_bars=(0.0,), degree: int = 7) -> ca.Function:
@@ -142,7 +148,8 @@ def solve_exact(problem: PlanningProblem, penalty, weight: float, options: Exact
             raise TypeError("the exact planner's bfgs optimiser plans against the closed loop itself (an ExactPenalty); "
                             "use optimizer='ipopt' for another penalty")
         try:
-            return solve_bfgs(problem, penalty.loop, penalty.rho_bar, weight, options.max_iter, options.ftol)
+            return solve_bfgs(problem, penalty.loop, penalty.rho_bar, weight, options.max_iter, options.ftol,
+                              starts=options.starts)
         except (RuntimeError, OSError) as exc:  # no working compiler: the evaluator path still plans
             warnings.warn(f"the compiled exact planner is unavailable ({exc}); using optimizer='ipopt'",
                           RuntimeWarning, stacklevel=2)

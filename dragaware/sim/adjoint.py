@@ -64,6 +64,12 @@ def start_jacobian(loop: ClosedLoop, m: int, degree: int) -> ca.Function:
     return ca.Function("start_jacobian", [c], [ca.densify(ca.jacobian(loop.start_state_of_vector(c, m, degree), c))])
 
 
+def start_jacobians(loop: ClosedLoop, m: int, degree: int, C: np.ndarray) -> np.ndarray:
+    """d x0/d c (B, 17, n_c) at the decision vectors C (B, n_c), in one batched evaluation."""
+    J = start_jacobian(loop, m, degree).map(len(C))(np.asarray(C, float).T)
+    return np.asarray(J).reshape(dynamics.N_STATE, len(C), C.shape[1]).transpose(1, 0, 2)
+
+
 @functools.lru_cache(maxsize=8)
 def flight_gradients(loop: ClosedLoop, degree: int = 7, threads: int | None = None) -> "FlightGradients":
     """The compiled reverse-mode gradients of this closed loop and degree, built once per process."""
@@ -121,6 +127,5 @@ class FlightGradients:
             raise RuntimeError("the compiled flight gradient failed")
         # back from (segment, variable, power) to the decision vector's order; the start state's share
         gradient = spline.coefficients_to_vector(grad_coef.reshape(coefficients.shape))
-        J0 = start_jacobian(self.loop, m, self.degree)
-        gradient += np.stack([np.asarray(J0(c)).T @ g for c, g in zip(C, grad_x0)])
+        gradient += np.einsum("bsc,bs->bc", start_jacobians(self.loop, m, self.degree, C), grad_x0)
         return FlightGradient(value, pos, crashed.astype(bool), gradient)

@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics, spline
-from .adjoint import start_jacobian
+from .adjoint import start_jacobians
 from .backends import compile_library, driver_threads, generated_source
 from .closed_loop import (N_RESIDUAL, N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions,
                            reference_from_segment)
@@ -125,8 +125,7 @@ class FlightSensitivities:
         x0 = np.ascontiguousarray(self.loop.start_state(coefficients))
         Dc = np.zeros((B, n_c, ND))
         Dc[:, :, :n_d] = D
-        J0 = start_jacobian(self.loop, m, self.degree)
-        S0 = np.stack([np.asarray(J0(c)) @ Di for c, Di in zip(C, Dc)])
+        S0 = start_jacobians(self.loop, m, self.degree, C) @ Dc
         value, position_error, crashed, grad, gn = self._pass(coef, Dc, m, self.loop.schedule(d), x0, S0, rho_bar,
                                                               gauss_newton, threads)
         return FlightDerivatives(value, position_error, crashed.astype(bool), grad[:, :n_d],
