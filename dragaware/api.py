@@ -106,7 +106,7 @@ class Plan:
         return cls.from_dict(io.read_json(path, "plan"), f"plan file {str(path)!r}")
 
 
-def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool = False,
+def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool | None = None,
          controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
          start: str | None = None, smoothing="default", optimizer: str | None = None) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
@@ -118,7 +118,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     and the paper's). ``controller`` (a Controller or ``se3`` / ``se3-drag``; default: the model's,
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
     ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and returns the one with
-    the lower true objective c'Hc + weight * cost(rho_bar). ``iterations``: PGD iterations (default
+    the lower true objective c'Hc + weight * cost(rho_bar); the default (None) verifies the learned
+    planners' plans (two flights, under a millisecond), so no plan they hand out flies worse than
+    min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
+    judged by the simulator. ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
     iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
@@ -135,6 +138,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     d = spline.time_allocation(kf.points, kf.v_avg)
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
+    if verify is None:
+        verify = spec.penalty == "learned"
     if optimizer is not None and planner != "exact":
         raise InputError("optimizer chooses the exact planner's optimiser (bfgs or ipopt); the other planners take none")
     given = {"pgd": {"iterations": iterations}, "ipopt": {"max_iter": iterations, "form": form, "hessian": hessian,

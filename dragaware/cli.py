@@ -41,7 +41,9 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--planner", choices=PLANNERS, default="minsnap")
     pl.add_argument("--model", default=None, help="model folder of the learned penalty (default: the bundled rho_bar = 0 model)")
     pl.add_argument("--weight", type=_finite_float, default=None, help="weight w of the learned penalty")
-    pl.add_argument("--verify", action="store_true", help="fly candidate and min-snap; keep the better")
+    pl.add_argument("--verify", action="store_true", default=None,
+                    help="fly candidate and min-snap; keep the better (the default for pgd and ipopt)")
+    pl.add_argument("--no-verify", dest="verify", action="store_false", help="skip the verification of pgd and ipopt plans")
     pl.add_argument("--optimizer", choices=("bfgs", "ipopt"), default=None,
                     help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
@@ -120,7 +122,7 @@ def _plan(args) -> None:
     extra = {}
     if args.planner != "minsnap":
         extra = {"model": args.model, "weight": args.weight, "verify": args.verify}
-    elif args.model or args.weight is not None or args.verify:
+    elif args.model or args.weight is not None or args.verify is not None:
         raise InputError("--model, --weight and --verify need a drag-aware planner (pgd, ipopt or exact)")
     if args.optimizer is not None:
         if args.planner != "exact":

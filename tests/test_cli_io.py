@@ -94,6 +94,17 @@ def test_bad_keyframes_exit_2_without_output(case, tmp_path, capsys):
     assert not out.exists() and os.listdir(tmp_path) == ["kf.json"]
 
 
+def test_plan_flags_verify_and_optimizer(tmp_path, capsys):
+    kf = _write(tmp_path, "kf.json", GOOD)
+    for flags, verified in (([], True), (["--no-verify"], False)):
+        out = tmp_path / f"p{len(flags)}.json"
+        assert main(["plan", kf, "--planner", "pgd", *flags, "--out", str(out)]) == 0
+        assert ("verify" in json.loads(out.read_text())["status"]) is verified
+    out = tmp_path / "exact.json"
+    assert main(["plan", kf, "--planner", "exact", "--optimizer", "ipopt", "--out", str(out)]) == 0
+    assert "trials" not in json.loads(out.read_text())["status"]["message"]
+
+
 def test_bad_plans_and_arguments(tmp_path, capsys):
     good_plan = tmp_path / "plan.json"
     assert main(["plan", _write(tmp_path, "kf.json", GOOD), "--out", str(good_plan)]) == 0
@@ -110,6 +121,9 @@ def test_bad_plans_and_arguments(tmp_path, capsys):
         "missing_out": ["plan", _write(tmp_path, "k3.json", GOOD)],
         "bad_v_avg": ["plan", _write(tmp_path, "k4.json", GOOD), "--v-avg", "inf", "--out", str(tmp_path / "p3.json")],
         "no_folder": ["plan", _write(tmp_path, "k5.json", GOOD), "--out", str(tmp_path / "no" / "p.json")],
+        "no_verify_minsnap": ["plan", _write(tmp_path, "k6.json", GOOD), "--no-verify", "--out", str(tmp_path / "p4.json")],
+        "optimizer_pgd": ["plan", _write(tmp_path, "k7.json", GOOD), "--planner", "pgd", "--optimizer", "bfgs",
+                          "--out", str(tmp_path / "p5.json")],
     }
     for name, args in cases.items():
         before = set(os.listdir(tmp_path))

@@ -163,3 +163,10 @@ def test_a_casadi_function_is_a_penalty_equal_to_the_model():
     np.testing.assert_allclose(grad, grad_model, rtol=1e-9, atol=1e-12 * np.abs(grad_model).max())
     with pytest.raises(TypeError):
         pl.as_penalty(lambda C: C)
+
+
+def test_learned_plans_are_verified_by_default_and_can_skip_it(model_dir):
+    plan = da.plan(KF, planner="pgd", model=model_dir, weight=100.0)
+    assert plan.status["verify"]["kept"] in ("candidate", "minsnap")
+    assert "verify" not in da.plan(KF, planner="pgd", model=model_dir, weight=100.0, verify=False).status
+    assert "verify" not in da.plan(KF).status  # min-snap: nothing to verify
