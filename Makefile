@@ -35,9 +35,11 @@ demo: venv
 reproduce: venv
 	$(BIN)/dragaware reproduce --out results
 
-# The long job: 200,000 flights, four networks at the paper's 1000 epochs, into dragaware/data/models/.
+# The long job: both recipes' datasets and four networks each, into dragaware/data/models/ (planner-aware,
+# the default) and dragaware/data/models/paper/ (the paper's: 200,000 flights, 1000 epochs); the wall
+# times are in each folder's build.json.
 models: venv
-	$(BIN)/python -m dragaware.learned.bundle --n 200000 --epochs 1000 --workers 2 --work out/models
+	$(BIN)/python -m dragaware.learned.bundle --workers 2 --work out/models
 
 bench: venv
 	$(BIN)/python benchmarks/rollout.py

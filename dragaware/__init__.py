@@ -29,11 +29,15 @@ def __getattr__(name):  # the learning parts load only when asked for
     raise AttributeError(f"module 'dragaware' has no attribute {name!r}")
 
 
-def bundled_model(rho_bar: float = 0.0):
-    """Path of the model shipped with the package for rho_bar in (0, 0.1, 0.5, 1), trained by ``make models``."""
-    from .learned.bundle import bundled_dir, model_dirname
+def bundled_model(rho_bar: float = 0.0, recipe: str = "planner-aware"):
+    """Path of a model shipped with the package for rho_bar in (0, 0.1, 0.5, 1), trained by ``make
+    models``: ``recipe`` ``planner-aware`` (ours, the default) or ``paper`` (the paper's recipe); see
+    :mod:`dragaware.learned.bundle`."""
+    from .learned.bundle import RECIPES, bundled_dir, model_dirname
 
-    path = bundled_dir() / model_dirname(float(rho_bar))
+    if recipe not in RECIPES:
+        raise InputError(f"unknown model recipe {recipe!r}; use one of {', '.join(RECIPES)}")
+    path = bundled_dir(recipe) / model_dirname(float(rho_bar))
     if not (path / "model.json").exists():
-        raise InputError(f"no bundled model for rho_bar = {rho_bar:g} (bundled: 0, 0.1, 0.5, 1; rebuild with make models)")
+        raise InputError(f"no bundled {recipe} model for rho_bar = {rho_bar:g} (bundled: 0, 0.1, 0.5, 1; rebuild with make models)")
     return path

@@ -113,12 +113,14 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
     A c = b with g the learned penalty ``model`` (a model folder, a TrackingCostModel, or None for
-    the bundled rho_bar = 0 model); or ``exact``, which puts the simulated noiseless flight's own
+    the bundled planner-aware rho_bar = 0 model; ``weight`` None: the model's own default weight
+    where it records one, else 1000); or ``exact``, which puts the simulated noiseless flight's own
     cost(rho_bar) in place of g (``model`` then only picks rho_bar and the closed loop, default 0
     and the paper's). ``controller`` (a Controller or ``se3`` / ``se3-drag``; default: the model's,
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
-    ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and returns the one with
-    the lower true objective c'Hc + weight * cost(rho_bar); the default (None) verifies the learned
+    ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and keeps the candidate
+    only where its true objective c'Hc + weight * cost(rho_bar) is lower and its position error no
+    larger (else min-snap); the default (None) verifies the learned
     planners' plans (two flights, under a millisecond), so no plan they hand out flies worse than
     min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
     judged by the simulator. ``iterations``: PGD iterations (default
@@ -153,8 +155,11 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         raise InputError(str(exc)) from None
     t0 = time.perf_counter()
     problem = planning_problem(kf.points[None], kf.yaw[None], d[None])
-    w = _weight(weight, spec.default_weight) if spec.penalty != "none" else 0.0
     loop, penalty, model_info = _penalty(spec, model, controller, len(d))
+    default = spec.default_weight
+    if spec.penalty == "learned" and isinstance(penalty.meta.get("default_weight"), dict):
+        default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
+    w = _weight(weight, default) if spec.penalty != "none" else 0.0
     try:
         C, statuses, _ = plan_problem(planner, problem, penalty, w, options)
     except ValueError as exc:
@@ -230,11 +235,13 @@ def _weight(weight, default: float) -> float:
 
 
 def _verify(problem, candidate, status, loop, rho_bar, weight):
-    """Fly candidate and min-snap (the closed loop, nominal vehicle, no noise); keep the lower true objective."""
+    """Fly candidate and min-snap (the closed loop, nominal vehicle, no noise); keep the candidate only
+    where it has the lower true objective and no larger position error (the evaluation metric: a
+    plan with less velocity or yaw error can still drift further from its reference)."""
     both = np.stack([candidate, problem.c0[0]])
     true, _, flights = true_objective(problem.take([0, 0]), both, loop, rho_bar, weight)
     cost, err = flights.labels[:, 0], flights.position_error
-    keep_candidate = bool(true[0] < true[1])
+    keep_candidate = bool(true[0] < true[1] and err[0] <= err[1])
     status = dict(status)
     status["verify"] = {
         "candidate_true_cost": float(cost[0]), "minsnap_true_cost": float(cost[1]),
@@ -245,7 +252,8 @@ def _verify(problem, candidate, status, loop, rho_bar, weight):
     }
     if not keep_candidate and not status["fallback"]:
         status["fallback"] = True
-        status["message"] = "verification: min-snap flies with a lower true objective; returned min-snap"
+        status["message"] = ("verification: min-snap flies with a lower true objective or position error; "
+                             "returned min-snap")
     return (candidate if keep_candidate else problem.c0[0]), status
 
 

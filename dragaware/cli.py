@@ -72,15 +72,19 @@ def _build_parser() -> argparse.ArgumentParser:
     co.add_argument("--shard-size", type=int, default=5000, help="flights per shard")
     co.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
     co.add_argument("--controller", choices=CONTROLLERS, default="se3")
+    co.add_argument("--references", choices=("paper", "planner-aware"), default="paper",
+                    help="min-snap references only (the paper's) or also where the planners look (ours)")
     co.add_argument("--quiet", action="store_true", help="no progress bar")
 
     tr = sub.add_parser("train", help="fit the tracking-cost network to a dataset")
     tr.add_argument("dataset", help="dataset folder (from dragaware collect)")
     tr.add_argument("--rho-bar", type=_finite_float, required=True, help="which label to fit")
-    tr.add_argument("--epochs", type=int, default=1000)
+    tr.add_argument("--epochs", type=int, default=None, help="default: 1000 (paper), 200 (planner-aware)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--hidden", default="100,100,20", help="hidden layer sizes, comma-separated")
     tr.add_argument("--activation", default="relu", help="relu, softplus or tanh")
+    tr.add_argument("--recipe", choices=("paper", "planner-aware"), default="paper",
+                    help="the paper's training (SGD) or ours (relative inputs, Adam, best validation epoch; 200 epochs unless --epochs)")
     tr.add_argument("--out", required=True, help="model folder to write")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -148,6 +152,7 @@ def _simulate(args) -> None:
 
 def _collect(args) -> None:
     from .learned.collect import CollectConfig, collect
+    from .learned.references import PAPER_REFERENCES, PLANNER_AWARE_REFERENCES
     from .learned.sampling import SamplerConfig
     from .sim.closed_loop import ClosedLoop
     from .vehicle import get_vehicle
@@ -165,6 +170,7 @@ def _collect(args) -> None:
             n=args.n, seed=args.seed, shard_size=args.shard_size,
             closed_loop=ClosedLoop(get_vehicle(args.vehicle), args.controller), rho_bars=rho, motor_noise=args.motor_noise,
             sampler=SamplerConfig.test_set() if args.test_set else SamplerConfig(),
+            references=PLANNER_AWARE_REFERENCES if args.references == "planner-aware" else PAPER_REFERENCES,
         )
     except ValueError as exc:
         raise InputError(str(exc)) from None
@@ -180,13 +186,16 @@ def _train(args) -> None:
     from pathlib import Path
 
     from .learned.dataset import Dataset
-    from .learned.training import TrainConfig, train
+    from .learned.training import PLANNER_AWARE_TRAINING, TrainConfig, train
 
     try:
         hidden = tuple(int(h) for h in args.hidden.split(","))
     except ValueError:
         raise InputError(f"--hidden takes comma-separated integers, got {args.hidden!r}") from None
-    config = TrainConfig(hidden=hidden, activation=args.activation, epochs=args.epochs, seed=args.seed)
+    recipe = dict(PLANNER_AWARE_TRAINING) if args.recipe == "planner-aware" else {}
+    if args.epochs is not None:
+        recipe["epochs"] = args.epochs
+    config = TrainConfig(hidden=hidden, activation=args.activation, seed=args.seed, **recipe)
     data = Dataset(args.dataset)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):

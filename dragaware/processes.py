@@ -15,8 +15,13 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 
-def exit_with_parent() -> None:
-    """Worker initializer: end this worker when the process that started it dies."""
+def exit_with_parent(threads: int | None = None) -> None:
+    """Worker initializer: end this worker when the process that started it dies; ``threads``: the
+    compiled drivers' thread count in the worker (``DRAGAWARE_THREADS``, unless already set), so that
+    workers side by side do not run more threads than there are cores (an OpenMP thread that waits
+    spins on its core)."""
+    if threads is not None:
+        os.environ.setdefault("DRAGAWARE_THREADS", str(threads))
     parent = os.getppid()
 
     def watch():
@@ -29,8 +34,9 @@ def exit_with_parent() -> None:
 
 def process_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of ``workers`` spawned processes that end with this one; use it as a context manager."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=exit_with_parent)
+                               initializer=exit_with_parent, initargs=(max(1, cores // max(1, workers)),))
 
 
 def pool_results_as_completed(pool: ProcessPoolExecutor, fn, args: list[tuple], keys: list):

@@ -155,14 +155,19 @@ def test_model_quality_experiment_runs(small_model, tmp_path):
     q = res["per_rho_bar"]["0.1"]
     assert res["test_flights"] == 60 and -1 <= q["spearman"] <= 1 and np.isfinite(q["r2_log_cost"])
     assert (tmp_path / "mq" / "scatter.png").exists()
-def test_bundled_models_load_and_fit_the_paper_problem():
+@pytest.mark.parametrize("recipe", ["planner-aware", "paper"])
+def test_bundled_models_load_and_fit_the_paper_problem(recipe):
     for r in (0, 0.1, 0.5, 1):
-        model = da.TrackingCostModel.load(da.bundled_model(r))
+        model = da.TrackingCostModel.load(da.bundled_model(r, recipe))
         model.check_fits(segments=3, degree=7)
         model.check_closed_loop(da.ClosedLoop("crazyflie-paper", "se3"))
         assert model.closed_loop() == da.ClosedLoop()
         assert model.rho_bar == r and model.layer_sizes == [96, 100, 100, 20, 1]
+        if recipe == "planner-aware":  # its default weight was chosen when it was built
+            assert model.meta["default_weight"]["weight"] in (1e3, 3e3, 1e4, 3e4)
     with pytest.raises(da.InputError):
-        da.bundled_model(0.3)
+        da.bundled_model(0.3, recipe)
+    with pytest.raises(da.InputError, match="recipe"):
+        da.bundled_model(0.0, "magic")
 
 

@@ -34,7 +34,7 @@ def model_quality(n: int = 2000, seed: int = 1000, out: str | Path = "out/experi
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    models = models or {r: da.bundled_model(r) for r in RHO_BARS}
+    models = models or {r: da.bundled_model(r, "paper") for r in RHO_BARS}
     test = collect(CollectConfig(n=n, seed=seed, sampler=SamplerConfig.test_set()), out / "testset", workers=workers)
     results = {"test_flights": len(test), "test_seed": seed, "motor_noise": test.configuration["motor_noise"], "per_rho_bar": {}}
     fig, axes = plt.subplots(1, len(models), figsize=(4 * len(models), 4))

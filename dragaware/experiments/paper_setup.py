@@ -50,7 +50,7 @@ SIZES = {s.name: s for s in (FULL, QUICK, TINY)}
 
 def models_or_bundled(models: dict | None = None) -> dict:
     """{rho_bar: model folder}: the given ones, else the bundled models."""
-    models = dict(models) if models else {r: da.bundled_model(r) for r in RHO_BARS}
+    models = dict(models) if models else {r: da.bundled_model(r, "paper") for r in RHO_BARS}
     missing = [r for r in RHO_BARS if r not in models]
     if missing:
         raise InputError(f"models for rho_bar {missing} missing")

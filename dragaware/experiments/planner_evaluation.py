@@ -82,7 +82,7 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
         rows = [_summary("minsnap", *base, base[0], base[1]), _summary("minsnap+drag", *drag, base[0], base[1])]
         ratios = {"minsnap+drag": drag[0] / base[0]}
         plans = {}
-        models = models or {r: da.bundled_model(r) for r in rho_bars}
+        models = models or {r: da.bundled_model(r, "paper") for r in rho_bars}
         configs = [(p, r, w) for p in planners for r in models for w in weights]
         bar = None
         if progress:
@@ -133,7 +133,7 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
 
     out, noise, d, problem = _setup(n, seed, out)
     base_err, base_crash, base_sat = _fly(problem.c0, d, "se3", noise, seed)
-    C, _, _ = solve_configuration(planner, load_model(da.bundled_model(rho_bar)), problem, weight)
+    C, _, _ = solve_configuration(planner, load_model(da.bundled_model(rho_bar, "paper")), problem, weight)
     err, _, _ = _fly(C, d, "se3", noise, seed)
     ratio = err / base_err
     # verify-before-commit, batched: the noiseless true objective decides between candidate and min-snap

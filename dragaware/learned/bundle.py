@@ -1,11 +1,18 @@
-"""``make models``: the bundled models, rebuilt from scratch by our own pipeline.
+"""``make models``: the bundled models, rebuilt from scratch by our own pipeline, for two recipes.
 
-Collects the paper's 200,000-flight training set (seed 0, the paper's distribution and motor noise
-of the crazyflie-paper preset), trains one network per rho_bar in {0, 0.1, 0.5, 1} with the paper's
-settings (1000 epochs), two at a time, and writes them into ``dragaware/data/models/rho_<r>/``
-with ``build.json`` recording the commands' settings and wall times.
+* ``paper``: the paper's 200,000-flight training set (seed 0, the paper's distribution, min-snap
+  references, the crazyflie-paper preset's motor noise) and the paper's training (SGD, 1000
+  epochs), into ``dragaware/data/models/paper/rho_<r>/``;
+* ``planner-aware`` (ours, the default models): 120,000 noiseless flights (seed 1) of references
+  where the planners look (:data:`~dragaware.learned.references.PLANNER_AWARE_REFERENCES`), inputs
+  relative to the first keyframe, Adam, the best validation epoch kept
+  (:data:`~dragaware.learned.training.PLANNER_AWARE_TRAINING`), and the default planning weight
+  chosen on training-distribution sets (:func:`choose_weight`), into ``dragaware/data/models/rho_<r>/``.
 
-    python -m dragaware.learned.bundle [--n 200000] [--epochs 1000] [--workers 2] [--work out/models]
+One network per rho_bar in {0, 0.1, 0.5, 1}, two trained at a time; ``build.json`` beside the
+models records the settings and the wall times.
+
+    python -m dragaware.learned.bundle [--recipe both|paper|planner-aware] [--workers 2] [--work out/models]
 """
 
 from __future__ import annotations
@@ -17,67 +24,119 @@ import time
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from ..io import write_json
 from ..sim.rollout import RHO_BARS
 from ..processes import process_pool
 from .collect import CollectConfig, collect
 from .dataset import Dataset
-from .training import TrainConfig, train
+from .references import PLANNER_AWARE_REFERENCES
+from .training import PLANNER_AWARE_TRAINING, TrainConfig, train
+
+RECIPES = ("planner-aware", "paper")
+WEIGHTS = (1e3, 3e3, 1e4, 3e4)  # candidates for a planner-aware model's default weight
+WEIGHT_SETS, WEIGHT_SEED = 200, 11  # training-distribution keyframe sets that choose it (not a test seed)
 
 
-def bundled_dir() -> Path:
-    return Path(str(resources.files("dragaware").joinpath("data", "models")))
+def bundled_dir(recipe: str = "planner-aware") -> Path:
+    base = Path(str(resources.files("dragaware").joinpath("data", "models")))
+    return base if recipe == "planner-aware" else base / recipe
 
 
 def model_dirname(rho_bar: float) -> str:
     return f"rho_{rho_bar:g}"
 
 
-def _train_one(dataset_dir: str, rho_bar: float, epochs: int, out: str) -> float:
+def collect_config(recipe: str, n: int | None = None) -> CollectConfig:
+    if recipe == "paper":
+        return CollectConfig(n=n or 200_000, seed=0)
+    return CollectConfig(n=n or 120_000, seed=1, shard_size=2000, motor_noise=0.0, references=PLANNER_AWARE_REFERENCES)
+
+
+def train_config(recipe: str, epochs: int | None = None) -> TrainConfig:
+    given = {} if recipe == "paper" else dict(PLANNER_AWARE_TRAINING)
+    if epochs is not None:
+        given["epochs"] = epochs
+    return TrainConfig(**given)
+
+
+def choose_weight(model, n: int = WEIGHT_SETS, seed: int = WEIGHT_SEED) -> dict:
+    """The weight in :data:`WEIGHTS` with the lowest median position error / min-snap's of PGD plans
+    (verified, noiseless) on n keyframe sets of the training distribution; the medians per weight."""
+    from .. import spline
+    from ..planners import PGDOptions, planning_problem, solve_pgd
+    from ..planners.verdict import fly_noiseless, true_objective
+    from .sampling import SamplerConfig, sample_keyframes
+
+    kf = [sample_keyframes(SamplerConfig(), seed, i) for i in range(n)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    problem = planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
+    loop = model.closed_loop()
+    base = fly_noiseless(problem.c0, problem.durations, loop, 0.0).position_error
+    medians = {}
+    for w in WEIGHTS:
+        C, _ = solve_pgd(problem, model, w, PGDOptions())
+        better = true_objective(problem, C, loop, model.rho_bar, w)[0] < true_objective(problem, problem.c0, loop, model.rho_bar, w)[0]
+        C = np.where(better[:, None], C, problem.c0)
+        medians[f"{w:g}"] = float(np.median(fly_noiseless(C, problem.durations, loop, 0.0).position_error / base))
+    best = min(medians, key=medians.get)
+    return {"weight": float(best), "median_ratio_per_weight": medians, "sets": n, "seed": seed,
+            "distribution": "training (yaw keyframes too)", "planner": "pgd, 30 iterations, verified"}
+
+
+def _train_one(dataset_dir: str, rho_bar: float, recipe: str, epochs: int | None, out: str) -> float:
     t0 = time.perf_counter()
     Path(out).mkdir(parents=True, exist_ok=True)
-    model = train(Dataset(dataset_dir), rho_bar, TrainConfig(epochs=epochs), progress=False, loss_plot=str(Path(out) / "loss.png"))
+    model = train(Dataset(dataset_dir), rho_bar, train_config(recipe, epochs), progress=False,
+                  loss_plot=str(Path(out) / "loss.png"))
+    if recipe != "paper":
+        model.meta["default_weight"] = choose_weight(model)
+    model.meta["recipe"] = recipe
     model.save(out)
     return time.perf_counter() - t0
 
 
-def build_models(n: int, epochs: int, workers: int, work: Path):
-    """Collect n training flights (seed 0) into work/train and train one model per rho_bar into
+def build_models(n: int | None, epochs: int | None, workers: int, work: Path, recipe: str = "paper"):
+    """Collect the recipe's training flights into work/train and train one model per rho_bar into
     work/rho_<r>/; returns (dataset, collect seconds, {rho_bar: train seconds}, total train seconds)."""
     t0 = time.perf_counter()
-    data = collect(CollectConfig(n=n, seed=0), work / "train", workers=workers)
+    data = collect(collect_config(recipe, n), work / "train", workers=workers)
     t_collect = time.perf_counter() - t0
     print(f"collected {len(data)} flights in {t_collect:.0f} s")
     t1 = time.perf_counter()
     with process_pool(workers) as pool:
-        futures = {r: pool.submit(_train_one, str(work / "train"), r, epochs, str(work / model_dirname(r))) for r in RHO_BARS}
+        futures = {r: pool.submit(_train_one, str(work / "train"), r, recipe, epochs, str(work / model_dirname(r)))
+                   for r in RHO_BARS}
         seconds = {f"{r:g}": f.result() for r, f in futures.items()}
     return data, t_collect, seconds, time.perf_counter() - t1
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=200_000)
-    ap.add_argument("--epochs", type=int, default=1000)
+    ap.add_argument("--recipe", choices=("both", *RECIPES), default="both")
+    ap.add_argument("--n", type=int, default=None, help="flights (default: the recipe's)")
+    ap.add_argument("--epochs", type=int, default=None, help="epochs (default: the recipe's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", default="out/models")
     args = ap.parse_args(argv)
-    work = Path(args.work)
-    data, t_collect, seconds, t_train = build_models(args.n, args.epochs, args.workers, work)
-    target = bundled_dir()
-    target.mkdir(parents=True, exist_ok=True)
-    for r in RHO_BARS:
-        dest = target / model_dirname(r)
-        if dest.exists():
-            shutil.rmtree(dest)
-        shutil.copytree(work / model_dirname(r), dest)
-    write_json(target / "build.json", {
-        "command": "make models", "flights": args.n, "epochs": args.epochs, "workers": args.workers,
-        "dataset_sha256": data.sha256, "collect_seconds": t_collect, "train_seconds_total": t_train,
-        "train_seconds_per_model": seconds,
-    })
-    print(f"trained {len(RHO_BARS)} models in {t_train:.0f} s -> {target}")
-    print(json.dumps(seconds))
+    for recipe in (RECIPES if args.recipe == "both" else (args.recipe,)):
+        work = Path(args.work) / recipe
+        data, t_collect, seconds, t_train = build_models(args.n, args.epochs, args.workers, work, recipe)
+        target = bundled_dir(recipe)
+        target.mkdir(parents=True, exist_ok=True)
+        for r in RHO_BARS:
+            dest = target / model_dirname(r)
+            if dest.exists():
+                shutil.rmtree(dest)
+            shutil.copytree(work / model_dirname(r), dest)
+        write_json(target / "build.json", {
+            "command": "make models", "recipe": recipe, "flights": len(data), "epochs": train_config(recipe, args.epochs).epochs,
+            "workers": args.workers, "dataset_sha256": data.sha256, "collect_seconds": t_collect,
+            "train_seconds_total": t_train, "train_seconds_per_model": seconds,
+        })
+        print(f"{recipe}: trained {len(RHO_BARS)} models in {t_train:.0f} s -> {target}")
+        print(json.dumps(seconds))
 
 
 if __name__ == "__main__":

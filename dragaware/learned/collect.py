@@ -27,6 +27,7 @@ from ..errors import InputError
 from ..cluster import results_as_completed, scheduler_client
 from ..processes import pool_results_as_completed, process_pool
 from . import dataset as ds
+from .references import PAPER_REFERENCES, ReferenceRecipe, references
 from .sampling import SamplerConfig, sample_plans
 
 FORMAT = "dragaware.dataset/1"
@@ -45,6 +46,8 @@ class CollectConfig:
         motor_noise: rotor-speed noise std, rad/s (default: the vehicle preset's).
         sampler: the keyframe distribution.
         degree: polynomial degree of the min-snap references.
+        references: which reference each flight flies (:mod:`dragaware.learned.references`;
+            default the paper's, min-snap only).
     """
 
     n: int
@@ -55,6 +58,7 @@ class CollectConfig:
     motor_noise: float | None = None
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     degree: int = 7
+    references: ReferenceRecipe = PAPER_REFERENCES
 
     def __post_init__(self):
         if self.n < 1 or self.shard_size < 1:
@@ -77,18 +81,21 @@ class CollectConfig:
         return self.sampler.n_keyframes - 1
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "format": FORMAT, "n": self.n, "seed": self.seed, "shard_size": self.shard_size,
             "closed_loop": self.closed_loop.to_dict(), "closed_loop_digest": self.closed_loop.digest(),
             "rho_bars": list(self.rho_bars), "motor_noise": self.motor_noise, "sampler": self.sampler.to_dict(),
             "segments": self.n_segments, "degree": self.degree,
         }
+        if not self.references.is_paper:  # the paper's datasets keep the manifest they always had
+            out["references"] = self.references.to_dict()
+        return out
 
 
 def shard_dtype(config: CollectConfig) -> np.dtype:
     """One record per flight (see :class:`dragaware.learned.dataset.Dataset`)."""
     m, nc, n = config.n_segments, config.degree + 1, config.sampler.n_keyframes
-    return np.dtype([
+    fields = [
         ("index", "<i8"),
         ("vector", "<f8", (4 * m * nc,)),
         ("durations", "<f8", (m,)),
@@ -97,7 +104,10 @@ def shard_dtype(config: CollectConfig) -> np.dtype:
         ("position_error", "<f8"),
         ("saturated_fraction", "<f8"),
         ("crashed", "?"),
-    ])
+    ]
+    if not config.references.is_paper:
+        fields.append(("reference", "i1"))  # index into references.KINDS
+    return np.dtype(fields)
 
 
 def compute_shard(config: CollectConfig, index: int, threads: int | None = None) -> np.ndarray:
@@ -106,6 +116,13 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     if len(flights) == 0:
         raise ValueError(f"shard {index} is out of range (n_shards = {config.n_shards})")
     points, yaw, durations, C = sample_plans(config.sampler, config.seed, flights, config.degree)
+    kind = None
+    if not config.references.is_paper:
+        from ..planners.problem import planning_problem
+
+        problem = planning_problem(points, yaw, durations, config.degree)
+        vectors, kind = references(config.references, problem, config.seed, flights, config.closed_loop, threads)
+        C = spline.vector_to_coefficients(vectors, config.n_segments, config.degree)
     result = rollout(C, durations, config.closed_loop, MotorNoise(config.motor_noise, config.seed, flights),
                      config.rho_bars, RolloutOptions(record=False, threads=threads))
     out = np.zeros(len(flights), dtype=shard_dtype(config))
@@ -117,6 +134,8 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     out["position_error"] = result.position_error
     out["saturated_fraction"] = result.saturated_fraction
     out["crashed"] = result.crashed
+    if kind is not None:
+        out["reference"] = kind
     for name in ("vector", "labels", "position_error", "saturated_fraction", "durations", "keyframes"):
         if not np.isfinite(out[name]).all():
             raise RuntimeError(f"shard {index}: non-finite {name} (a bug: labels are finite by construction)")

@@ -2,7 +2,9 @@
 
 Keyframes: the first uniform in the box [-box, box]^3 m; each next one uniform in the box
 conditioned on lying ``spacing_m[0]`` to ``spacing_m[1]`` from its predecessor (rejection sampling
-from the box around the predecessor, clipped to the world box, candidates drawn 8 at a time). Yaw keyframes uniform in
+from the box around the predecessor, clipped to the world box, candidates drawn 8 at a time); or,
+with ``steps="sphere"``, the predecessor plus a step in a uniformly random direction whose length
+is uniform in ``spacing_m`` (steps leaving the world box are drawn again). Yaw keyframes uniform in
 [-yaw_range, yaw_range] rad (training: pi/2; the test set: 0). Time by distance / v_avg; the
 reference is the min-snap spline through them (batched KKT solve).
 
@@ -35,6 +37,7 @@ class SamplerConfig:
     spacing_m: tuple[float, float] = (1.0, 3.0)
     yaw_range_rad: float = math.pi / 2
     v_avg: float = 2.0
+    steps: str = "box"  # "box" (the paper's) or "sphere" (module doc)
 
     def __post_init__(self):
         lo, hi = self.spacing_m
@@ -42,6 +45,8 @@ class SamplerConfig:
             raise ValueError("sampler needs >= 2 keyframes, 0 < min spacing <= max spacing, positive box and v_avg")
         if lo > 2 * math.sqrt(3) * self.box_m:
             raise ValueError("the minimum spacing does not fit in the box")
+        if self.steps not in ("box", "sphere"):
+            raise ValueError(f"unknown step rule {self.steps!r}; use box or sphere")
 
     @classmethod
     def test_set(cls, **kw) -> "SamplerConfig":
@@ -51,6 +56,8 @@ class SamplerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["spacing_m"] = list(self.spacing_m)
+        if self.steps == "box":  # the paper's rule: dataset manifests keep the keys they always had
+            del d["steps"]
         return d
 
 
@@ -62,6 +69,9 @@ def sample_keyframes(config: SamplerConfig, seed: int, index: int) -> tuple[np.n
     points = np.empty((config.n_keyframes, 3))
     points[0] = rng.uniform(-b, b, 3)
     for k in range(1, config.n_keyframes):
+        if config.steps == "sphere":
+            points[k] = _sphere_step(rng, points[k - 1], lo, hi, b, index, k)
+            continue
         low, high = np.maximum(points[k - 1] - hi, -b), np.minimum(points[k - 1] + hi, b)
         for _ in range(MAX_REJECTIONS // CANDIDATES):
             candidates = rng.uniform(low, high, size=(CANDIDATES, 3))
@@ -74,6 +84,15 @@ def sample_keyframes(config: SamplerConfig, seed: int, index: int) -> tuple[np.n
         points[k] = candidates[ok[0]]
     yaw = rng.uniform(-config.yaw_range_rad, config.yaw_range_rad, config.n_keyframes)
     return points, yaw
+
+
+def _sphere_step(rng, previous, lo, hi, box, index, k):
+    for _ in range(MAX_REJECTIONS):
+        u = rng.normal(size=3)
+        candidate = previous + rng.uniform(lo, hi) * u / np.linalg.norm(u)
+        if np.all(np.abs(candidate) <= box):
+            return candidate
+    raise RuntimeError(f"could not place keyframe {k} of flight {index} after {MAX_REJECTIONS} draws")  # pragma: no cover
 
 
 def sample_plans(config: SamplerConfig, seed: int, indices, degree: int = 7):

@@ -1,10 +1,16 @@
-"""Training the tracking-cost network in PyTorch, as the paper trained it (in Flax).
+"""Training the tracking-cost network in PyTorch, as the paper trained it (in Flax), and our variant.
 
 Defaults are the paper's: MLP 96 -> 100 -> 100 -> 20 -> 1 with ReLU, SGD with momentum 0.9,
 learning rate 1e-3, batch 256, 1000 epochs, 80/20 train/validation split drawn from the seed. The
 target is the standardised log cost (labels span orders of magnitude); the loss is mean squared
 error. Everything runs in float64 on one CPU thread with torch's deterministic algorithms, so the
 same dataset, seed and settings give the same weights.
+
+:data:`PLANNER_AWARE_TRAINING` is ours (chosen by measurement, see the results README): inputs
+relative to the first keyframe (the tracking cost does not depend on where in space a flight
+happens), Adam with a cosine learning-rate decay, and the weights of the epoch with the lowest
+validation loss kept. The input map and the standardisation are folded into the first layer when
+training ends, so the model file, ``predict`` and ``to_casadi()`` are those of any model.
 """
 
 from __future__ import annotations
@@ -34,10 +40,17 @@ class TrainConfig:
     momentum: float = 0.9
     validation_fraction: float = 0.2
     seed: int = 0
+    input_map: str = "coefficients"  # or "relative": positions relative to the first keyframe
+    optimizer: str = "sgd"  # or "adam" (with a cosine decay of the learning rate to 0)
+    keep_best: bool = False  # keep the weights of the epoch with the lowest validation loss
 
     def __post_init__(self):
         if self.activation not in ACTIVATIONS:
             raise InputError(f"unknown activation {self.activation!r}; use one of {', '.join(ACTIVATIONS)}")
+        if self.input_map not in INPUT_MAPS:
+            raise InputError(f"unknown input map {self.input_map!r}; use one of {', '.join(INPUT_MAPS)}")
+        if self.optimizer not in ("sgd", "adam"):
+            raise InputError(f"unknown optimizer {self.optimizer!r}; use sgd or adam")
         if self.epochs < 1 or self.batch_size < 1 or not self.hidden or min(self.hidden) < 1:
             raise InputError("epochs, batch size and hidden layer sizes must be positive")
         if not 0 < self.validation_fraction < 1:
@@ -46,9 +59,29 @@ class TrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
-        d["optimizer"] = "SGD with momentum"
+        d["optimizer"] = "SGD with momentum" if self.optimizer == "sgd" else "Adam, cosine learning-rate decay"
         d["loss"] = "mean squared error of standardised log cost"
         return d
+
+
+INPUT_MAPS = ("coefficients", "relative")
+
+
+def input_map_matrix(name: str, segments: int, degree: int) -> np.ndarray:
+    """T (n_c, n_c) with network input T c: the identity, or (``relative``) the constant terms of x, y
+    and z in every segment minus the first keyframe's (the first segment's own constant terms
+    become 0)."""
+    nc = degree + 1
+    T = np.eye(4 * segments * nc)
+    if name == "relative":
+        for v in range(3):
+            first = v * segments * nc  # (variable v, segment 0, power 0)
+            for i in range(segments):
+                T[first + i * nc, first] -= 1.0
+    return T
+
+
+PLANNER_AWARE_TRAINING = dict(input_map="relative", optimizer="adam", keep_best=True, epochs=200)
 
 
 def _network(torch, sizes, activation):
@@ -70,7 +103,10 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
         raise InputError("training needs torch: pip install 'dragaware[learn]' -c constraints.txt") from None
 
     y_all = np.log(dataset.cost(rho_bar))
-    X_all = dataset.vectors
+    cfg = dataset.configuration
+    T = input_map_matrix(config.input_map, cfg["segments"], cfg["degree"])
+    C_all = dataset.vectors
+    X_all = C_all if config.input_map == "coefficients" else C_all @ T.T
     n = len(y_all)
     if n < 10:
         raise InputError(f"the dataset has {n} flights; training needs at least 10")
@@ -94,7 +130,13 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
         X = torch.from_numpy((X_all - mean) / std)
         Y = torch.from_numpy((y_all - y_mean) / y_std)[:, None]
         tr, va = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
-        opt = torch.optim.SGD(net.parameters(), lr=config.learning_rate, momentum=config.momentum)
+        if config.optimizer == "sgd":
+            opt = torch.optim.SGD(net.parameters(), lr=config.learning_rate, momentum=config.momentum)
+            schedule = None
+        else:
+            opt = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+            schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, config.epochs)
+        best_val, best_state, best_epoch = np.inf, None, -1
         gen = torch.Generator().manual_seed(config.seed)
         history = {"train_loss": [], "validation_loss": []}
         epochs = range(config.epochs)
@@ -115,24 +157,34 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
                 loss.backward()
                 opt.step()
                 total += float(loss.detach()) * len(idx)
+            if schedule is not None:
+                schedule.step()
             with torch.no_grad():
                 val = float(torch.nn.functional.mse_loss(net(X[va]), Y[va]))
             if not np.isfinite(total) or not np.isfinite(val):
                 raise InputError("training diverged (non-finite loss); lower the learning rate")
+            if config.keep_best and val < best_val:
+                best_val, best_epoch = val, len(history["validation_loss"])
+                best_state = {k: t.detach().clone() for k, t in net.state_dict().items()}
             history["train_loss"].append(total / len(order))
             history["validation_loss"].append(val)
             if bar is not None:
                 bar.set_postfix(train=f"{history['train_loss'][-1]:.4f}", val=f"{val:.4f}")
         elapsed = time.perf_counter() - t0
+        if best_state is not None:
+            net.load_state_dict(best_state)
         linears = [m for m in net if isinstance(m, torch.nn.Linear)]
         weights = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
     finally:
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(deterministic)
 
-    cfg = dataset.configuration
+    if config.input_map != "coefficients":  # fold T and the standardisation into the first layer
+        W0, b0 = weights[0]
+        weights[0] = ((W0 / std) @ T, b0 - (W0 / std) @ mean)
+        mean, std = np.zeros(len(mean)), np.ones(len(std))
     model = TrackingCostModel(weights, mean, std, y_mean, y_std, config.activation)
-    pred_val = model.predict_log(X_all[val_idx])
+    pred_val = model.predict_log(C_all[val_idx])
     resid = pred_val - y_all[val_idx]
     model.meta = {
         "rho_bar": float(rho_bar),
@@ -145,7 +197,10 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
         "dataset": {"sha256": dataset.sha256, "flights": n, "seed": cfg["seed"], "sampler": cfg["sampler"]},
         "training": config.to_dict() | {"train_flights": len(train_idx), "validation_flights": len(val_idx),
                                         "seconds": elapsed, "torch": torch.__version__},
+        "input_map": {"coefficients": "the decision vector c",
+                      "relative": "c with the positions relative to the first keyframe, folded into the first layer"}[config.input_map],
         "metrics": {
+            "kept_epoch": best_epoch if config.keep_best else len(history["validation_loss"]) - 1,
             "final_train_loss": history["train_loss"][-1],
             "final_validation_loss": history["validation_loss"][-1],
             "validation_rmse_log_cost": float(np.sqrt(np.mean(resid**2))),
@@ -154,11 +209,11 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
         },
     }
     if loss_plot:
-        plot_losses(history, loss_plot, f"rho_bar = {rho_bar:g}")
+        plot_losses(history, loss_plot, f"rho_bar = {rho_bar:g}", best_epoch if config.keep_best else None)
     return model
 
 
-def plot_losses(history: dict, path, title: str = "") -> None:
+def plot_losses(history: dict, path, title: str = "", kept_epoch: int | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -167,6 +222,8 @@ def plot_losses(history: dict, path, title: str = "") -> None:
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.semilogy(history["train_loss"], label="train")
     ax.semilogy(history["validation_loss"], label="validation")
+    if kept_epoch is not None:
+        ax.axvline(kept_epoch, color="gray", ls="--", lw=0.8, label=f"kept: epoch {kept_epoch}")
     ax.set_xlabel("epoch")
     ax.set_ylabel("MSE of standardised log cost")
     ax.set_title(title)

@@ -1,0 +1,137 @@
+"""The learned penalty where the keyframes move: both bundled recipes against the exact planner on
+three keyframe distributions.
+
+Distributions (1,000 sets each by default, 4 keyframes, yaw zero, 2 m/s):
+(a) ``paper``: the paper's test set (each keyframe 1-3 m from its predecessor, box rejection);
+(b) ``sphere``: each keyframe a step of uniform length in [1, 3] m along a uniformly random direction;
+(c) ``wide``: as (a) with 0.5-4 m.
+Planners, each with its defaults as a user meets them (learned plans verified): min-snap; PGD and
+IPOPT with the paper-recipe model and with the planner-aware model (rho_bar = 0; the paper model at
+w = 1000, the planner-aware one at the weight it records); the exact planner (w = 1e4). Every plan is
+flown in our simulator noiselessly and with the preset's motor noise (``noise_seeds`` streams per
+set, the same streams for every planner). Per planner: position error / min-snap's (median, fraction
+improved, worst), the same with noise (per set, the mean over the streams / min-snap's), the share
+of the exact planner's median improvement, (1 - median) / (1 - exact's median), and the median plan
+time (one plan at a time, one core per worker, verification included). Writes table.md, rows.csv,
+results.json and ratios.png.
+
+    .venv/bin/python experiments/distribution_shift.py [--n 1000] [--seed 6000] [--noise-seeds 10] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+DISTRIBUTIONS = {"paper": {}, "sphere": {"steps": "sphere"}, "wide": {"spacing_m": (0.5, 4.0)}}
+
+
+def planners():
+    """(name, keyword arguments of da.plan)."""
+    from dragaware import bundled_model
+
+    out = [("minsnap", {"planner": "minsnap"})]
+    for recipe in ("paper", "planner-aware"):
+        for planner in ("pgd", "ipopt"):
+            out.append((f"{planner} {recipe}", {"planner": planner, "model": bundled_model(0.0, recipe)}))
+    out.append(("exact", {"planner": "exact"}))
+    return out
+
+
+def plan_set(pts, yaw):
+    """{name: (decision vector, plan time s)} of one set (a pure function of the set)."""
+    os.environ.setdefault("DRAGAWARE_THREADS", "1")  # one core per worker process
+    import dragaware as da
+
+    res = {}
+    for name, kw in planners():
+        t0 = time.perf_counter()
+        plan = da.plan(pts, yaw, **kw)
+        res[name] = (plan.vector(), time.perf_counter() - t0)
+    return res
+
+
+def evaluation_sets(distribution: str, n: int, seed: int):
+    from dragaware import spline
+    from dragaware.learned.sampling import SamplerConfig, sample_keyframes
+
+    config = SamplerConfig.test_set(**DISTRIBUTIONS[distribution])
+    kf = [sample_keyframes(config, seed, i) for i in range(n)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    return pts, yaw, spline.time_allocation(pts, 2.0)
+
+
+def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2, out="out/experiments/distribution_shift",
+        progress: bool = True):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from tqdm.auto import tqdm
+
+    from dragaware.io import write_json
+    from dragaware.processes import process_pool
+    from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = [p[0] for p in planners()]
+    rows, ratios = [], {}
+    for k, dist in enumerate(DISTRIBUTIONS):
+        pts, yaw, d = evaluation_sets(dist, n, seed + k)
+        if workers > 1:
+            with process_pool(workers) as pool:
+                plans = list(tqdm(pool.map(plan_set, pts, yaw, chunksize=8), total=n, desc=f"planning ({dist})",
+                                  unit="set", disable=not progress))
+        else:
+            plans = [plan_set(p, y) for p, y in tqdm(list(zip(pts, yaw)), desc=f"planning ({dist})", disable=not progress)]
+        idx = np.arange(n)
+        err, noisy = {}, {}
+        for name in names:
+            C = np.stack([p[name][0] for p in plans])
+            err[name] = fly(C, d).position_error
+            noisy[name] = np.mean([fly(C, d, "se3", VEHICLE.motor_noise_std, seed + k, idx + n * (s + 1)).position_error
+                                   for s in range(noise_seeds)], axis=0)
+        exact_gain = 1 - np.median(err["exact"] / err["minsnap"])
+        for name in names:
+            r, rn = err[name] / err["minsnap"], noisy[name] / noisy["minsnap"]
+            ratios[(dist, name)] = r
+            rows.append({"distribution": dist, "method": name, "median_ratio": float(np.median(r)),
+                         "fraction_improved": float(np.mean(r < 1 - 1e-9)), "max_ratio": float(r.max()),
+                         "median_ratio_noisy": float(np.median(rn)), "max_ratio_noisy": float(rn.max()),
+                         "share_of_exact_improvement": float((1 - np.median(r)) / exact_gain),
+                         "median_plan_time_s": float(np.median([p[name][1] for p in plans]))})
+    table = write_tables(rows, out / "table.md", out / "rows.csv")
+    write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "workers": workers,
+                                      "motor_noise": VEHICLE.motor_noise_std, "rows": rows})
+    fig, axes = plt.subplots(1, len(DISTRIBUTIONS), figsize=(15, 4.8), sharey=True)
+    for ax, dist in zip(axes, DISTRIBUTIONS):
+        ax.boxplot([ratios[(dist, k)] for k in names[1:]], whis=(5, 95), showfliers=False)
+        ax.set_xticks(range(1, len(names)), names[1:], rotation=30, ha="right")
+        ax.axhline(1.0, color="gray", lw=0.8)
+        ax.set_title(f"({'abc'[list(DISTRIBUTIONS).index(dist)]}) {dist} keyframes, {n} sets")
+    axes[0].set_ylabel("position error / min-snap's (noiseless)")
+    fig.suptitle("Learned penalties of both recipes and the exact planner (boxes: quartiles; whiskers: 5th-95th percentile)")
+    fig.tight_layout()
+    fig.savefig(out / "ratios.png", dpi=130)
+    plt.close(fig)
+    return rows, table
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=6000)
+    ap.add_argument("--noise-seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="out/experiments/distribution_shift")
+    args = ap.parse_args()
+    print(run(args.n, args.seed, args.noise_seeds, args.workers, args.out)[1])
+
+
+if __name__ == "__main__":
+    main()
