@@ -1,7 +1,7 @@
 """How much of the possible improvement does the learned penalty recover? Learned planners against the exact one.
 
 Fresh test sets (the paper's evaluation distribution: 4 keyframes, yaw zero). Planners: min-snap;
-PGD and IPOPT with each bundled model (rho_bar in 0, 0.1, 0.5, 1; default weight w = 1000) and
+PGD and IPOPT with each bundled paper-recipe model (rho_bar in 0, 0.1, 0.5, 1; default weight w = 1000) and
 with the rho_bar = 0 model at w = 1e4; the exact planner (planners/exact.py: the simulated flight's
 own cost(0) in place of g) at w = 1000 and 1e4. The share of the exact improvement is taken
 against the exact planner at w = 1000 (the learned planners' default). Every
@@ -40,9 +40,9 @@ def planners():
     out = [("minsnap", {"planner": "minsnap"})]
     for planner in ("pgd", "ipopt"):
         for r in RHO_BARS:
-            out.append((f"{planner} rho_bar={r:g}", {"planner": planner, "model": bundled_model(r)}))
+            out.append((f"{planner} rho_bar={r:g}", {"planner": planner, "model": bundled_model(r, "paper")}))
     for planner in ("pgd", "ipopt"):  # the learned planners at the exact planner's second weight too
-        out.append((f"{planner} rho_bar=0 w=1e4", {"planner": planner, "model": bundled_model(0.0), "weight": 1e4}))
+        out.append((f"{planner} rho_bar=0 w=1e4", {"planner": planner, "model": bundled_model(0.0, "paper"), "weight": 1e4}))
     out.append(("exact rho_bar=0", {"planner": "exact", "weight": 1000.0}))  # the learned planners' default w
     out.append(("exact rho_bar=0 w=1e4", {"planner": "exact", "weight": 1e4}))
     return out

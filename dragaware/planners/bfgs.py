@@ -31,15 +31,13 @@ from .problem import PlanningProblem
 from .verdict import new_info
 
 C1, C2 = 1e-4, 0.9  # Armijo and weak-curvature constants
-MAX_LINE_TRIALS = 20
+MAX_LINE_TRIALS = 20  # fewer ends runs early on the kinks (measured: 6 trials, worst set 89x the old objective)
+STARTS = ("gauss-newton", "identity")
 STOPS = {
     "converged": "relative decrease below ftol",
     "max_iter": "trial limit",
     "line_search": "line search found no decrease",
 }
-
-
-STARTS = ("gauss-newton", "identity")
 
 
 def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 300, ftol: float = 1e-7,
