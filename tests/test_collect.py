@@ -64,8 +64,9 @@ def test_rerun_verifies_and_repairs_and_refuses_other_configs(tmp_path, capsys):
     reference = _files(folder)
     (folder / "shard_00001.npy").write_bytes(b"corrupt")
     (folder / "shard_00002.npy").unlink()
+    (folder / ".manifest.json.x1y2z3.tmp").write_text('{"half": ')  # a kill while the manifest was rewritten
     assert main(args) == 0
-    assert _files(folder) == reference
+    assert _files(folder) == reference and not list(folder.glob(".*tmp"))
     capsys.readouterr()
     assert main(["collect", "--n", "250", "--seed", "2", "--shard-size", "100", "--out", str(folder), "--quiet"]) == 2
     err = capsys.readouterr().err

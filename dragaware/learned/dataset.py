@@ -95,8 +95,11 @@ def verified_shards(folder: Path, existing: dict) -> dict[int, dict]:
 
 
 def remove_stale_temporaries(folder: Path) -> None:
-    for tmp in Path(folder).glob(".shard_*.tmp"):
-        tmp.unlink(missing_ok=True)
+    """Remove what an interrupted run left half-written: shard and manifest temporaries (a kill
+    while the manifest is rewritten leaves ``.manifest.json.*.tmp``)."""
+    for pattern in (".shard_*.tmp", f".{MANIFEST}.*.tmp"):
+        for tmp in Path(folder).glob(pattern):
+            tmp.unlink(missing_ok=True)
 
 
 class Dataset:
