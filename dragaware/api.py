@@ -129,8 +129,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
     ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the
     result is judged by the network as trained. ``optimizer``: the exact planner's, ``bfgs`` (the
-    default: compiled flight gradients, about 25 ms a plan) or ``ipopt`` (CasADi's virtual machine,
-    the first path, about 1 s).
+    default: compiled flight gradients, about 70 ms a plan) or ``ipopt`` (CasADi's virtual machine,
+    the first path, about 0.9 s).
     """
     try:
         spec = get_planner(planner)

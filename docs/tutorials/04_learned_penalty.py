@@ -17,8 +17,9 @@
 #     cost(rho_bar) = sum_t |p - p_ref|^2 + |v - v_ref|^2 + (yaw - yaw_cmd)^2 + rho_bar (u1^2 + |u2|^2).
 #
 # The network (96 -> 100 -> 100 -> 20 -> 1, ReLU) fits log cost from the 96 coefficients. Here a
-# small dataset and a short training, so the lesson runs in a minute; the bundled models come from
-# 200,000 flights and 1000 epochs (``make models``).
+# small dataset and a short training, so the lesson runs in a minute; the bundled paper-recipe models come from
+# 200,000 flights and 1000 epochs, the default planner-aware ones from 120,000 flights of references where the
+# planners look (``make models``; README, "The learned tracking penalty").
 
 # %%
 import tempfile

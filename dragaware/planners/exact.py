@@ -16,10 +16,12 @@ cost(rho_bar) (crash rule included), its gradient the compiled reverse-mode pass
 :func:`solve_exact` is the exact planner, min_c c'Hc + w cost_rho_bar(flight(c)) on the null space
 of the constraints from min-snap, with one of two optimisers (:class:`ExactOptions`):
 
-* ``bfgs`` (default): BFGS from the Gauss-Newton matrix with a weak Wolfe line search on the
-  compiled flight and gradient (:mod:`dragaware.planners.bfgs`), all sets batched;
+* ``bfgs`` (default): BFGS with a weak Wolfe line search on the compiled flight and gradient, from
+  the Gauss-Newton matrix and from a scaled identity, the better kept (:mod:`dragaware.planners.bfgs`),
+  all sets batched;
 * ``ipopt``: IPOPT with a limited-memory Hessian on :func:`flight_function` in CasADi's virtual
-  machine, one set at a time (the first path, kept for comparison; about 40 times slower).
+  machine, one set at a time (the first path, kept for comparison; 12 times slower at the median,
+  ``benchmarks/planner.py --exact``).
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ class ExactOptions:
     optimizer: str = "bfgs"
     max_iter: int | None = None
     ftol: float = 1e-7
-    starts: tuple = ("gauss-newton", "identity")
+    starts: tuple = STARTS
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
