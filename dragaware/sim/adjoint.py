@@ -18,13 +18,12 @@ from __future__ import annotations
 import ctypes
 import functools
 from dataclasses import dataclass
-from importlib import resources
 
 import casadi as ca
 import numpy as np
 
 from .. import dynamics, spline
-from .backends import compile_library, driver_threads, generated_source
+from .backends import compile_driver, driver_threads
 from .closed_loop import N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions, reference_from_segment
 
 _P = ctypes.c_void_p
@@ -87,17 +86,11 @@ class FlightGradients:
             "STEP_FN": step.name(), "ADJ_FN": adj.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE,
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"],
-            "SZ_ARG": max(step.sz_arg(), adj.sz_arg()), "SZ_RES": max(step.sz_res(), adj.sz_res()),
-            "SZ_IW": max(step.sz_iw(), adj.sz_iw()), "SZ_W": max(step.sz_w(), adj.sz_w()),
         }
-        driver = resources.files(__package__).joinpath("adjoint_driver.c").read_text()
-        source = generated_source(step, adj) + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
-        self._lib = compile_library(source, "adjoint")
-        fn = self._lib.dragaware_adjoint
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, ctypes.c_longlong, _P,
-                       ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P]
-        self._fn = fn
+        self._lib, self._fn = compile_driver(
+            [step, adj], "adjoint_driver.c", "dragaware_adjoint",
+            [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, ctypes.c_longlong, _P,
+             ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P], defines)
 
     def __call__(self, C, durations, rho_bar: float = 0.0, threads: int | None = None) -> FlightGradient:
         """Cost and gradient of the flights of decision vectors C (B, n_c) on durations (B, m) s."""

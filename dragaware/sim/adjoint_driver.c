@@ -7,15 +7,10 @@
  * error, the crash flag, d cost / d coef for every segment (m x n_coef, added over its samples) and
  * d cost / d x0. Prepended at build time: the generated STEP_FN (the closed-loop step) and ADJ_FN,
  * and the #defines N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR and the work sizes
- * SZ_ARG, SZ_RES, SZ_IW, SZ_W (the larger of the two functions'). */
+ * SZ_ARG, SZ_RES, SZ_IW, SZ_W (the larger of the two functions'), and crash_rule.c. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-static int finite_vec(const double* v, int n) {
-  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
-  return 1;
-}
 
 int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const double* coef, const int* segment,
                       const double* local_time, const long long* n_total, long long k_max, const double* x0,
@@ -52,11 +47,9 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
         res[0] = xs + (k + 1) * N_STATE; res[1] = smp;
         counted[k] = 0;
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
-        int finite_x = finite_vec(x, N_STATE);
-        int unsafe = !finite_x;
-        for (int i = 3; i < 6; ++i) unsafe |= fabs(x[i]) > speed_limit;
-        for (int i = 10; i < 13; ++i) unsafe |= fabs(x[i]) > rate_limit;
-        if (finite_x && finite_vec(smp, N_SAMPLE)) {
+        int finite_x = all_finite(x, N_STATE);
+        int unsafe = !finite_x || beyond_limits(x, speed_limit, rate_limit);
+        if (finite_x && all_finite(smp, N_SAMPLE)) {
           last_cost = smp[IDX_TRACKING] + rho * smp[IDX_EFFORT];
           cost += last_cost;
           last_pos = smp[IDX_POSITION_ERROR];

@@ -18,6 +18,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -97,6 +98,24 @@ def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Pa
 def compile_library(source: str, stem: str) -> ctypes.CDLL:
     """:func:`compiled_path` with the default flags, loaded with ctypes."""
     return ctypes.CDLL(str(compiled_path(source, stem)))
+
+
+def compile_driver(functions, driver: str, symbol: str, argtypes: list, defines: dict):
+    """A C driver of this package (``driver``, a file beside this module) over CasADi functions,
+    compiled and cached: the functions' generated C, the ``defines`` and the work sizes SZ_ARG,
+    SZ_RES, SZ_IW, SZ_W (the largest of the functions') as #defines, the shared crash rule
+    (``crash_rule.c``), then the driver. Returns (library, its entry point ``symbol`` with
+    ``argtypes`` and an int result); keep the library while the entry point is in use."""
+    sizes = {"SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
+             "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions)}
+    here = resources.files(__package__)
+    source = (generated_source(*functions) + "".join(f"#define {k} {v}\n" for k, v in {**defines, **sizes}.items())
+              + here.joinpath("crash_rule.c").read_text() + here.joinpath(driver).read_text())
+    library = compile_library(source, Path(driver).stem.removesuffix("_driver"))
+    fn = getattr(library, symbol)
+    fn.restype = ctypes.c_int
+    fn.argtypes = argtypes
+    return library, fn
 
 
 @functools.cache

@@ -2,7 +2,7 @@
 
 * :class:`CompiledFlyer`: the generated C of the closed loop's step
   (:meth:`~dragaware.sim.closed_loop.ClosedLoop.step_function`) plus ``rollout_driver.c``, compiled
-  and cached (:func:`~dragaware.sim.backends.compile_library`); flights run in parallel threads,
+  and cached (:func:`~dragaware.sim.backends.compile_driver`); flights run in parallel threads,
   each through all its samples.
 * :class:`PythonFlyer`: the same bookkeeping in NumPy, one batched evaluation of the step per time
   step through CasADi's evaluator. It needs no compiler and is the reference the C driver is
@@ -17,12 +17,11 @@ from __future__ import annotations
 import ctypes
 import functools
 import warnings
-from importlib import resources
 
 import numpy as np
 
 from ..dynamics import N_STATE
-from .backends import BACKENDS, EvaluatorBatch, compile_library, driver_threads, generated_source
+from .backends import BACKENDS, EvaluatorBatch, compile_driver, driver_threads
 from .closed_loop import N_SAMPLE, SAMPLE, ClosedLoop, Schedule
 
 _P = ctypes.c_void_p
@@ -58,16 +57,11 @@ class CompiledFlyer:
             "STEP_FN": f.name(), "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"], "IDX_SATURATED": SAMPLE["saturated"],
-            "SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w(),
         }
-        driver = resources.files(__package__).joinpath("rollout_driver.c").read_text()
-        source = generated_source(f) + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
-        self._lib = compile_library(source, "rollout")
-        fn = self._lib.dragaware_rollout
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, _P,
-                       ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, _P]
-        self._fn = fn
+        self._lib, self._fn = compile_driver(
+            [f], "rollout_driver.c", "dragaware_rollout",
+            [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, _P, ctypes.c_longlong,
+             ctypes.c_double, ctypes.c_double, ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, _P], defines)
 
     def __call__(self, coef, schedule: Schedule, x0, noise, rho, out):
         B, m, n_coef = coef.shape

@@ -6,14 +6,9 @@
  * Flights are independent, so the outer loop runs in parallel (OpenMP); each flight's state stays
  * in cache for its whole flight. Prepended at build time: the generated STEP_FN and the #defines
  * N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, IDX_SATURATED, SZ_ARG, SZ_RES,
- * SZ_IW, SZ_W, MAX_RHO. */
+ * SZ_IW, SZ_W, MAX_RHO, and crash_rule.c (backends.compile_driver). */
 #include <math.h>
 #include <string.h>
-
-static int all_finite(const double* v, int n) {
-  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
-  return 1;
-}
 
 int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const double* coef,
                       const int* segment, const double* local_time, const long long* n_total, const double* x0,
@@ -48,9 +43,7 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
 
         int finite_x = all_finite(x, N_STATE);
-        int unsafe = !finite_x;
-        for (int i = 3; i < 6; ++i) unsafe |= fabs(x[i]) > speed_limit;
-        for (int i = 10; i < 13; ++i) unsafe |= fabs(x[i]) > rate_limit;
+        int unsafe = !finite_x || beyond_limits(x, speed_limit, rate_limit);
         if (finite_x && all_finite(smp, N_SAMPLE)) {
           for (int r = 0; r < n_rho; ++r) {
             last_cost[r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];

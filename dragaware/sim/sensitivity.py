@@ -16,7 +16,7 @@ fmin/fmax; past a crash the last counted sample's terms are extrapolated, as its
 
 The per-sample function (:func:`sensitivity_step`) is CasADi SX with ``ND`` = 16 directions, its
 C generated once and compiled with ``sensitivity_driver.c`` (cached like the simulator's code,
-:func:`~dragaware.sim.backends.compile_library`); flights of different lengths share one build (the
+:func:`~dragaware.sim.backends.compile_driver`); flights of different lengths share one build (the
 driver walks each flight's own schedule); B flights run on parallel threads. Fewer directions are
 padded with zeros. A pass costs about one flight per direction (the reverse-mode gradient of
 :mod:`dragaware.sim.adjoint` about four flights for all of c); the exact planner uses it once per
@@ -28,14 +28,13 @@ from __future__ import annotations
 import ctypes
 import functools
 from dataclasses import dataclass
-from importlib import resources
 
 import casadi as ca
 import numpy as np
 
 from .. import dynamics, spline
 from .adjoint import start_jacobians
-from .backends import compile_library, driver_threads, generated_source
+from .backends import compile_driver, driver_threads
 from .closed_loop import (N_RESIDUAL, N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions,
                            reference_from_segment)
 
@@ -94,16 +93,11 @@ class FlightSensitivities:
             "SENS_FN": f.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE, "N_RESIDUAL": N_RESIDUAL, "ND": ND,
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"],
-            "SZ_ARG": f.sz_arg(), "SZ_RES": f.sz_res(), "SZ_IW": f.sz_iw(), "SZ_W": f.sz_w(),
         }
-        driver = resources.files(__package__).joinpath("sensitivity_driver.c").read_text()
-        source = generated_source(f) + "".join(f"#define {k} {v}\n" for k, v in defines.items()) + driver
-        self._lib = compile_library(source, "sensitivity")
-        fn = self._lib.dragaware_sensitivities
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, ctypes.c_longlong,
-                       _P, _P, ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P]
-        self._fn = fn
+        self._lib, self._fn = compile_driver(
+            [f], "sensitivity_driver.c", "dragaware_sensitivities",
+            [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, ctypes.c_longlong,
+             _P, _P, ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P], defines)
 
     def __call__(self, C, durations, directions, rho_bar: float = 0.0, gauss_newton: bool = True,
                  threads: int | None = None) -> FlightDerivatives:

@@ -9,15 +9,10 @@
  * the Gauss-Newton matrix 2 sum_k R_k' R_k. Where the crash rule extrapolates the last counted
  * sample over the remaining ones, its gradient and Gauss-Newton terms are extrapolated with it.
  * Prepended at build time: the generated SENS_FN and the #defines N_STATE, N_SAMPLE, N_RESIDUAL,
- * ND, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, SZ_ARG, SZ_RES, SZ_IW, SZ_W. */
+ * ND, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, SZ_ARG, SZ_RES, SZ_IW, SZ_W, and crash_rule.c. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-static int finite_all(const double* v, int n) {
-  for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
-  return 1;
-}
 
 int dragaware_sensitivities(long long n_flights, int threads, int m, int n_coef, const double* coef,
                             const double* G, const int* segment, const double* local_time, const long long* n_total,
@@ -60,11 +55,9 @@ int dragaware_sensitivities(long long n_flights, int threads, int m, int n_coef,
         res[0] = x_next; res[1] = smp; res[2] = r; res[3] = S_next; res[4] = R;
         if (SENS_FN(arg, res, iw, w, 0)) { failed = 1; break; }
 
-        int finite_x = finite_all(x, N_STATE);
-        int unsafe = !finite_x;
-        for (int i = 3; i < 6; ++i) unsafe |= fabs(x[i]) > speed_limit;
-        for (int i = 10; i < 13; ++i) unsafe |= fabs(x[i]) > rate_limit;
-        if (finite_x && finite_all(smp, N_SAMPLE)) {
+        int finite_x = all_finite(x, N_STATE);
+        int unsafe = !finite_x || beyond_limits(x, speed_limit, rate_limit);
+        if (finite_x && all_finite(smp, N_SAMPLE)) {
           last_cost = smp[IDX_TRACKING] + rho * smp[IDX_EFFORT];
           cost += last_cost;
           last_pos = smp[IDX_POSITION_ERROR];
