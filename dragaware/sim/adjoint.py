@@ -57,16 +57,43 @@ def adjoint_step(loop: ClosedLoop, degree: int = 7) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=8)
-def start_jacobian(loop: ClosedLoop, m: int, degree: int) -> ca.Function:
-    """``J(c) -> d x0/d c`` (17 x 4 m (n+1), dense) of the closed loop's start state."""
-    c = ca.SX.sym("c", 4 * m * (degree + 1))
-    return ca.Function("start_jacobian", [c], [ca.densify(ca.jacobian(loop.start_state_of_vector(c, m, degree), c))])
+def _start_vjp_function(loop: ClosedLoop, m: int, degree: int) -> ca.Function:
+    c, lam = ca.SX.sym("c", 4 * m * (degree + 1)), ca.SX.sym("lambda", dynamics.N_STATE)
+    return ca.Function("start_vjp", [c, lam], [ca.gradient(ca.dot(lam, loop.start_state_of_vector(c, m, degree)), c)])
 
 
-def start_jacobians(loop: ClosedLoop, m: int, degree: int, C: np.ndarray) -> np.ndarray:
-    """d x0/d c (B, 17, n_c) at the decision vectors C (B, n_c), in one batched evaluation."""
-    J = start_jacobian(loop, m, degree).map(len(C))(np.asarray(C, float).T)
-    return np.asarray(J).reshape(dynamics.N_STATE, len(C), C.shape[1]).transpose(1, 0, 2)
+def start_vjp(loop: ClosedLoop, degree: int, C: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """J' lambda (B, n_c), J = d x0/d c the start state's Jacobian at the decision vectors C (B, n_c),
+    lambda (B, 17): one evaluation (CasADi maps a function over horizontally stacked inputs)."""
+    m = C.shape[1] // (4 * (degree + 1))
+    return np.asarray(_start_vjp_function(loop, m, degree)(C.T, np.asarray(lam, float).T)).T
+
+
+@dataclass(frozen=True)
+class FlightInputs:
+    """What a compiled derivative pass takes for B splines (module doc): C (B, n_c), the segment count
+    m, coef (B, m, 4(n+1)) per segment, the start states x0 (B, 17) and the schedule's driver arrays."""
+
+    C: np.ndarray
+    m: int
+    coef: np.ndarray
+    x0: np.ndarray
+    schedule: tuple
+
+
+def flight_inputs(loop: ClosedLoop, C, durations, degree: int) -> FlightInputs:
+    """Check decision vectors C (B, n_c) against durations (B, m) s and prepare them for a driver."""
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    d = np.asarray(durations, float)
+    B, n_c = C.shape
+    m = d.shape[1]
+    if d.shape[0] != B:
+        raise ValueError(f"{B} decision vectors but {d.shape[0]} rows of durations")
+    if n_c != 4 * m * (degree + 1):
+        raise ValueError(f"a degree-{degree} spline of {m} segments has {4 * m * (degree + 1)} coefficients, not {n_c}")
+    coefficients = spline.vector_to_coefficients(C, m, degree)
+    return FlightInputs(C, m, np.ascontiguousarray(coefficients.reshape(B, m, -1)),
+                        np.ascontiguousarray(loop.start_state(coefficients)), loop.schedule(d).driver_arrays())
 
 
 @functools.lru_cache(maxsize=8)
@@ -94,31 +121,19 @@ class FlightGradients:
 
     def __call__(self, C, durations, rho_bar: float = 0.0, threads: int | None = None) -> FlightGradient:
         """Cost and gradient of the flights of decision vectors C (B, n_c) on durations (B, m) s."""
-        C = np.ascontiguousarray(C, dtype=np.float64)
-        d = np.asarray(durations, float)
-        B, n_c = C.shape
-        m = d.shape[1]
-        if d.shape[0] != B:
-            raise ValueError(f"{B} decision vectors but {d.shape[0]} rows of durations")
-        if n_c != 4 * m * (self.degree + 1):
-            raise ValueError(f"a degree-{self.degree} spline of {m} segments has {4 * m * (self.degree + 1)} coefficients, not {n_c}")
-        schedule = self.loop.schedule(d)
-        coefficients = spline.vector_to_coefficients(C, m, self.degree)
-        coef = np.ascontiguousarray(coefficients.reshape(B, m, -1))
-        x0 = np.ascontiguousarray(self.loop.start_state(coefficients))
-        segment = np.ascontiguousarray(schedule.segment, dtype=np.int32)
-        tau = np.ascontiguousarray(schedule.tau, dtype=np.float64)
-        n_total = np.ascontiguousarray(schedule.n_samples, dtype=np.int64)
+        f = flight_inputs(self.loop, C, durations, self.degree)
+        B, m, n_coef = f.coef.shape
+        segment, tau, n_total = f.schedule
         value, pos = np.empty(B), np.empty(B)
         crashed = np.zeros(B, np.uint8)
-        grad_coef, grad_x0 = np.empty((B, m, coef.shape[2])), np.empty((B, dynamics.N_STATE))
-        status = self._fn(B, driver_threads(threads or self.threads, B), m, coef.shape[2], coef.ctypes.data, segment.ctypes.data,
-                          tau.ctypes.data, n_total.ctypes.data, tau.shape[1], x0.ctypes.data, self.loop.speed_limit,
+        grad_coef, grad_x0 = np.empty((B, m, n_coef)), np.empty((B, dynamics.N_STATE))
+        status = self._fn(B, driver_threads(threads or self.threads, B), m, n_coef, f.coef.ctypes.data, segment.ctypes.data,
+                          tau.ctypes.data, n_total.ctypes.data, tau.shape[1], f.x0.ctypes.data, self.loop.speed_limit,
                           self.loop.rate_limit, float(rho_bar), value.ctypes.data, pos.ctypes.data, crashed.ctypes.data,
                           grad_coef.ctypes.data, grad_x0.ctypes.data)
         if status:
             raise RuntimeError("the compiled flight gradient failed")
         # back from (segment, variable, power) to the decision vector's order; the start state's share
-        gradient = spline.coefficients_to_vector(grad_coef.reshape(coefficients.shape))
-        gradient += np.einsum("bsc,bs->bc", start_jacobians(self.loop, m, self.degree, C), grad_x0)
+        gradient = spline.coefficients_to_vector(grad_coef.reshape(B, m, 4, self.degree + 1))
+        gradient += start_vjp(self.loop, self.degree, f.C, grad_x0)
         return FlightGradient(value, pos, crashed.astype(bool), gradient)

@@ -78,6 +78,11 @@ class Schedule:
         """The schedule of the flights in ``flights`` (same sample count K)."""
         return Schedule(self.segment[flights], self.tau[flights], self.n_samples[flights])
 
+    def driver_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(segment int32, tau float64, n_samples int64), C-contiguous: what the compiled drivers take."""
+        return (np.ascontiguousarray(self.segment, dtype=np.int32), np.ascontiguousarray(self.tau, dtype=np.float64),
+                np.ascontiguousarray(self.n_samples, dtype=np.int64))
+
 
 @dataclass(frozen=True)
 class ClosedLoop:

@@ -66,12 +66,12 @@ class CompiledFlyer:
     def __call__(self, coef, schedule: Schedule, x0, noise, rho, out):
         B, m, n_coef = coef.shape
         ptr = lambda a: None if a is None else a.ctypes.data  # noqa: E731
-        segment = np.ascontiguousarray(schedule.segment, dtype=np.int32)
-        arrays = [np.ascontiguousarray(a) for a in (coef, schedule.tau, schedule.n_samples, x0)]
+        segment, tau, n_samples = schedule.driver_arrays()
+        coef, x0 = np.ascontiguousarray(coef), np.ascontiguousarray(x0)
         noise = None if noise is None else np.ascontiguousarray(noise)
         rho = np.ascontiguousarray(rho, dtype=np.float64)
-        status = self._fn(B, driver_threads(self.threads, B), m, n_coef, ptr(arrays[0]), ptr(segment), *[ptr(a) for a in arrays[1:]],
-                          ptr(noise), schedule.tau.shape[1], *self.limits, len(rho), ptr(rho),
+        status = self._fn(B, driver_threads(self.threads, B), m, n_coef, ptr(coef), ptr(segment), ptr(tau), ptr(n_samples),
+                          ptr(x0), ptr(noise), schedule.tau.shape[1], *self.limits, len(rho), ptr(rho),
                           ptr(out["labels"]), ptr(out["position_error"]), ptr(out["saturated"]), ptr(out["n_flown"]),
                           ptr(out["crashed"]), ptr(out["states"]), ptr(out["samples"]))
         if status:

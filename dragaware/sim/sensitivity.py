@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics, spline
-from .adjoint import start_jacobians
+from .adjoint import flight_inputs
 from .backends import compile_driver, driver_threads
 from .closed_loop import (N_RESIDUAL, N_SAMPLE, N_TRACKING_RESIDUAL, SAMPLE, ClosedLoop, core_expressions,
                            reference_from_segment)
@@ -77,6 +77,21 @@ def sensitivity_step(loop: ClosedLoop, degree: int = 7) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=8)
+def _start_jvp_function(loop: ClosedLoop, m: int, degree: int) -> ca.Function:
+    c = ca.SX.sym("c", 4 * m * (degree + 1))
+    D = ca.SX.sym("D", c.numel(), ND)
+    return ca.Function("start_jvp", [c, D], [ca.jtimes(loop.start_state_of_vector(c, m, degree), c, D)])
+
+
+def start_jvp(loop: ClosedLoop, degree: int, C: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """J D (B, 17, ND), J = d x0/d c the start state's Jacobian at the decision vectors C (B, n_c),
+    directions D (B, n_c, ND): one evaluation (CasADi maps over horizontally stacked inputs)."""
+    m, B = C.shape[1] // (4 * (degree + 1)), len(C)
+    out = _start_jvp_function(loop, m, degree)(C.T, np.hstack(list(np.asarray(D, float))))
+    return np.asarray(out).reshape(dynamics.N_STATE, B, ND).transpose(1, 0, 2)
+
+
+@functools.lru_cache(maxsize=8)
 def flight_sensitivities(loop: ClosedLoop, degree: int = 7, threads: int | None = None) -> "FlightSensitivities":
     """The compiled sensitivities of this closed loop and degree, built once per process."""
     return FlightSensitivities(loop, degree, threads)
@@ -103,46 +118,29 @@ class FlightSensitivities:
                  threads: int | None = None) -> FlightDerivatives:
         """Derivatives of the flights of decision vectors C (B, n_c) on durations (B, m) s, along
         ``directions`` (B, n_c, n_d), n_d <= ND (fewer are padded with zeros)."""
-        C = np.ascontiguousarray(C, dtype=np.float64)
-        d = np.asarray(durations, float)
+        f = flight_inputs(self.loop, C, durations, self.degree)
         D = np.asarray(directions, float)
-        B, n_c = C.shape
-        m, n_d = d.shape[1], D.shape[2]
-        if d.shape[0] != B or D.shape[:2] != (B, n_c):
-            raise ValueError(f"{B} decision vectors of {n_c} need ({B}, m) durations and ({B}, {n_c}, n_d) directions")
-        if n_c != 4 * m * (self.degree + 1):
-            raise ValueError(f"a degree-{self.degree} spline of {m} segments has {4 * m * (self.degree + 1)} coefficients, not {n_c}")
+        (B, n_c), n_d = f.C.shape, D.shape[2]
+        if D.shape[:2] != (B, n_c):
+            raise ValueError(f"{B} decision vectors of {n_c} need ({B}, {n_c}, n_d) directions, got {D.shape}")
         if n_d > ND:
             raise ValueError(f"at most {ND} directions in one pass, got {n_d}")
-        coefficients = spline.vector_to_coefficients(C, m, self.degree)
-        coef = np.ascontiguousarray(coefficients.reshape(B, m, -1))
-        x0 = np.ascontiguousarray(self.loop.start_state(coefficients))
         Dc = np.zeros((B, n_c, ND))
         Dc[:, :, :n_d] = D
-        S0 = start_jacobians(self.loop, m, self.degree, C) @ Dc
-        value, position_error, crashed, grad, gn = self._pass(coef, Dc, m, self.loop.schedule(d), x0, S0, rho_bar,
-                                                              gauss_newton, threads)
-        return FlightDerivatives(value, position_error, crashed.astype(bool), grad[:, :n_d],
-                                 None if gn is None else gn[:, :n_d, :n_d])
-
-    def _pass(self, coef, D, m, schedule, x0, S0, rho_bar, gauss_newton, threads):
-        B = coef.shape[0]
+        S0 = np.ascontiguousarray(np.swapaxes(start_jvp(self.loop, self.degree, f.C, Dc), 1, 2))  # column-major 17 x ND
         # d coef_seg / d z per segment, column-major (n_coef x ND): the coefficients of D's columns
-        G = spline.vector_to_coefficients(np.swapaxes(D, 1, 2), m, self.degree)  # (B, ND, m, 4, n+1)
-        G = np.ascontiguousarray(np.moveaxis(G, 1, 2).reshape(B, m, ND, -1))
-        S0 = np.ascontiguousarray(np.swapaxes(S0, 1, 2))  # column-major 17 x ND
+        G = spline.vector_to_coefficients(np.swapaxes(Dc, 1, 2), f.m, self.degree)  # (B, ND, m, 4, n+1)
+        G = np.ascontiguousarray(np.moveaxis(G, 1, 2).reshape(B, f.m, ND, -1))
         value, pos = np.empty(B), np.empty(B)
         crashed = np.zeros(B, np.uint8)
         grad = np.empty((B, ND))
         gn = np.empty((B, ND, ND)) if gauss_newton else None
-        segment = np.ascontiguousarray(schedule.segment, dtype=np.int32)
-        tau = np.ascontiguousarray(schedule.tau, dtype=np.float64)
-        n_total = np.ascontiguousarray(schedule.n_samples, dtype=np.int64)
-        status = self._fn(B, driver_threads(threads or self.threads, B), m, coef.shape[2], coef.ctypes.data, G.ctypes.data,
-                          segment.ctypes.data, tau.ctypes.data, n_total.ctypes.data, tau.shape[1], x0.ctypes.data,
-                          S0.ctypes.data, self.loop.speed_limit, self.loop.rate_limit, float(rho_bar),
+        segment, tau, n_total = f.schedule
+        status = self._fn(B, driver_threads(threads or self.threads, B), f.m, f.coef.shape[2], f.coef.ctypes.data,
+                          G.ctypes.data, segment.ctypes.data, tau.ctypes.data, n_total.ctypes.data, tau.shape[1],
+                          f.x0.ctypes.data, S0.ctypes.data, self.loop.speed_limit, self.loop.rate_limit, float(rho_bar),
                           value.ctypes.data, pos.ctypes.data, crashed.ctypes.data, grad.ctypes.data,
                           None if gn is None else gn.ctypes.data)
         if status:
             raise RuntimeError("the compiled flight sensitivities failed")
-        return value, pos, crashed, grad, gn
+        return FlightDerivatives(value, pos, crashed.astype(bool), grad[:, :n_d], None if gn is None else gn[:, :n_d, :n_d])
