@@ -21,7 +21,6 @@ results.json and ratios.png.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
@@ -43,8 +42,8 @@ def planners():
 
 
 def plan_set(pts, yaw):
-    """{name: (decision vector, plan time s)} of one set (a pure function of the set)."""
-    os.environ.setdefault("DRAGAWARE_THREADS", "1")  # one core per worker process
+    """{name: (decision vector, plan time s)} of one set (a pure function of the set; in a worker of
+    :func:`~dragaware.processes.process_pool` it plans on that worker's share of the cores)."""
     import dragaware as da
 
     res = {}
@@ -55,16 +54,6 @@ def plan_set(pts, yaw):
     return res
 
 
-def evaluation_sets(distribution: str, n: int, seed: int):
-    from dragaware import spline
-    from dragaware.learned.sampling import SamplerConfig, sample_keyframes
-
-    config = SamplerConfig.test_set(**DISTRIBUTIONS[distribution])
-    kf = [sample_keyframes(config, seed, i) for i in range(n)]
-    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
-    return pts, yaw, spline.time_allocation(pts, 2.0)
-
-
 def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2, out="out/experiments/distribution_shift",
         progress: bool = True):
     import matplotlib
@@ -73,7 +62,9 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
+    from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import write_json
+    from dragaware.learned.sampling import SamplerConfig
     from dragaware.processes import process_pool
     from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
 
@@ -82,7 +73,7 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     names = [p[0] for p in planners()]
     rows, ratios = [], {}
     for k, dist in enumerate(DISTRIBUTIONS):
-        pts, yaw, d = evaluation_sets(dist, n, seed + k)
+        pts, yaw, d = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
         if workers > 1:
             with process_pool(workers) as pool:
                 plans = list(tqdm(pool.map(plan_set, pts, yaw, chunksize=8), total=n, desc=f"planning ({dist})",

@@ -57,11 +57,13 @@ def models_or_bundled(models: dict | None = None) -> dict:
     return models
 
 
-def evaluation_sets(n: int, seed: int = SEED):
-    """(points (n, 4, 3) m, yaw (n, 4) rad, durations (n, 3) s) of the first n test sets."""
+def evaluation_sets(n: int, seed: int = SEED, sampler: SamplerConfig | None = None):
+    """(points (n, 4, 3) m, yaw (n, 4) rad, durations (n, 3) s) of the first n test sets (``sampler``:
+    another keyframe distribution; default the paper's test set)."""
     if n < 1:
         raise InputError("a run needs at least one test set")
-    kf = [sample_keyframes(SamplerConfig.test_set(), seed, i) for i in range(n)]
+    sampler = SamplerConfig.test_set() if sampler is None else sampler
+    kf = [sample_keyframes(sampler, seed, i) for i in range(n)]
     pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
     return pts, yaw, spline.time_allocation(pts, 2.0)
 
