@@ -213,18 +213,36 @@ def _closed_loop(controller) -> ClosedLoop:
 
 
 def load_model(model=None):
-    """A TrackingCostModel from a folder, an instance, or None (the bundled rho_bar = 0 model); cached."""
+    """A TrackingCostModel from a folder, an instance, a bundled model's name (``bundled:RHO``, the
+    default recipe, or ``paper:RHO``, the paper's), or None (the bundled rho_bar = 0 model); cached."""
     from . import bundled_model
     from .learned.model import TrackingCostModel
 
     if isinstance(model, TrackingCostModel):
         return model
-    path = Path(bundled_model(0.0) if model is None else model).resolve()
+    path = Path(bundled_model(0.0) if model is None else _bundled_name(model) or model).resolve()
     key = (str(path), (path / "weights.npz").stat().st_mtime_ns if (path / "weights.npz").exists() else None)
     if key not in _MODELS:
         _MODELS[key] = TrackingCostModel.load(path)
         _MODELS[key].meta.setdefault("path", str(path))
     return _MODELS[key]
+
+
+def _bundled_name(model):
+    """The path named by ``bundled:RHO`` or ``paper:RHO``; None for anything else."""
+    from . import bundled_model
+
+    if not isinstance(model, str) or ":" not in model:
+        return None
+    prefix, _, rho = model.partition(":")
+    recipes = {"bundled": "planner-aware", "paper": "paper"}
+    if prefix not in recipes:
+        return None
+    try:
+        rho_bar = float(rho)
+    except ValueError:
+        raise InputError(f"{model!r}: rho_bar must be a number, as in {prefix}:0.1") from None
+    return bundled_model(rho_bar, recipes[prefix])
 
 
 def _weight(weight, default: float) -> float:

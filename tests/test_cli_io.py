@@ -100,6 +100,14 @@ def test_plan_flags_verify_and_optimizer(tmp_path, capsys):
         out = tmp_path / f"p{len(flags)}.json"
         assert main(["plan", kf, "--planner", "pgd", *flags, "--out", str(out)]) == 0
         assert ("verify" in json.loads(out.read_text())["status"]) is verified
+    for name, recipe in (("bundled:0.1", "planner-aware"), ("paper:0", "paper")):  # shipped models by name
+        out = tmp_path / f"{recipe}.json"
+        assert main(["plan", kf, "--planner", "pgd", "--model", name, "--out", str(out)]) == 0
+        rho = float(name.split(":")[1])
+        assert json.loads(out.read_text())["model"]["path"] == str(da.bundled_model(rho, recipe).resolve())
+    for bad in ("bundled:0.3", "paper:x"):
+        code, err = _run_cli(["plan", kf, "--planner", "pgd", "--model", bad, "--out", str(tmp_path / "bad.json")], capsys)
+        assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and not (tmp_path / "bad.json").exists()
     out = tmp_path / "exact.json"
     assert main(["plan", kf, "--planner", "exact", "--optimizer", "ipopt", "--out", str(out)]) == 0
     assert "trials" not in json.loads(out.read_text())["status"]["message"]
