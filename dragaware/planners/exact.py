@@ -20,7 +20,7 @@ of the constraints from min-snap, with one of two optimisers (:class:`ExactOptio
   the Gauss-Newton matrix and from a scaled identity, the better kept (:mod:`dragaware.planners.bfgs`),
   all sets batched;
 * ``ipopt``: IPOPT with a limited-memory Hessian on :func:`flight_function` in CasADi's virtual
-  machine, one set at a time (the first path, kept for comparison; 12 times slower at the median,
+  machine, one set at a time (the first path, kept for comparison; 13 times slower at the median,
   ``benchmarks/planner.py --exact``).
 """
 
