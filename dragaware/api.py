@@ -70,12 +70,13 @@ class Plan:
             "model": self.model,
         }
 
-    def save(self, path, crazyflie_csv=None) -> None:
-        """Write PLAN.json (and optionally the Crazyflie CSV); both atomically."""
-        text = io.crazyflie_csv(self.durations, self.coefficients) if crazyflie_csv else None
-        io.write_json(path, self.to_dict())
-        if text is not None:
-            io.write_atomic(crazyflie_csv, text)
+    def save(self, path, crazyflie_csv=None, inputs=()) -> None:
+        """Write PLAN.json (and optionally the Crazyflie CSV): both or neither (``inputs``: files that
+        must not be overwritten, such as the keyframes the plan was made from)."""
+        outputs = [(path, io.json_text(self.to_dict()))]
+        if crazyflie_csv is not None:
+            outputs.append((crazyflie_csv, io.crazyflie_csv(self.durations, self.coefficients)))
+        io.write_files(outputs, inputs)
 
     @classmethod
     def from_dict(cls, obj: dict, source: str = "plan") -> "Plan":
@@ -331,8 +332,12 @@ class Rollout:
                 s[:, SAMPLE["x_ref"]:SAMPLE["yaw_ref"] + 1], s[:, SAMPLE["yaw"]:SAMPLE["mz_cmd"] + 1]]
         return np.hstack(cols)
 
-    def save_log(self, path) -> None:
-        io.write_atomic(path, io.csv_text(io.LOG_COLUMNS, self.log_rows()))
+    def save_log(self, path, summary=None, inputs=()) -> None:
+        """Write LOG.csv (and with ``summary`` SUMMARY.json there): both or neither."""
+        outputs = [(path, io.csv_text(io.LOG_COLUMNS, self.log_rows()))]
+        if summary is not None:
+            outputs.append((summary, io.json_text(self.summary())))
+        io.write_files(outputs, inputs)
 
 
 def simulate(plan: Plan, controller="se3", motor_noise: float | None = 0.0, seed: int = 0,

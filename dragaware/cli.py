@@ -123,6 +123,9 @@ def _build_parser() -> argparse.ArgumentParser:
 def _plan(args) -> None:
     from . import api, io
 
+    for target in (args.out, args.crazyflie_csv):  # refuse a bad target before the work
+        if target is not None:
+            io.check_output(target, [args.keyframes])
     kf = io.read_keyframes(args.keyframes)
     v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
     extra = {}
@@ -135,7 +138,7 @@ def _plan(args) -> None:
             raise InputError("--optimizer needs --planner exact")
         extra["optimizer"] = args.optimizer
     result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg, **extra)
-    result.save(args.out, crazyflie_csv=args.crazyflie_csv)
+    result.save(args.out, crazyflie_csv=args.crazyflie_csv, inputs=[args.keyframes])
     note = " (fallback: min-snap)" if result.status.get("fallback") else ""
     print(f"{result.planner}{note}: {len(result.durations)} segments, {result.duration:.3f} s, "
           f"snap {result.objective['snap']:.4g} -> {args.out}")
@@ -144,11 +147,12 @@ def _plan(args) -> None:
 def _simulate(args) -> None:
     from . import api, io
 
+    for target in (args.out, args.summary):  # refuse a bad target before the work
+        if target is not None:
+            io.check_output(target, [args.plan])
     plan = api.Plan.load(args.plan)
     run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle)
-    if args.summary:
-        io.write_json(args.summary, run.summary())
-    run.save_log(args.out)
+    run.save_log(args.out, summary=args.summary, inputs=[args.plan])
     print(f"{args.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
 
 

@@ -1,7 +1,11 @@
 """The files of the public interface (docs/interfaces.md): KEYFRAMES.json, PLAN.json, the Crazyflie CSV, LOG.csv, SUMMARY.json.
 
-Every write goes to a temporary name in the target folder and is renamed into place, so a failed
-command never leaves a partial file. Reads validate and raise :class:`~dragaware.errors.InputError`.
+Every write goes to a uniquely named temporary file in the target folder, is flushed to disk and
+renamed into place, so a failed command never leaves a partial file; a command with several outputs
+writes them through one :func:`write_files` call, which writes all of them or none. A target that
+exists and is not a regular file (a folder, a device, a FIFO) is refused and left untouched, and so
+is a target that is one of the command's inputs. Files get the usual mode (0666 less the umask).
+Reads validate and raise :class:`~dragaware.errors.InputError`.
 """
 
 from __future__ import annotations
@@ -9,6 +13,7 @@ from __future__ import annotations
 import io as _io
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -25,26 +30,90 @@ LOG_COLUMNS = (
 ).split(",")
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Write text to path through a temporary file in the same folder and a rename."""
-    path = Path(path)
+NAME_MAX = 255  # bytes in one file name on the usual file systems
+_TEMP_EXTRA = 24  # the temporary name's prefix and suffix around the target's name
+
+
+def check_output(path, inputs=()) -> Path:
+    """The target ``path`` as a Path, or one InputError: an empty name, a name ending in a separator,
+    a name too long for its temporary, a missing or read-only folder, an existing target that is not a
+    regular file, or a target that is one of ``inputs``."""
+    text = os.fspath(path)
+    if not text:
+        raise InputError("the output file name is empty")
+    if text.endswith(("/", os.sep)) or Path(text).name in ("", ".", ".."):
+        raise InputError(f"output {text!r} names a folder; give a file name")
+    path = Path(text)
+    if len(os.fsencode(path.name)) + _TEMP_EXTRA > NAME_MAX:
+        raise InputError(f"output file name {path.name[:40]!r}... is too long (at most {NAME_MAX - _TEMP_EXTRA} bytes)")
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"output folder {str(folder)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    if os.path.lexists(path):
+        mode = os.stat(path).st_mode if path.exists() else os.lstat(path).st_mode
+        if not stat.S_ISREG(mode):
+            kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+            raise InputError(f"output {text!r} exists and is {kind}; it is left as it is")
+        for given in inputs:
+            if given is not None and os.path.exists(given) and os.path.samefile(path, given):
+                raise InputError(f"output {text!r} is also an input of this command; write elsewhere")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"cannot write to output folder {str(folder)!r} (permission denied or read-only)")
     return path
 
 
-def write_json(path, obj) -> Path:
-    return write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_files(outputs, inputs=()) -> list[Path]:
+    """Write every (path, text) of ``outputs`` or none: all targets are checked (:func:`check_output`),
+    all written to temporaries and flushed to disk, then renamed into place."""
+    targets = [check_output(path, inputs) for path, _ in outputs]
+    if len({os.path.abspath(t) for t in targets}) < len(targets):
+        raise InputError("two outputs of this command name the same file")
+    temps, current = [], targets[0]
+    mode = 0o666 & ~_umask()
+    try:
+        for target, (_, text) in zip(targets, outputs):
+            current = target
+            folder = target.parent if str(target.parent) else Path(".")
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+            temps.append(tmp)
+            with os.fdopen(fd, "w", newline="") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, mode)
+        for target, tmp in zip(targets, temps):
+            current = target
+            os.replace(tmp, target)
+    except OSError as exc:
+        raise InputError(f"cannot write {str(current)!r}: {exc.strerror or exc}") from None
+    finally:
+        for tmp in temps:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    return targets
+
+
+def write_atomic(path: str | os.PathLike, text: str, inputs=()) -> Path:
+    """Write text to path through a flushed temporary file in the same folder and a rename."""
+    return write_files([(path, text)], inputs)[0]
+
+
+def json_text(obj) -> str:
+    """The JSON text of obj (indented); a non-finite number is an InputError, never invalid JSON."""
+    try:
+        return json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    except ValueError:
+        raise InputError("the result holds a non-finite number (an input far out of range?); nothing written") from None
+
+
+def write_json(path, obj, inputs=()) -> Path:
+    return write_atomic(path, json_text(obj), inputs)
 
 
 def read_json(path, what: str) -> dict:
