@@ -17,7 +17,8 @@ from . import io, spline
 from .control import get_controller
 from .errors import InputError
 from .keyframes import validate_keyframes
-from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem, true_objective
+from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
+from .planners.verdict import verified_choice
 from .sim.closed_loop import SAMPLE, ClosedLoop
 from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rollout
 from .vehicle import get_vehicle
@@ -119,12 +120,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     cost(rho_bar) in place of g (``model`` then only picks rho_bar and the closed loop, default 0
     and the paper's). ``controller`` (a Controller or ``se3`` / ``se3-drag``; default: the model's,
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
-    ``verify`` flies the candidate and min-snap (nominal vehicle, no noise) and keeps the candidate
-    only where its true objective c'Hc + weight * cost(rho_bar) is lower and its position error no
-    larger (else min-snap); the default (None) verifies the learned
-    planners' plans (two flights, under a millisecond), so no plan they hand out flies worse than
-    min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
-    judged by the simulator. ``iterations``: PGD iterations (default
+    ``verify`` flies the candidates (PGD: each of its iterates; IPOPT: its result) and min-snap
+    (nominal vehicle, no noise, one batch) and keeps the candidate with the lowest true objective
+    c'Hc + weight * cost(rho_bar) among those below min-snap's with a position error no larger (else
+    min-snap); the default (None) verifies the learned planners' plans (31 flights for PGD, about
+    10 ms), so no plan they hand out flies worse than min-snap in the simulator (``verify=False`` to
+    skip); the exact planner's result is always judged by the simulator. ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
     iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
@@ -162,7 +163,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
     w = _weight(weight, default) if spec.penalty != "none" else 0.0
     try:
-        C, statuses, _ = plan_problem(planner, problem, penalty, w, options)
+        C, statuses, info = plan_problem(planner, problem, penalty, w, options)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     status, chosen = statuses[0], C[0]
@@ -180,9 +181,11 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
                      "tracking_cost_true": status["tracking_cost_true"], "weight": w}
     else:
         if verify:
-            chosen, status = _verify(problem, chosen, status, loop, penalty.rho_bar, w)
-        objective = {"snap": float(problem.snap(chosen[None])[0]),
-                     "tracking_cost_predicted": float(penalty.predict(chosen[None])[0]), "weight": w}
+            path = info["path"][1:] if "path" in info and len(info["path"]) > 1 else None
+            chosen, status = _verify(problem, chosen, status, loop, penalty.rho_bar, w, path)
+        snap, predicted = float(problem.snap(chosen[None])[0]), float(penalty.predict(chosen[None])[0])
+        status.update(snap=snap, tracking_cost_predicted=predicted, objective=snap + w * predicted)  # of the plan kept
+        objective = {"snap": snap, "tracking_cost_predicted": predicted, "weight": w}
     return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
 
 
@@ -253,27 +256,36 @@ def _weight(weight, default: float) -> float:
     return float(w)
 
 
-def _verify(problem, candidate, status, loop, rho_bar, weight):
-    """Fly candidate and min-snap (the closed loop, nominal vehicle, no noise); keep the candidate only
-    where it has the lower true objective and no larger position error (the evaluation metric: a
-    plan with less velocity or yaw error can still drift further from its reference)."""
-    both = np.stack([candidate, problem.c0[0]])
-    true, _, flights = true_objective(problem.take([0, 0]), both, loop, rho_bar, weight)
-    cost, err = flights.labels[:, 0], flights.position_error
-    keep_candidate = bool(true[0] < true[1] and err[0] <= err[1])
+def _verify(problem, candidate, status, loop, rho_bar, weight, path=None):
+    """Fly the candidate (with ``path``, PGD's iterates (K, 1, n_c): each of them) and min-snap (the
+    closed loop, nominal vehicle, no noise); keep the candidate with the lowest true objective among
+    those that beat min-snap's with no larger position error (the evaluation metric: a plan with less
+    velocity or yaw error can still drift further from its reference), else min-snap."""
+    candidates = candidate[None, None] if path is None else path
+    v = verified_choice(problem, candidates, loop, rho_bar, weight)
+    kept = int(v["kept"][0])
+    k = kept if kept >= 0 else len(candidates) - 1  # the numbers of the kept candidate, else of the last
+    J, cost, err = (v[name][:, 0] for name in ("true_objective", "true_cost", "position_error"))
     status = dict(status)
     status["verify"] = {
-        "candidate_true_cost": float(cost[0]), "minsnap_true_cost": float(cost[1]),
-        "candidate_true_objective": float(true[0]), "minsnap_true_objective": float(true[1]),
-        "candidate_position_error": float(err[0]), "minsnap_position_error": float(err[1]),
-        "kept": "candidate" if keep_candidate else "minsnap",
+        "candidates": len(candidates),
+        "candidate_true_cost": float(cost[k]), "minsnap_true_cost": float(cost[-1]),
+        "candidate_true_objective": float(J[k]), "minsnap_true_objective": float(J[-1]),
+        "candidate_position_error": float(err[k]), "minsnap_position_error": float(err[-1]),
+        "kept": "candidate" if kept >= 0 else "minsnap",
         "vehicle": loop.vehicle.name, "controller": loop.controller.name, "rho_bar": rho_bar,
     }
-    if not keep_candidate and not status["fallback"]:
+    if path is not None:
+        status["verify"]["iterate"] = k + 1  # PGD's iteration count at the reported candidate
+    chosen = v["C"][0]
+    if kept < 0 and not status["fallback"]:
         status["fallback"] = True
         status["message"] = ("verification: min-snap flies with a lower true objective or position error; "
                              "returned min-snap")
-    return (candidate if keep_candidate else problem.c0[0]), status
+    elif kept >= 0 and status["fallback"]:  # the network judged the plan no better; the simulator did
+        status["fallback"], status["success"] = False, True
+        status["message"] = "verification: an iterate flies with a lower true objective than min-snap"
+    return chosen, status
 
 
 class Rollout:

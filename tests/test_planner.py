@@ -87,14 +87,42 @@ def test_failed_solves_fall_back_to_minsnap():
 def test_verify_reports_both_true_costs(model_dir):
     plan = da.plan(KF, planner="pgd", model=model_dir, weight=100.0, verify=True)
     v = plan.status["verify"]
+    assert v["candidates"] == 30 and 1 <= v["iterate"] <= 30  # every PGD iterate is a candidate
     assert v["minsnap_true_cost"] > 0 and v["candidate_true_cost"] > 0
-    assert v["kept"] == ("candidate" if v["candidate_true_objective"] < v["minsnap_true_objective"] else "minsnap")
+    beats = v["candidate_true_objective"] < v["minsnap_true_objective"] and v["candidate_position_error"] <= v["minsnap_position_error"]
+    assert v["kept"] == ("candidate" if beats else "minsnap")
     w = plan.objective["weight"]
-    assert v["candidate_true_objective"] == pytest.approx(plan.status["snap"] + w * v["candidate_true_cost"], rel=1e-9)
+    flown = da.simulate(plan, motor_noise=0.0)
+    kept_cost = v["candidate_true_cost"] if beats else v["minsnap_true_cost"]
+    assert flown.cost(0.0) == pytest.approx(kept_cost, rel=1e-9)  # the numbers are the plan's own flight's
+    kept_objective = v["candidate_true_objective"] if beats else v["minsnap_true_objective"]
+    assert kept_objective == pytest.approx(plan.status["snap"] + w * kept_cost, rel=1e-9)
     minsnap = da.simulate(da.plan(KF), motor_noise=0.0)
     assert v["minsnap_true_cost"] == pytest.approx(minsnap.cost(0.0), rel=1e-9)
     if v["kept"] == "minsnap":
         np.testing.assert_allclose(plan.coefficients, da.plan(KF).coefficients, rtol=1e-12)
+
+
+def test_verified_choice_keeps_the_best_candidate_that_beats_minsnap():
+    from dragaware.planners.verdict import true_objective, verified_choice
+    from dragaware.sim.closed_loop import ClosedLoop
+
+    pts = np.array([KF, KF + np.array([0.0, 0.5, 0.0])])
+    problem = pl.planning_problem(pts, np.zeros((2, 4)), np.ones((2, 3)) * 1.2)
+    rng = np.random.default_rng(3)
+    steps = rng.normal(size=(5, 2, problem.N.shape[2])) * np.array([0.0, 0.02, 0.05, 0.2, 1.0])[:, None, None]
+    cands = problem.c0[None] + np.einsum("bij,kbj->kbi", problem.N, steps)  # the first candidate is min-snap itself
+    loop, w = ClosedLoop(), 50.0
+    v = verified_choice(problem, cands, loop, 0.0, w)
+    for b in range(2):  # brute force: each candidate flown on its own
+        J0, _, f0 = true_objective(problem.take([b]), problem.c0[[b]], loop, 0.0, w)
+        J, _, f = true_objective(problem.take([b] * 5), cands[:, b], loop, 0.0, w)
+        ok = (J < J0[0]) & (f.position_error <= f0.position_error[0])
+        assert not ok[0]  # min-snap does not beat itself
+        expect = int(np.argmin(np.where(ok, J, np.inf))) if ok.any() else -1
+        assert v["kept"][b] == expect
+        np.testing.assert_array_equal(v["C"][b], cands[expect, b] if expect >= 0 else problem.c0[b])
+        np.testing.assert_allclose(v["true_objective"][:, b], np.append(J, J0), rtol=1e-12)
 
 
 @pytest.mark.parametrize("planner", ["minsnap", "pgd", "ipopt"])
@@ -170,3 +198,19 @@ def test_learned_plans_are_verified_by_default_and_can_skip_it(model_dir):
     assert plan.status["verify"]["kept"] in ("candidate", "minsnap")
     assert "verify" not in da.plan(KF, planner="pgd", model=model_dir, weight=100.0, verify=False).status
     assert "verify" not in da.plan(KF).status  # min-snap: nothing to verify
+
+
+def test_pgd_path_starts_at_minsnap_ends_at_the_result_and_stays_feasible(model_dir):
+    from dragaware.learned.model import TrackingCostModel
+
+    model = TrackingCostModel.load(model_dir)
+    pts = np.array([KF, np.array(KF) * 0.8])
+    problem = pl.planning_problem(pts, np.zeros((2, 4)), spline.time_allocation(pts, 2.0))
+    C, info = pl.solve_pgd(problem, model, 100.0, pl.PGDOptions(iterations=5))
+    path = info["path"]
+    assert path.shape == (6, 2, problem.c0.shape[1])
+    np.testing.assert_allclose(path[0], problem.c0, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(path[-1], C)
+    for k in range(6):
+        for b in range(2):
+            assert meets_constraints(path[k, b], pts[b], np.zeros(4), problem.durations[b])[0]

@@ -31,7 +31,8 @@ class PGDOptions:
 
 
 def solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: PGDOptions = PGDOptions()):
-    """Projected gradient descent (module doc). Returns (C (B, n_c), info dict of arrays)."""
+    """Projected gradient descent (module doc). Returns (C (B, n_c), info dict of arrays); ``info["path"]``
+    (iterations + 1, B, n_c) holds every iterate from min-snap on, each projected onto A c = b."""
     t0 = time.perf_counter()
     d = problem.durations
     C = problem.c0.copy()
@@ -41,6 +42,7 @@ def solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: P
     step = 1.0 / (2.0 * np.maximum(lam, 1e-300))
     gv, gg = penalty.value_and_grad(C, d)
     J = problem.snap(C) + weight * gv
+    path = [C]
     for _ in range(options.iterations):
         grad = 2.0 * np.einsum("bij,bj->bi", problem.H, C) + weight * gg
         direction = -np.einsum("bij,bj->bi", problem.P, grad)
@@ -59,9 +61,13 @@ def solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: P
                 break
             t = np.where(accepted, t, 0.5 * t)
         C, J = C_new, J_new
+        path.append(C)
         gv, gg = penalty.value_and_grad(C, d)
-    C = C - np.einsum("bij,bj->bi", problem.A_pinv, np.einsum("bij,bj->bi", problem.A, C) - problem.b)
+    path = np.stack(path)
+    path = path - np.einsum("bij,kbj->kbi", problem.A_pinv, np.einsum("bij,kbj->kbi", problem.A, path) - problem.b)
+    C = path[-1]
     info = new_info(problem.B)
+    info["path"] = path
     info["success"] = np.isfinite(C).all(axis=1)
     info["iterations"][:] = options.iterations
     info["solve_time_s"][:] = (time.perf_counter() - t0) / problem.B

@@ -6,6 +6,10 @@ result worse than min-snap.
 the **true objective**, :func:`true_objective`: the one measure that verification, the exact
 planner's judge and every evaluation use.
 
+:func:`verified_choice`: fly candidate plans and min-snap and keep, per set, the candidate with the
+lowest true objective among those that beat min-snap's and drift no further from their reference
+(else min-snap): the rule behind verify-before-commit.
+
 :func:`finalize`: a solve that fails, returns non-finite numbers, leaves A c = b or does not lower
 the objective below min-snap's returns min-snap with ``fallback`` true and a message.
 """
@@ -46,6 +50,28 @@ def fly_noiseless(C: np.ndarray, durations: np.ndarray, loop, rho_bar: float):
     d = np.asarray(durations, float)
     d = d if len(d) == len(C) else np.repeat(d, len(C), axis=0)
     return rollout(spline.vector_to_coefficients(C, d.shape[1]), d, loop, None, (float(rho_bar),), SUMMARY_ONLY)
+
+
+def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_bar: float, weight: float) -> dict:
+    """Judge candidates (K, B, n_c), K per set, against min-snap by noiseless flights (one batch).
+
+    Per set, the kept candidate has the lowest true objective among those with a true objective
+    below min-snap's and a position error no larger than min-snap's (the evaluation metric: a plan
+    with less velocity or yaw error can still drift further from its reference); where none
+    qualifies, min-snap is kept. Returns a dict of arrays: ``C`` (B, n_c) the kept plans, ``kept``
+    (B,) the candidate's index or -1 for min-snap, and (K + 1, B) each, the candidates' then
+    min-snap's (last row) ``true_objective``, ``true_cost`` (cost(rho_bar)) and ``position_error``
+    (m^2, summed over the 100 Hz samples).
+    """
+    K, B, _ = candidates.shape
+    rows = np.concatenate([candidates.reshape(K * B, -1), problem.c0])
+    sets = np.concatenate([np.tile(np.arange(B), K), np.arange(B)])
+    true, _, flights = true_objective(problem.take(sets), rows, loop, rho_bar, weight)
+    J, cost, err = (a.reshape(K + 1, B) for a in (true, flights.labels[:, 0], flights.position_error))
+    better = (J[:K] < J[K]) & (err[:K] <= err[K])
+    kept = np.where(better.any(axis=0), np.where(better, J[:K], np.inf).argmin(axis=0), -1)
+    return {"C": np.where((kept >= 0)[:, None], candidates[np.maximum(kept, 0), np.arange(B)], problem.c0), "kept": kept,
+            "true_objective": J, "true_cost": cost, "position_error": err}
 
 
 def new_info(B: int) -> dict:
