@@ -76,6 +76,8 @@ def _build_parser() -> argparse.ArgumentParser:
     co.add_argument("--controller", choices=CONTROLLERS, default="se3")
     co.add_argument("--references", choices=("paper", "planner-aware"), default="paper",
                     help="min-snap references only (the paper's) or also where the planners look (ours)")
+    co.add_argument("--gradients", action="store_true",
+                    help="also record each label's null-space gradient (noiseless flights only: --motor-noise 0)")
     co.add_argument("--quiet", action="store_true", help="no progress bar")
 
     tr = sub.add_parser("train", help="fit the tracking-cost network to a dataset")
@@ -83,10 +85,12 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--rho-bar", type=_finite_float, required=True, help="which label to fit")
     tr.add_argument("--epochs", type=int, default=None, help="default: 1000 (paper), 200 (planner-aware)")
     tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--hidden", default="100,100,20", help="hidden layer sizes, comma-separated")
+    tr.add_argument("--hidden", default=None, help="hidden layer sizes, comma-separated (default: 100,100,20 (paper), 256,256,64 (planner-aware))")
+    tr.add_argument("--gradient-weight", type=_finite_float, default=None,
+                    help="weight of the null-space gradient fit (default: 0 (paper), 1 (planner-aware); needs a dataset collected with --gradients)")
     tr.add_argument("--activation", default="relu", help="relu, softplus or tanh")
     tr.add_argument("--recipe", choices=("paper", "planner-aware"), default="paper",
-                    help="the paper's training (SGD) or ours (relative inputs, Adam, best validation epoch; 200 epochs unless --epochs)")
+                    help="the paper's training (SGD) or ours (relative inputs, Adam, best validation epoch, gradients fitted; 100 epochs unless --epochs)")
     tr.add_argument("--out", required=True, help="model folder to write")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -177,6 +181,7 @@ def _collect(args) -> None:
             closed_loop=ClosedLoop(get_vehicle(args.vehicle), args.controller), rho_bars=rho, motor_noise=args.motor_noise,
             sampler=SamplerConfig.test_set() if args.test_set else SamplerConfig(),
             references=PLANNER_AWARE_REFERENCES if args.references == "planner-aware" else PAPER_REFERENCES,
+            gradients=args.gradients,
         )
     except ValueError as exc:
         raise InputError(str(exc)) from None
@@ -194,14 +199,16 @@ def _train(args) -> None:
     from .learned.dataset import Dataset
     from .learned.training import PLANNER_AWARE_TRAINING, TrainConfig, train
 
-    try:
-        hidden = tuple(int(h) for h in args.hidden.split(","))
-    except ValueError:
-        raise InputError(f"--hidden takes comma-separated integers, got {args.hidden!r}") from None
     recipe = dict(PLANNER_AWARE_TRAINING) if args.recipe == "planner-aware" else {}
-    if args.epochs is not None:
-        recipe["epochs"] = args.epochs
-    config = TrainConfig(hidden=hidden, activation=args.activation, seed=args.seed, **recipe)
+    if args.hidden is not None:
+        try:
+            recipe["hidden"] = tuple(int(h) for h in args.hidden.split(","))
+        except ValueError:
+            raise InputError(f"--hidden takes comma-separated integers, got {args.hidden!r}") from None
+    for name in ("epochs", "gradient_weight"):
+        if getattr(args, name) is not None:
+            recipe[name] = getattr(args, name)
+    config = TrainConfig(activation=args.activation, seed=args.seed, **recipe)
     data = Dataset(args.dataset)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):

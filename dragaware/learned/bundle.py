@@ -4,8 +4,9 @@
   references, the crazyflie-paper preset's motor noise) and the paper's training (SGD, 1000
   epochs), into ``dragaware/data/models/paper/rho_<r>/``;
 * ``planner-aware`` (ours, the default models): 120,000 noiseless flights (seed 1) of references
-  where the planners look (:data:`~dragaware.learned.references.PLANNER_AWARE_REFERENCES`), inputs
-  relative to the first keyframe, Adam, the best validation epoch kept
+  where the planners look (:data:`~dragaware.learned.references.PLANNER_AWARE_REFERENCES`) with
+  their labels' null-space gradients, inputs relative to the first keyframe, a 256-256-64 network
+  fitting values and gradients by Adam, the best validation epoch kept
   (:data:`~dragaware.learned.training.PLANNER_AWARE_TRAINING`), and the default planning weight
   chosen on training-distribution sets (:func:`choose_weight`), into ``dragaware/data/models/rho_<r>/``.
 
@@ -35,7 +36,7 @@ from .references import PLANNER_AWARE_REFERENCES
 from .training import PLANNER_AWARE_TRAINING, TrainConfig, train
 
 RECIPES = ("planner-aware", "paper")
-WEIGHTS = (1e3, 3e3, 1e4, 3e4)  # candidates for a planner-aware model's default weight
+WEIGHTS = (1e3, 3e3, 1e4, 3e4, 1e5)  # candidates for a planner-aware model's default weight
 WEIGHT_SETS, WEIGHT_SEED = 200, 11  # training-distribution keyframe sets that choose it (not a test seed)
 
 
@@ -51,7 +52,8 @@ def model_dirname(rho_bar: float) -> str:
 def collect_config(recipe: str, n: int | None = None) -> CollectConfig:
     if recipe == "paper":
         return CollectConfig(n=n or 200_000, seed=0)
-    return CollectConfig(n=n or 120_000, seed=1, shard_size=2000, motor_noise=0.0, references=PLANNER_AWARE_REFERENCES)
+    return CollectConfig(n=n or 120_000, seed=1, shard_size=2000, motor_noise=0.0, references=PLANNER_AWARE_REFERENCES,
+                         gradients=True)
 
 
 def train_config(recipe: str, epochs: int | None = None) -> TrainConfig:
@@ -62,27 +64,29 @@ def train_config(recipe: str, epochs: int | None = None) -> TrainConfig:
 
 
 def choose_weight(model, n: int = WEIGHT_SETS, seed: int = WEIGHT_SEED) -> dict:
-    """The weight in :data:`WEIGHTS` with the lowest median position error / min-snap's of PGD plans
-    (verified, noiseless) on n keyframe sets of the training distribution; the medians per weight."""
+    """The weight in :data:`WEIGHTS` with the lowest median position error / min-snap's of PGD plans,
+    verified as ``da.plan`` verifies them (the iterate kept by
+    :func:`~dragaware.planners.verdict.verified_choice`, noiseless), on n keyframe sets of the
+    training distribution; the medians per weight."""
     from .. import spline
     from ..planners import PGDOptions, planning_problem, solve_pgd
-    from ..planners.verdict import fly_noiseless, true_objective
+    from ..planners.verdict import verified_choice
     from .sampling import SamplerConfig, sample_keyframes
 
     kf = [sample_keyframes(SamplerConfig(), seed, i) for i in range(n)]
     pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
     problem = planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
     loop = model.closed_loop()
-    base = fly_noiseless(problem.c0, problem.durations, loop, 0.0).position_error
     medians = {}
     for w in WEIGHTS:
-        C, _ = solve_pgd(problem, model, w, PGDOptions())
-        better = true_objective(problem, C, loop, model.rho_bar, w)[0] < true_objective(problem, problem.c0, loop, model.rho_bar, w)[0]
-        C = np.where(better[:, None], C, problem.c0)
-        medians[f"{w:g}"] = float(np.median(fly_noiseless(C, problem.durations, loop, 0.0).position_error / base))
+        _, info = solve_pgd(problem, model, w, PGDOptions())
+        v = verified_choice(problem, info["path"][1:], loop, model.rho_bar, w)
+        err = v["position_error"]
+        kept = np.where(v["kept"] >= 0, v["kept"], len(err) - 1)
+        medians[f"{w:g}"] = float(np.median(err[kept, np.arange(problem.B)] / err[-1]))
     best = min(medians, key=medians.get)
     return {"weight": float(best), "median_ratio_per_weight": medians, "sets": n, "seed": seed,
-            "distribution": "training (yaw keyframes too)", "planner": "pgd, 30 iterations, verified"}
+            "distribution": "training (yaw keyframes too)", "planner": "pgd, 30 iterations, verified (best iterate)"}
 
 
 def _train_one(dataset_dir: str, rho_bar: float, recipe: str, epochs: int | None, out: str) -> float:

@@ -48,6 +48,10 @@ class CollectConfig:
         degree: polynomial degree of the min-snap references.
         references: which reference each flight flies (:mod:`dragaware.learned.references`;
             default the paper's, min-snap only).
+        gradients: also record each label's gradient with respect to the decision vector,
+            projected onto the null space of A c = b (the directions the planners move in), from
+            the compiled adjoint of the noiseless flight (:mod:`dragaware.sim.adjoint`), so
+            noiseless datasets only.
     """
 
     n: int
@@ -59,6 +63,7 @@ class CollectConfig:
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     degree: int = 7
     references: ReferenceRecipe = PAPER_REFERENCES
+    gradients: bool = False
 
     def __post_init__(self):
         if self.n < 1 or self.shard_size < 1:
@@ -68,6 +73,8 @@ class CollectConfig:
         if not (math.isfinite(self.motor_noise) and self.motor_noise >= 0):
             raise ValueError("motor noise must be finite and non-negative")
         object.__setattr__(self, "rho_bars", tuple(float(r) for r in self.rho_bars))
+        if self.gradients and self.motor_noise != 0:
+            raise ValueError("gradients are those of the noiseless flight: collect them with motor noise 0")
 
     @property
     def n_shards(self) -> int:
@@ -89,7 +96,13 @@ class CollectConfig:
         }
         if not self.references.is_paper:  # the paper's datasets keep the manifest they always had
             out["references"] = self.references.to_dict()
+        if self.gradients:  # datasets without them keep the manifest they always had
+            out["gradients"] = GRADIENTS
         return out
+
+
+GRADIENTS = ("d label / d c per rho_bar (rows as labels), projected onto the null space of A c = b "
+             "(the Euclidean projector), of the noiseless flight, by the compiled adjoint")
 
 
 def shard_dtype(config: CollectConfig) -> np.dtype:
@@ -107,6 +120,8 @@ def shard_dtype(config: CollectConfig) -> np.dtype:
     ]
     if not config.references.is_paper:
         fields.append(("reference", "i1"))  # index into references.KINDS
+    if config.gradients:
+        fields.append(("gradients", "<f8", (len(config.rho_bars), 4 * m * nc)))
     return np.dtype(fields)
 
 
@@ -116,11 +131,12 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     if len(flights) == 0:
         raise ValueError(f"shard {index} is out of range (n_shards = {config.n_shards})")
     points, yaw, durations, C = sample_plans(config.sampler, config.seed, flights, config.degree)
-    kind = None
-    if not config.references.is_paper:
+    kind = problem = None
+    if not config.references.is_paper or config.gradients:
         from ..planners.problem import planning_problem
 
         problem = planning_problem(points, yaw, durations, config.degree)
+    if not config.references.is_paper:
         vectors, kind = references(config.references, problem, config.seed, flights, config.closed_loop, threads)
         C = spline.vector_to_coefficients(vectors, config.n_segments, config.degree)
     result = rollout(C, durations, config.closed_loop, MotorNoise(config.motor_noise, config.seed, flights),
@@ -136,10 +152,27 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     out["crashed"] = result.crashed
     if kind is not None:
         out["reference"] = kind
-    for name in ("vector", "labels", "position_error", "saturated_fraction", "durations", "keyframes"):
+    if config.gradients:
+        out["gradients"] = _label_gradients(config, problem, out["vector"], durations, result.labels, threads)
+    for name in ("vector", "labels", "position_error", "saturated_fraction", "durations", "keyframes") + (
+            ("gradients",) if config.gradients else ()):
         if not np.isfinite(out[name]).all():
             raise RuntimeError(f"shard {index}: non-finite {name} (a bug: labels are finite by construction)")
     return out
+
+
+def _label_gradients(config: CollectConfig, problem, vectors, durations, labels, threads) -> np.ndarray:
+    """(B, n_rho, n_c): each label's gradient projected onto null(A). The cost is affine in rho_bar,
+    so two adjoint passes (rho_bar 0 and 1) give every label's."""
+    from ..sim.adjoint import flight_gradients
+
+    fg = flight_gradients(config.closed_loop, config.degree)
+    g0, g1 = (fg(vectors, durations, r, threads) for r in (0.0, 1.0))
+    for k, rho in enumerate(config.rho_bars):  # the adjoint flies the simulator's own step
+        if not np.allclose(g0.value + rho * (g1.value - g0.value), labels[:, k], rtol=1e-10, atol=0):
+            raise RuntimeError("the adjoint's flight differs from the simulator's (a bug)")
+    grads = g0.gradient[:, None] + np.asarray(config.rho_bars)[None, :, None] * (g1.gradient - g0.gradient)[:, None]
+    return np.einsum("bij,bkj->bki", problem.P, grads)
 
 
 def threads_per_worker(workers: int) -> int:

@@ -108,7 +108,9 @@ class Dataset:
     Attributes (n flights): ``vectors`` (n, 4 m (deg+1)) decision vectors ordered as
     ``Plan.vector()``; ``durations`` (n, m) s; ``keyframes`` (n, m+1, 4) x, y, z (m), yaw (rad);
     ``labels`` (n, len(rho_bars)); ``position_error`` (n,) m^2 s; ``saturated_fraction`` (n,);
-    ``crashed`` (n,) bool; ``index`` (n,) flight indices. ``configuration`` is the manifest's.
+    ``crashed`` (n,) bool; ``index`` (n,) flight indices; ``gradients`` (n, len(rho_bars), n_c) each
+    label's gradient projected onto the null space of A c = b, or None where not collected.
+    ``configuration`` is the manifest's.
     """
 
     def __init__(self, path, verify: bool = True):
@@ -143,6 +145,7 @@ class Dataset:
         self.saturated_fraction = field("saturated_fraction")
         self.crashed = field("crashed")
         self.rho_bars = tuple(self.configuration["rho_bars"])
+        self.gradients = field("gradients") if "gradients" in data.dtype.names else None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -154,10 +157,19 @@ class Dataset:
 
     def cost(self, rho_bar: float) -> np.ndarray:
         """Labels cost(rho_bar), (n,)."""
+        return self.labels[:, self._rho(rho_bar)]
+
+    def cost_gradient(self, rho_bar: float) -> np.ndarray:
+        """(n, n_c) the gradients of cost(rho_bar) projected onto null(A); an error where not collected."""
+        if self.gradients is None:
+            raise InputError(f"dataset {str(self.path)!r} holds no gradients (collect with --gradients)")
+        return self.gradients[:, self._rho(rho_bar)]
+
+    def _rho(self, rho_bar: float) -> int:
         from ..sim.rollout import rho_index
 
         try:
-            return self.labels[:, rho_index(self.rho_bars, rho_bar)]
+            return rho_index(self.rho_bars, rho_bar)
         except ValueError as exc:
             raise InputError(str(exc)) from None
 

@@ -6,11 +6,18 @@ target is the standardised log cost (labels span orders of magnitude); the loss 
 error. Everything runs in float64 on one CPU thread with torch's deterministic algorithms, so the
 same dataset, seed and settings give the same weights.
 
-:data:`PLANNER_AWARE_TRAINING` is ours (chosen by measurement, see the results README): inputs
-relative to the first keyframe (the tracking cost does not depend on where in space a flight
-happens), Adam with a cosine learning-rate decay, and the weights of the epoch with the lowest
-validation loss kept. The input map and the standardisation are folded into the first layer when
-training ends, so the model file, ``predict`` and ``to_casadi()`` are those of any model.
+:data:`PLANNER_AWARE_TRAINING` is ours (chosen by measurement, see the README): inputs relative to
+the first keyframe (the tracking cost does not depend on where in space a flight happens), a wider
+network (256, 256, 64), Adam with a cosine learning-rate decay, the weights of the epoch with the
+lowest validation loss kept, and the labels' gradients fitted beside their values
+(``gradient_weight``; a dataset collected with ``gradients``): the planners follow the network's
+gradient along the null space of A c = b, which values alone leave to extrapolation. The gradient
+term is the mean squared error of d(standardised log cost)/dz along the planning problem's
+null-space basis N (c = c_flight + N z), over the mean square of the targets; the targets are
+clipped at their 99th percentile per direction and crashed flights left out of it.
+
+The input map and the standardisation are folded into the first layer when training ends, so the
+model file, ``predict`` and ``to_casadi()`` are those of any model.
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ class TrainConfig:
     input_map: str = "coefficients"  # or "relative": positions relative to the first keyframe
     optimizer: str = "sgd"  # or "adam" (with a cosine decay of the learning rate to 0)
     keep_best: bool = False  # keep the weights of the epoch with the lowest validation loss
+    gradient_weight: float = 0.0  # > 0: also fit the labels' null-space gradients (a dataset collected with them)
 
     def __post_init__(self):
         if self.activation not in ACTIVATIONS:
@@ -55,12 +63,19 @@ class TrainConfig:
             raise InputError("epochs, batch size and hidden layer sizes must be positive")
         if not 0 < self.validation_fraction < 1:
             raise InputError("the validation fraction must lie strictly between 0 and 1")
+        if not (np.isfinite(self.gradient_weight) and self.gradient_weight >= 0):
+            raise InputError("the gradient weight must be a finite non-negative number")
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
         d["optimizer"] = "SGD with momentum" if self.optimizer == "sgd" else "Adam, cosine learning-rate decay"
         d["loss"] = "mean squared error of standardised log cost"
+        if self.gradient_weight > 0:
+            d["loss"] += (" + gradient_weight * mean squared error of its derivatives along the null-space basis of "
+                          "A c = b, over their mean square (derivatives clipped at their 99th percentile per direction)")
+        else:
+            del d["gradient_weight"]  # models trained without it keep the metadata they always had
         return d
 
 
@@ -81,7 +96,24 @@ def input_map_matrix(name: str, segments: int, degree: int) -> np.ndarray:
     return T
 
 
-PLANNER_AWARE_TRAINING = dict(input_map="relative", optimizer="adam", keep_best=True, epochs=200)
+PLANNER_AWARE_TRAINING = dict(input_map="relative", optimizer="adam", keep_best=True, epochs=100, hidden=(256, 256, 64),
+                              gradient_weight=1.0)
+
+
+def null_space_targets(dataset: Dataset, rho_bar: float, T: np.ndarray, std: np.ndarray, y_std: float, chunk: int = 5000):
+    """(M, G): per flight, M (n, n_c, n_free) the derivative of the standardised network input along
+    the planning problem's null-space basis N (x = (T c - mean) / std, c = c_flight + N z), and G
+    (n, n_free) the standardised log label's derivative along it, (N' grad cost) / (cost y_std)."""
+    from ..planners.problem import planning_problem
+
+    kf, d = dataset.keyframes, dataset.durations
+    grad = dataset.cost_gradient(rho_bar) / dataset.cost(rho_bar)[:, None] / y_std
+    M, G = [], []
+    for s in range(0, len(dataset), chunk):
+        N = planning_problem(kf[s:s + chunk, :, :3], kf[s:s + chunk, :, 3], d[s:s + chunk]).N
+        M.append(np.einsum("i,ij,bjk->bik", 1.0 / std, T, N))
+        G.append(np.einsum("bi,bik->bk", grad[s:s + chunk], N))
+    return np.concatenate(M), np.concatenate(G)
 
 
 def _network(torch, sizes, activation):
@@ -130,6 +162,25 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
         X = torch.from_numpy((X_all - mean) / std)
         Y = torch.from_numpy((y_all - y_mean) / y_std)[:, None]
         tr, va = torch.from_numpy(train_idx), torch.from_numpy(val_idx)
+        lam = config.gradient_weight
+        if lam > 0:
+            M_all, G_all = null_space_targets(dataset, rho_bar, T, std, y_std)
+            fit = ~dataset.crashed  # the crash rule's gradient says little about a flyable reference
+            clip = np.quantile(np.abs(G_all[train_idx][fit[train_idx]]), 0.99, axis=0)
+            G_all = np.clip(G_all, -clip, clip)
+            g_scale = float(np.mean(G_all[train_idx][fit[train_idx]] ** 2)) or 1.0
+            Mt, Gt, fit_t = torch.from_numpy(M_all), torch.from_numpy(G_all), torch.from_numpy(fit.astype(float))[:, None]
+
+        def losses(idx, create_graph):
+            """(value loss, gradient loss) on the flights idx."""
+            x = X[idx].clone().requires_grad_(lam > 0)
+            out = net(x)
+            value_loss = torch.nn.functional.mse_loss(out, Y[idx])
+            if lam == 0:
+                return value_loss, torch.zeros(())
+            gx = torch.autograd.grad(out.sum(), x, create_graph=create_graph)[0]
+            dz = torch.einsum("bi,bik->bk", gx, Mt[idx])
+            return value_loss, (((dz - Gt[idx]) ** 2) * fit_t[idx]).mean() / g_scale
         if config.optimizer == "sgd":
             opt = torch.optim.SGD(net.parameters(), lr=config.learning_rate, momentum=config.momentum)
             schedule = None
@@ -153,14 +204,18 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
             for s in range(0, len(order), config.batch_size):
                 idx = order[s:s + config.batch_size]
                 opt.zero_grad(set_to_none=True)
-                loss = torch.nn.functional.mse_loss(net(X[idx]), Y[idx])
+                value_loss, gradient_loss = losses(idx, True)
+                loss = value_loss + lam * gradient_loss
                 loss.backward()
                 opt.step()
                 total += float(loss.detach()) * len(idx)
             if schedule is not None:
                 schedule.step()
-            with torch.no_grad():
-                val = float(torch.nn.functional.mse_loss(net(X[va]), Y[va]))
+            value_loss, gradient_loss = losses(va, False)
+            val = float(value_loss.detach()) + lam * float(gradient_loss.detach())
+            if lam > 0:
+                history.setdefault("validation_value_loss", []).append(float(value_loss.detach()))
+                history.setdefault("validation_gradient_loss", []).append(float(gradient_loss.detach()))
             if not np.isfinite(total) or not np.isfinite(val):
                 raise InputError("training diverged (non-finite loss); lower the learning rate")
             if config.keep_best and val < best_val:
