@@ -7,6 +7,7 @@ themselves (:mod:`dragaware.planners`) never import the learned models.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -142,6 +143,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     d = spline.time_allocation(kf.points, kf.v_avg)
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
+    if verify is not None and not isinstance(verify, (bool, np.bool_)):
+        raise InputError(f"verify must be True, False or None, got {verify!r}")
     if verify is None:
         verify = spec.penalty == "learned"
     if optimizer is not None and planner != "exact":
@@ -224,12 +227,26 @@ def load_model(model=None):
 
     if isinstance(model, TrackingCostModel):
         return model
-    path = Path(bundled_model(0.0) if model is None else _bundled_name(model) or model).resolve()
-    key = (str(path), (path / "weights.npz").stat().st_mtime_ns if (path / "weights.npz").exists() else None)
+    if model is not None and not isinstance(model, (str, os.PathLike)):
+        raise InputError(f"model must be a model folder, a bundled model's name or a TrackingCostModel, got {type(model).__name__}")
+    try:
+        path = Path(bundled_model(0.0) if model is None else _bundled_name(model) or model).resolve()
+        key = (str(path), *(_stamp(path / name) for name in ("model.json", "weights.npz")))
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop (Python 3.11)
+        raise InputError(f"cannot open model folder {str(model)!r}: {exc}") from None
     if key not in _MODELS:
         _MODELS[key] = TrackingCostModel.load(path)
         _MODELS[key].meta.setdefault("path", str(path))
     return _MODELS[key]
+
+
+def _stamp(path: Path):
+    """(mtime, size) of a file, or None: a cached model is reloaded once either file changes."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return None
+    return st.st_mtime_ns, st.st_size
 
 
 def _bundled_name(model):
@@ -249,10 +266,15 @@ def _bundled_name(model):
     return bundled_model(rho_bar, recipes[prefix])
 
 
+MAX_WEIGHT = 1e12
+
+
 def _weight(weight, default: float) -> float:
     w = default if weight is None else weight
     if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
         raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
+    if w > MAX_WEIGHT:
+        raise InputError(f"the weight must be at most {MAX_WEIGHT:g} (the penalty would swamp the snap cost in rounding), got {w:g}")
     return float(w)
 
 
@@ -352,16 +374,42 @@ class Rollout:
         io.write_files(outputs, inputs)
 
 
+def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
+    """Refuse, before the simulator allocates, a plan longer than keyframes.MAX_FLIGHT_S or whose
+    reference (position to snap, sampled in every segment) is non-finite or leaves
+    keyframes.MAX_COORDINATE_M of the origin by more than a factor 10."""
+    from .keyframes import MAX_COORDINATE_M, MAX_FLIGHT_S
+
+    if not plan.duration <= MAX_FLIGHT_S:
+        raise InputError(f"the plan lasts {plan.duration:.4g} s; at most {MAX_FLIGHT_S:g} s is flown")
+    tau = np.linspace(0.0, 1.0, samples_per_segment)
+    with np.errstate(all="ignore"):
+        for order in range(5):
+            t = (plan.t_keyframes[:-1, None] + plan.durations[:, None] * tau).ravel()
+            values = plan.evaluate(t, order)
+            if not np.isfinite(values).all():
+                raise InputError(f"the plan's reference (derivative {order}) is not finite; it cannot be flown")
+            if order == 0 and np.abs(values[:, :3]).max() > 10 * MAX_COORDINATE_M:
+                raise InputError(f"the plan's reference leaves {10 * MAX_COORDINATE_M:g} m of the origin; it cannot be flown")
+
+
 def simulate(plan: Plan, controller="se3", motor_noise: float | None = 0.0, seed: int = 0,
              vehicle="crazyflie-paper", backend: str = "auto") -> Rollout:
     """Fly a plan closed-loop at 100 Hz. ``controller``: a Controller (``da.SE3(gains=...)``) or
     ``se3`` / ``se3-drag``; ``motor_noise`` in rad/s (None: the vehicle preset's value)."""
+    if not isinstance(plan, Plan):
+        raise InputError(f"simulate flies a Plan (from da.plan or da.Plan.load), got {type(plan).__name__}")
     try:
         loop = ClosedLoop(get_vehicle(vehicle), get_controller(controller))
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    if isinstance(motor_noise, bool) or not (motor_noise is None or isinstance(motor_noise, (int, float, np.integer, np.floating))):
+        raise InputError(f"motor noise must be a number (rad/s) or None, got {motor_noise!r}")
     noise = loop.vehicle.motor_noise_std if motor_noise is None else float(motor_noise)
     if not math.isfinite(noise) or noise < 0:
         raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"the seed must be a non-negative integer, got {seed!r}")
+    check_flyable(plan)
     batch = rollout(plan.coefficients, plan.durations, loop, MotorNoise(noise, seed), options=RolloutOptions(backend=backend))
     return Rollout(plan, batch, loop, noise, seed)

@@ -30,6 +30,7 @@ LOG_COLUMNS = (
 ).split(",")
 
 
+MAX_INPUT_BYTES = 64 * 2**20  # a keyframe, plan or model.json file is far smaller
 NAME_MAX = 255  # bytes in one file name on the usual file systems
 _TEMP_EXTRA = 24  # the temporary name's prefix and suffix around the target's name
 
@@ -119,6 +120,10 @@ def write_json(path, obj, inputs=()) -> Path:
 def read_json(path, what: str) -> dict:
     """A JSON object from path, or one clear InputError."""
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block, a device never end
+            raise InputError(f"{what} file {str(path)!r} is not a regular file")
+        if os.stat(path).st_size > MAX_INPUT_BYTES:
+            raise InputError(f"{what} file {str(path)!r} is larger than {MAX_INPUT_BYTES // 2**20} MiB")
         text = Path(path).read_text()
     except FileNotFoundError:
         raise InputError(f"{what} file {str(path)!r} not found") from None
@@ -128,6 +133,8 @@ def read_json(path, what: str) -> dict:
         obj = json.loads(text, parse_constant=lambda c: float("nan"))
     except json.JSONDecodeError as exc:
         raise InputError(f"{what} file {str(path)!r} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except RecursionError:
+        raise InputError(f"{what} file {str(path)!r} is nested too deeply to be a {what} file") from None
     if not isinstance(obj, dict):
         raise InputError(f"{what} file {str(path)!r} must hold a JSON object")
     return obj

@@ -1,8 +1,15 @@
-"""Keyframes: validation at the boundary, and the documented minimum spacing.
+"""Keyframes: validation at the boundary, and the documented limits.
 
 Consecutive keyframes must be at least ``MIN_KEYFRAME_SPACING_M`` = 0.01 m apart: time allocation
 gives each segment |w_{i+1} - w_i| / v_avg seconds, so coincident keyframes would give a segment of
 zero duration. Keyframes are never dropped silently; a set that breaks a rule is refused.
+
+Limits on the work one request may ask for, checked before anything is allocated: at most
+``MAX_KEYFRAMES`` keyframes (the planners' dense systems grow with the square of their number),
+coordinates within ``MAX_COORDINATE_M`` of the origin, yaw within ``MAX_YAW_RAD``, an average speed
+in [``MIN_V_AVG``, ``MAX_V_AVG``] and a whole flight of at most ``MAX_FLIGHT_S`` (the simulator
+keeps every 100 Hz sample). Coordinates are numbers: strings, booleans and complex numbers are
+refused, not converted.
 """
 
 from __future__ import annotations
@@ -14,6 +21,11 @@ import numpy as np
 from .errors import InputError
 
 MIN_KEYFRAME_SPACING_M = 0.01
+MAX_KEYFRAMES = 100
+MAX_COORDINATE_M = 1e4
+MAX_YAW_RAD = 1e3
+MIN_V_AVG, MAX_V_AVG = 1e-2, 1e2  # m/s
+MAX_FLIGHT_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -25,11 +37,26 @@ class Keyframes:
     v_avg: float
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
 def _finite_array(value, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be numbers") from None
+    """value as a float array, or one InputError: only real numbers (no strings, booleans, complex)."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "iuf":
+            raise InputError(f"{name} must be real numbers, got an array of {value.dtype}")
+        arr = value.astype(np.float64)
+    else:
+        try:
+            obj = np.asarray(value, dtype=object)
+        except (ValueError, RecursionError):
+            raise InputError(f"{name} must be a list of numbers of one shape") from None
+        if obj.size > 4 * MAX_KEYFRAMES or obj.ndim > 2:
+            raise InputError(f"{name} must be a list of at most {MAX_KEYFRAMES} keyframes")
+        if not all(_is_number(v) for v in obj.ravel()):
+            raise InputError(f"{name} must be real numbers (no strings, booleans, lists of another length or complex numbers)")
+        arr = obj.astype(np.float64)
     if not np.isfinite(arr).all():
         raise InputError(f"{name} contains a non-finite number")
     return arr
@@ -44,6 +71,10 @@ def validate_keyframes(points, yaw=None, v_avg=2.0) -> Keyframes:
         raise InputError(f"points must be a list of [x, y, z] keyframes, got shape {pts.shape}")
     if len(pts) < 2:
         raise InputError(f"at least 2 keyframes are needed, got {len(pts)}")
+    if len(pts) > MAX_KEYFRAMES:
+        raise InputError(f"at most {MAX_KEYFRAMES} keyframes are planned at once, got {len(pts)}")
+    if np.abs(pts).max() > MAX_COORDINATE_M:
+        raise InputError(f"keyframe coordinates must lie within {MAX_COORDINATE_M:g} m of the origin")
     if yaw is None:
         yaw_arr = np.zeros(len(pts))
     else:
@@ -52,17 +83,21 @@ def validate_keyframes(points, yaw=None, v_avg=2.0) -> Keyframes:
         yaw_arr = _finite_array(yaw, "yaw")
         if yaw_arr.shape != (len(pts),):
             raise InputError(f"yaw must have one angle per keyframe ({len(pts)}), got shape {yaw_arr.shape}")
-    if isinstance(v_avg, bool) or not isinstance(v_avg, (int, float, np.floating, np.integer)):
+        if np.abs(yaw_arr).max() > MAX_YAW_RAD:
+            raise InputError(f"yaw angles must lie within {MAX_YAW_RAD:g} rad")
+    if not _is_number(v_avg):
         raise InputError("v_avg must be a number")
     v = float(v_avg)
-    if not np.isfinite(v) or v <= 0:
-        raise InputError(f"v_avg must be finite and positive, got {v_avg}")
+    if not (np.isfinite(v) and MIN_V_AVG <= v <= MAX_V_AVG):
+        raise InputError(f"v_avg must lie in [{MIN_V_AVG:g}, {MAX_V_AVG:g}] m/s, got {v_avg:g}")
     gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    close = np.flatnonzero(gaps < MIN_KEYFRAME_SPACING_M)
+    close = np.flatnonzero(gaps < MIN_KEYFRAME_SPACING_M * (1 - 1e-9))  # 0.01 m typed is 0.01 m, whatever the rounding
     if close.size:
         i = int(close[0])
         raise InputError(
-            f"keyframes {i} and {i + 1} are {gaps[i]:.3g} m apart; consecutive keyframes must be at least "
+            f"keyframes {i} and {i + 1} are {gaps[i]:.6g} m apart; consecutive keyframes must be at least "
             f"{MIN_KEYFRAME_SPACING_M} m apart (time is allocated by distance)"
         )
+    if gaps.sum() / v > MAX_FLIGHT_S:
+        raise InputError(f"the flight would last {gaps.sum() / v:.4g} s at {v:g} m/s; at most {MAX_FLIGHT_S:g} s is planned")
     return Keyframes(pts, yaw_arr, v)

@@ -31,6 +31,8 @@ from .references import PAPER_REFERENCES, ReferenceRecipe, references
 from .sampling import SamplerConfig, sample_plans
 
 FORMAT = "dragaware.dataset/1"
+MAX_FLIGHTS = 100_000_000
+MAX_RHO_BAR = 1e6
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,12 @@ class CollectConfig:
     def __post_init__(self):
         if self.n < 1 or self.shard_size < 1:
             raise ValueError("n and shard_size must be positive")
+        if self.n > MAX_FLIGHTS:
+            raise ValueError(f"at most {MAX_FLIGHTS:,} flights are collected into one dataset, got {self.n:,}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"the seed must be a non-negative integer, got {self.seed!r}")
+        if not all(math.isfinite(r) and 0 <= r <= MAX_RHO_BAR for r in self.rho_bars):
+            raise ValueError(f"rho_bar values must lie in [0, {MAX_RHO_BAR:g}]")
         if self.motor_noise is None:
             object.__setattr__(self, "motor_noise", float(self.closed_loop.vehicle.motor_noise_std))
         if not (math.isfinite(self.motor_noise) and self.motor_noise >= 0):
@@ -193,11 +201,18 @@ def collect(config: CollectConfig, folder, workers: int = 1, progress: bool = Tr
 
 
 def _collect(config: CollectConfig, folder, workers: int, progress: bool, client) -> "ds.Dataset":
+    if not str(folder):
+        raise InputError("the dataset folder name is empty")
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create dataset folder {str(folder)!r}: {exc}") from None
+    with ds.exclusive(folder):
+        return _collect_locked(config, folder, workers, progress, client)
+
+
+def _collect_locked(config: CollectConfig, folder: Path, workers: int, progress: bool, client) -> "ds.Dataset":
     cfg = json.loads(json.dumps(config.to_dict()))
     existing = ds.read_manifest(folder)
     if existing is None and any(folder.glob("shard_*.npy")):

@@ -15,10 +15,13 @@ finished shard; it holds nothing that depends on time or machine.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io as _io
 import json
 import os
+import socket
+import time
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +95,34 @@ def verified_shards(folder: Path, existing: dict) -> dict[int, dict]:
         if path.exists() and sha256_file(path) == entry["sha256"]:
             good[int(entry["index"])] = {k: entry[k] for k in ("file", "sha256", "n")}
     return good
+
+
+LOCK = ".collect.lock"
+
+
+@contextlib.contextmanager
+def exclusive(folder: Path):
+    """Hold the folder's collect lock (an flock on ``.collect.lock``, released by the kernel when the
+    process ends, even by kill -9) for the block; a second collect into the folder is refused at once,
+    naming the process that holds it (written into the lock file, emptied on release)."""
+    import fcntl
+
+    path = Path(folder) / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+            raise InputError(f"{str(folder)!r} is being collected into by {holder}; wait for it or use another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}".encode(), 0)
+        try:
+            yield
+        finally:
+            os.ftruncate(fd, 0)  # a finished folder holds the same bytes whoever collected it
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 def remove_stale_temporaries(folder: Path) -> None:

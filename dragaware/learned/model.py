@@ -7,8 +7,10 @@
 
 The paper's network is 96 -> 100 -> 100 -> 20 -> 1 with ReLU. A model folder holds ``weights.npz``
 (plain arrays, read with ``allow_pickle=False``) and ``model.json`` (everything needed to use the
-model safely, with the sha256 of the weights file). Loading verifies format and hash; a model is
-used only for the problem it was trained on (:meth:`TrackingCostModel.check_fits`).
+model safely, with the sha256 of the weights file and ``model_sha256``, one digest over model.json's
+other fields and the weights, :func:`model_digest`). Loading verifies the format, both digests and
+every field the network is built from (shapes, finite numbers, positive spreads); a model is used
+only for the problem it was trained on (:meth:`TrackingCostModel.check_fits`).
 
 The layers are written once (:meth:`TrackingCostModel.log_cost`) over two backends: float64 NumPy
 for ``predict`` and CasADi for ``to_casadi`` (:mod:`dragaware.learned.to_casadi`); the activations
@@ -22,16 +24,19 @@ import hashlib
 import io as _io
 import json
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
-from ..io import write_json
+from ..io import write_files
 from .activations import ACTIVATIONS, get_activation
 
 MODEL_FORMAT = "dragaware.model/1"
+DIGEST = "model_sha256"
+MAX_LOG_COST = 1e3  # |output_mean|: log cost labels lie far inside
 WEIGHTS = "weights.npz"
 META = "model.json"
 DEFAULT_SMOOTHING = 100.0  # softplus beta for a ReLU network in second-order solvers (IPOPT)
@@ -168,17 +173,25 @@ class TrackingCostModel:
     # -- files -------------------------------------------------------------------------------------
 
     def save(self, folder) -> Path:
-        """Write weights.npz and model.json into folder (each atomically)."""
+        """Write weights.npz and model.json into folder (each atomically, weights first)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         arrays = {"input_mean": self.input_mean, "input_std": self.input_std}
         for k, (W, b) in enumerate(self.weights):
             arrays[f"W{k}"], arrays[f"b{k}"] = W, b
         data = _npz_bytes(arrays)
-        tmp = folder / f".{WEIGHTS}.tmp"
-        tmp.write_bytes(data)
-        os.replace(tmp, folder / WEIGHTS)
-        meta = dict(self.meta)
+        fd, tmp = tempfile.mkstemp(prefix=f".{WEIGHTS}.", suffix=".tmp", dir=folder)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, folder / WEIGHTS)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        meta = {k: v for k, v in self.meta.items() if k not in ("path", DIGEST)}
         meta.update({
             "format": MODEL_FORMAT,
             "weights_file": WEIGHTS,
@@ -190,42 +203,89 @@ class TrackingCostModel:
                               "output_mean": self.output_mean, "output_std": self.output_std},
             "output_transform": "cost = exp(network * output_std + output_mean)",
         })
-        write_json(folder / META, meta)
+        meta[DIGEST] = model_digest(meta, data)
+        write_files([(folder / META, json.dumps(meta, indent=2, allow_nan=False) + "\n")])
         self.meta = meta
         return folder
 
     @classmethod
-    def load(cls, folder) -> "TrackingCostModel":
-        """Load a model folder, verifying its format and the sha256 of its weights."""
+    def load(cls, folder, allow_unstamped: bool = False) -> "TrackingCostModel":
+        """Load a model folder, verifying its format, its digests and its fields (module doc).
+        ``allow_unstamped``: accept a model.json without ``model_sha256`` (written before it existed;
+        the weights' sha256 is still checked), so that it can be saved again with one."""
         folder = Path(folder)
+        where = f"model folder {str(folder)!r}"
         try:
-            meta = json.loads((folder / META).read_text())
+            raw = (folder / META).read_bytes()
+            meta = json.loads(raw.decode("utf-8"))
         except FileNotFoundError:
             raise InputError(f"{str(folder)!r} is not a model folder ({META} not found)") from None
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"cannot read {folder / META}: {exc}") from None
+        except (OSError, ValueError, RecursionError) as exc:  # ValueError: bad JSON or bytes not UTF-8
+            raise InputError(f"cannot read {where}: {META} is unreadable ({type(exc).__name__})") from None
         if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
             raise InputError(f"{folder / META} is not a {MODEL_FORMAT} file")
-        path = folder / meta.get("weights_file", WEIGHTS)
+        if meta.get("weights_file", WEIGHTS) != WEIGHTS:
+            raise InputError(f"{where}: weights_file must be {WEIGHTS!r} in the model's own folder")
+        path = folder / WEIGHTS
         try:
             data = path.read_bytes()
         except OSError as exc:
-            raise InputError(f"cannot read model weights {path}: {exc}") from None
+            raise InputError(f"cannot read model weights {path}: {exc.strerror or exc}") from None
         if hashlib.sha256(data).hexdigest() != meta.get("weights_sha256"):
             raise InputError(f"model weights {path} do not match the sha256 in {META} (modified or corrupt)")
+        if DIGEST not in meta and not allow_unstamped:
+            raise InputError(f"{where} has no {DIGEST} (written by an older dragaware): load and save it again "
+                             "with TrackingCostModel.save after checking it, or retrain it")
+        if DIGEST in meta and model_digest(meta, data) != meta[DIGEST]:
+            raise InputError(f"{where}: {META} does not match its {DIGEST} (edited or corrupt)")
         try:
             with np.load(_io.BytesIO(data), allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-            n_layers = len(meta["layer_sizes"]) - 1
+            sizes = meta["layer_sizes"]
+            n_layers = len(sizes) - 1
             weights = [(arrays[f"W{k}"].astype(np.float64), arrays[f"b{k}"].astype(np.float64)) for k in range(n_layers)]
             norm = meta["normalisation"]
-            model = cls(weights, arrays["input_mean"], arrays["input_std"], float(norm["output_mean"]),
-                        float(norm["output_std"]), meta["activation"], meta)
-        except (KeyError, ValueError, TypeError) as exc:
-            raise InputError(f"model folder {str(folder)!r} is malformed: {exc}") from None
-        if model.activation not in ACTIVATIONS:
-            raise InputError(f"model folder {str(folder)!r} uses an unknown activation {model.activation!r}")
+            model = cls(weights, arrays["input_mean"].astype(np.float64), arrays["input_std"].astype(np.float64),
+                        float(norm["output_mean"]), float(norm["output_std"]), meta["activation"], meta)
+        except (KeyError, ValueError, TypeError, OSError, EOFError) as exc:
+            raise InputError(f"{where} is malformed: {type(exc).__name__} {exc}") from None
+        problem = model._schema_problem(sizes)
+        if problem:
+            raise InputError(f"{where} is malformed: {problem}")
         return model
+
+    def _schema_problem(self, sizes) -> str:
+        """What is wrong with the loaded fields, or an empty string."""
+        if self.activation not in ACTIVATIONS:
+            return f"unknown activation {self.activation!r}"
+        if not (isinstance(sizes, list) and len(sizes) >= 2 and all(isinstance(n, int) and n >= 1 for n in sizes)
+                and sizes[-1] == 1):
+            return "layer_sizes must be positive integers ending in 1"
+        for k, (W, b) in enumerate(self.weights):
+            if W.shape != (sizes[k + 1], sizes[k]) or b.shape != (sizes[k + 1],):
+                return f"layer {k} has shape {W.shape} / {b.shape}, not {(sizes[k + 1], sizes[k])} as layer_sizes says"
+        if self.input_mean.shape != (sizes[0],) or self.input_std.shape != (sizes[0],):
+            return f"input_mean and input_std must have {sizes[0]} entries"
+        arrays = [self.input_mean, self.input_std, *(a for layer in self.weights for a in layer)]
+        if not all(np.isfinite(a).all() for a in arrays):
+            return "the weights or the input normalisation hold a non-finite number"
+        if not (self.input_std > 0).all():
+            return "input_std must be positive"
+        if not (np.isfinite(self.output_std) and self.output_std > 0 and np.isfinite(self.output_mean)
+                and abs(self.output_mean) <= MAX_LOG_COST):
+            return f"output_std must be positive and output_mean within {MAX_LOG_COST:g} (a log cost)"
+        rho = self.meta.get("rho_bar")
+        if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not (np.isfinite(rho) and rho >= 0):
+            return "rho_bar must be a finite non-negative number"
+        return ""
+
+
+def model_digest(meta: dict, weights: bytes) -> str:
+    """sha256 over model.json's fields (all but this digest and ``path``, canonical JSON) and the
+    weights file's bytes: an edit to either is caught at load."""
+    fields = {k: v for k, v in meta.items() if k not in (DIGEST, "path")}
+    text = json.dumps(fields, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode() + b"\0" + weights).hexdigest()
 
 
 def _npz_bytes(arrays: dict) -> bytes:

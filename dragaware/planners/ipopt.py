@@ -56,6 +56,10 @@ class IpoptOptions:
             raise ValueError(f"unknown IPOPT start {self.start!r}; available: {', '.join(IPOPT_STARTS)}")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise ValueError("IPOPT's iteration limit must be a positive integer")
+        sm = self.smoothing
+        if not (sm is None or sm == "default" or (isinstance(sm, (int, float)) and not isinstance(sm, bool) and sm > 0
+                                                  and sm != float("inf"))):
+            raise ValueError(f"smoothing must be \"default\", None or a positive softplus beta, got {sm!r}")
 
 
 class IpoptPlanner:

@@ -34,12 +34,19 @@ def cache_dir() -> Path:
     return Path(os.environ.get("DRAGAWARE_CACHE", Path.home() / ".cache" / "dragaware"))
 
 
+MAX_THREADS = 1024
+
+
 def default_threads() -> int:
     """Threads of the compiled drivers: ``$DRAGAWARE_THREADS``, else the CPUs this process may run on
     (its affinity mask, which taskset and container limits narrow), read at every call."""
     given = os.environ.get("DRAGAWARE_THREADS")
     if given is not None:
-        return max(1, int(given))
+        if not (given.strip().isdigit() and 1 <= int(given) <= MAX_THREADS):
+            from ..errors import InputError
+
+            raise InputError(f"DRAGAWARE_THREADS must be an integer from 1 to {MAX_THREADS}, got {given!r}")
+        return int(given)
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # no affinity masks on this platform
