@@ -10,6 +10,7 @@ import numpy as np
 
 from .errors import InputError
 
+MAX_WORKERS = 256  # local worker processes of collect and reproduce
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own errors: one line, exit 2
@@ -171,8 +172,8 @@ def _collect(args) -> None:
         rho = tuple(_finite_float(r) for r in args.rho_bar.split(","))
     except argparse.ArgumentTypeError as exc:
         raise InputError(f"--rho-bar: {exc}") from None
-    if args.workers < 1:
-        raise InputError("--workers must be at least 1")
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise InputError(f"--workers must be from 1 to {MAX_WORKERS}")
     if not 1 <= len(rho) <= 16 or min(rho) < 0:
         raise InputError("--rho-bar takes 1 to 16 non-negative numbers")
     try:
@@ -209,13 +210,22 @@ def _train(args) -> None:
         if getattr(args, name) is not None:
             recipe[name] = getattr(args, name)
     config = TrainConfig(activation=args.activation, seed=args.seed, **recipe)
-    data = Dataset(args.dataset)
+    if not args.out:
+        raise InputError("the model folder name is empty")
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"model folder {str(out)!r} exists and is not a folder")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"model folder {str(out)!r} exists and is not empty")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"output folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"cannot write to output folder {str(parent)!r}")
+    for stale in parent.glob(f".{out.name}.*"):  # what a killed train into this folder left
+        if stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
+    data = Dataset(args.dataset)
     with tempfile.TemporaryDirectory(dir=parent, prefix=f".{out.name}.") as tmp:
         model = train(data, args.rho_bar, config, progress=not args.quiet, loss_plot=os.path.join(tmp, "loss.png"))
         model.save(tmp)
@@ -280,6 +290,8 @@ def main(argv=None) -> int:
         elif args.command == "reproduce":
             from .experiments.reproduce import reproduce
 
+            if not 1 <= args.workers <= MAX_WORKERS:
+                raise InputError(f"--workers must be from 1 to {MAX_WORKERS}")
             only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
             reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only,
                       scheduler=args.scheduler, resume=args.resume)

@@ -80,7 +80,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.legend()
-    fig.savefig(out / "path_3d.png", dpi=120, bbox_inches="tight")
+    io.save_figure(fig, out / "path_3d.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -92,7 +92,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     ax.set_ylabel("|p - p_ref|^2 (m^2)")
     ax.set_title("position error over time")
     ax.legend()
-    fig.savefig(out / "position_error.png", dpi=120, bbox_inches="tight")
+    io.save_figure(fig, out / "position_error.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
     fig, axes = plt.subplots(len(runs), 1, figsize=(7, 2.5 * len(runs)), sharex=True)
@@ -103,7 +103,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
         ax.set_title(c)
         ax.legend(loc="lower right")
     axes[-1].set_xlabel("t (s)")
-    fig.savefig(out / "rotor_speeds.png", dpi=120, bbox_inches="tight")
+    io.save_figure(fig, out / "rotor_speeds.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
     report = [

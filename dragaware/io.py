@@ -100,6 +100,27 @@ def write_files(outputs, inputs=()) -> list[Path]:
     return targets
 
 
+def save_figure(fig, path, **savefig_kwargs) -> Path:
+    """Save a matplotlib figure through a flushed, uniquely named temporary and a rename (the format
+    from the target's suffix), so an interrupted run never leaves half a picture."""
+    target = check_output(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix or ".png", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format=(target.suffix or ".png")[1:], **savefig_kwargs)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+    except OSError as exc:
+        raise InputError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
 def write_atomic(path: str | os.PathLike, text: str, inputs=()) -> Path:
     """Write text to path through a flushed temporary file in the same folder and a rename."""
     return write_files([(path, text)], inputs)[0]

@@ -200,3 +200,50 @@ def test_a_second_collect_into_a_folder_is_refused_at_once(tmp_path):
     t.join()
     assert not errors
     assert len(collect(config, folder, progress=False)) == 4000  # once it has finished, a rerun verifies and returns
+
+
+# -- datasets, training and workers --------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ds") / "d"
+    collect(CollectConfig(n=40, seed=4, shard_size=20), folder, progress=False)
+    return folder
+
+
+def test_tampered_datasets_are_refused(small_dataset, tmp_path):
+    import hashlib
+    import shutil
+
+    from dragaware.learned.dataset import Dataset
+
+    bad = tmp_path / "bad"
+    shutil.copytree(small_dataset, bad)
+    shard = bad / "shard_00000.npy"
+    records = np.load(shard)
+    np.save(shard, records[["index", "vector"]].copy())  # another layout ...
+    manifest = json.loads((bad / "manifest.json").read_text())
+    manifest["shards"][0]["sha256"] = hashlib.sha256(shard.read_bytes()).hexdigest()  # ... with a consistent hash
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(da.InputError, match="another layout"):
+        Dataset(bad)
+    (bad / "manifest.json").write_bytes(b'{"configuration": "\xff"}')
+    with pytest.raises(da.InputError, match="cannot read"):
+        Dataset(bad)
+
+
+def test_training_refusals_leave_nothing(small_dataset, here, capsys):
+    (here / "file").write_text("x")
+    for argv in (["--out", "file"], ["--out", ""], ["--out", "m", "--hidden", "100000000"], ["--out", "m", "--epochs", "0"]):
+        _refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", *argv, "--quiet"])
+    assert sorted(os.listdir(here)) == ["file"]
+    os.mkdir(here / ".m.killed")  # what a train killed with -9 leaves
+    assert main(["train", str(small_dataset), "--rho-bar", "0", "--epochs", "1", "--out", "m", "--quiet"]) == 0
+    assert sorted(os.listdir(here)) == ["file", "m"]
+
+
+def test_worker_counts_are_bounded(here, capsys):
+    for n in ("0", "1000"):
+        _refused(capsys, ["collect", "--n", "10", "--workers", n, "--out", "d"])
+        _refused(capsys, ["reproduce", "--quick", "--workers", n, "--out", "r"])
+    assert os.listdir(here) == []

@@ -63,7 +63,7 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     from tqdm.auto import tqdm
 
     from dragaware.experiments.paper_setup import evaluation_sets
-    from dragaware.io import write_json
+    from dragaware.io import save_figure, write_json
     from dragaware.learned.sampling import SamplerConfig
     from dragaware.processes import process_pool
     from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
@@ -108,7 +108,7 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     axes[0].set_ylabel("position error / min-snap's (noiseless)")
     fig.suptitle("Learned penalties of both recipes and the exact planner (boxes: quartiles; whiskers: 5th-95th percentile)")
     fig.tight_layout()
-    fig.savefig(out / "ratios.png", dpi=130)
+    save_figure(fig, out / "ratios.png", dpi=130)
     plt.close(fig)
     return rows, table
 

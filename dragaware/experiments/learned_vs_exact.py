@@ -27,7 +27,7 @@ import dragaware as da
 from dragaware import bundled_model
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
-from dragaware.io import write_json
+from dragaware.io import save_figure, write_json
 from dragaware.planners import LEARNED_DEFAULT_WEIGHT
 from dragaware.processes import process_pool
 from dragaware.sim.rollout import RHO_BARS
@@ -126,7 +126,7 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
         ax.set_title(title)
     axes[0].set_ylabel("position error / min-snap's")
     fig.tight_layout()
-    fig.savefig(out / "boxplot.png", dpi=130)
+    save_figure(fig, out / "boxplot.png", dpi=130)
     plt.close(fig)
     return rows, table
 

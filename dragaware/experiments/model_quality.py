@@ -18,7 +18,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 import dragaware as da
-from dragaware.io import write_json
+from dragaware.io import save_figure, write_json
 from dragaware.sim.rollout import RHO_BARS
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.sampling import SamplerConfig
@@ -52,7 +52,7 @@ def model_quality(n: int = 2000, seed: int = 1000, out: str | Path = "out/experi
         ax.set_ylabel("predicted")
         ax.set_title(f"Spearman {results['per_rho_bar'][f'{r:g}']['spearman']:.3f}, R^2(log) {r2:.3f}")
     fig.tight_layout()
-    fig.savefig(out / "scatter.png", dpi=110)
+    save_figure(fig, out / "scatter.png", dpi=110)
     plt.close(fig)
     write_json(out / "results.json", results)
     return results

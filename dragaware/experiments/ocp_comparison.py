@@ -39,7 +39,7 @@ import dragaware as da
 from dragaware import dynamics, spline
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
-from dragaware.io import read_json, write_atomic, write_json
+from dragaware.io import read_json, save_figure, write_atomic, write_json
 from dragaware.planners.minsnap import minsnap_coefficients
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.ocp.full import solve_full
@@ -198,7 +198,7 @@ def _figure(rows, path):
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130)
     plt.close(fig)
 
 

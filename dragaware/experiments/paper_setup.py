@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import dragaware as da
-from .. import spline
+from .. import io, spline
 from ..api import load_model
 from ..errors import InputError
 from ..learned.sampling import SamplerConfig, sample_keyframes
@@ -108,7 +108,7 @@ def save_figure(fig, out: Path, stem: str) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     names = []
     for ext, kw in (("png", {"dpi": 150}), ("pdf", {})):
-        fig.savefig(out / f"{stem}.{ext}", bbox_inches="tight", **kw)
+        io.save_figure(fig, out / f"{stem}.{ext}", bbox_inches="tight", **kw)
         names.append(f"{stem}.{ext}")
     plt.close(fig)
     return names

@@ -25,7 +25,7 @@ from dragaware import spline
 from dragaware.api import load_model
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
-from dragaware.io import write_json
+from dragaware.io import save_figure, write_json
 from dragaware.planners import planning_problem, true_objective
 from dragaware.sim.closed_loop import ClosedLoop
 from dragaware.sim.rollout import RHO_BARS
@@ -121,7 +121,7 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
     ax.axhline(0.7, color="r", ls=":", lw=0.8)
     ax.set_ylabel("position error / min-snap's")
     ax.set_title(f"{n} test sets, motor noise {noise:g} rad/s")
-    fig.savefig(out / "boxplot.png", dpi=120, bbox_inches="tight")
+    save_figure(fig, out / "boxplot.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
     return results
 
@@ -163,7 +163,7 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
     ax.set_xlabel("min-snap position error (m^2 s)")
     ax.set_ylabel("ours / min-snap")
     ax.set_title(res["method"])
-    fig.savefig(out / "ratio_vs_minsnap_error.png", dpi=120, bbox_inches="tight")
+    save_figure(fig, out / "ratio_vs_minsnap_error.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
     write_json(out / "where_it_helps.json", res)
     return res

@@ -115,22 +115,7 @@ GRADIENTS = ("d label / d c per rho_bar (rows as labels), projected onto the nul
 
 def shard_dtype(config: CollectConfig) -> np.dtype:
     """One record per flight (see :class:`dragaware.learned.dataset.Dataset`)."""
-    m, nc, n = config.n_segments, config.degree + 1, config.sampler.n_keyframes
-    fields = [
-        ("index", "<i8"),
-        ("vector", "<f8", (4 * m * nc,)),
-        ("durations", "<f8", (m,)),
-        ("keyframes", "<f8", (n, 4)),
-        ("labels", "<f8", (len(config.rho_bars),)),
-        ("position_error", "<f8"),
-        ("saturated_fraction", "<f8"),
-        ("crashed", "?"),
-    ]
-    if not config.references.is_paper:
-        fields.append(("reference", "i1"))  # index into references.KINDS
-    if config.gradients:
-        fields.append(("gradients", "<f8", (len(config.rho_bars), 4 * m * nc)))
-    return np.dtype(fields)
+    return ds.record_dtype(config.to_dict())
 
 
 def compute_shard(config: CollectConfig, index: int, threads: int | None = None) -> np.ndarray:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import write_json
+from ..io import save_figure, write_json
 
 MANIFEST = "manifest.json"
 
@@ -62,9 +62,9 @@ def read_manifest(folder: Path) -> dict | None:
     if not path.exists():
         return None
     try:
-        obj = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"cannot read {path}: {exc}") from None
+        obj = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:  # ValueError: bad JSON or bytes not UTF-8
+        raise InputError(f"cannot read {path}: {type(exc).__name__}") from None
     if not isinstance(obj, dict) or "configuration" not in obj:
         raise InputError(f"{path} is not a dragaware dataset manifest")
     return obj
@@ -133,6 +133,23 @@ def remove_stale_temporaries(folder: Path) -> None:
             tmp.unlink(missing_ok=True)
 
 
+def record_dtype(configuration: dict) -> np.dtype:
+    """One record per flight, as a manifest's configuration (``CollectConfig.to_dict()``) implies:
+    the layout the collector writes and the reader expects (see :class:`Dataset`)."""
+    try:
+        m, nc = int(configuration["segments"]), int(configuration["degree"]) + 1
+        n_rho = len(configuration["rho_bars"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError("the dataset manifest's configuration is malformed") from None
+    fields = [("index", "<i8"), ("vector", "<f8", (4 * m * nc,)), ("durations", "<f8", (m,)), ("keyframes", "<f8", (m + 1, 4)),
+              ("labels", "<f8", (n_rho,)), ("position_error", "<f8"), ("saturated_fraction", "<f8"), ("crashed", "?")]
+    if "references" in configuration:
+        fields.append(("reference", "i1"))
+    if "gradients" in configuration:
+        fields.append(("gradients", "<f8", (n_rho, 4 * m * nc)))
+    return np.dtype(fields)
+
+
 class Dataset:
     """A collected dataset, read without executing code.
 
@@ -155,6 +172,7 @@ class Dataset:
         self.manifest = m
         self.configuration = m["configuration"]
         parts = []
+        expected = record_dtype(self.configuration)
         for entry in m["shards"]:
             p = self.path / entry["file"]
             if not p.exists():
@@ -162,9 +180,12 @@ class Dataset:
             if verify and sha256_file(p) != entry["sha256"]:
                 raise InputError(f"dataset shard {entry['file']} does not match its sha256 in the manifest")
             try:
-                parts.append(np.load(p, allow_pickle=False))
-            except ValueError as exc:
+                part = np.load(p, allow_pickle=False)
+            except (ValueError, OSError, EOFError) as exc:
                 raise InputError(f"cannot read dataset shard {entry['file']}: {exc}") from None
+            if part.dtype != expected:
+                raise InputError(f"dataset shard {entry['file']} holds records of another layout than its manifest describes")
+            parts.append(part)
         data = np.concatenate(parts)
         field = lambda name: np.ascontiguousarray(data[name])  # noqa: E731  (plain arrays, not record views)
         self.index = field("index")
@@ -236,9 +257,7 @@ def write_report(ds: Dataset) -> dict:
     ax.set_title(f"{len(ds)} flights, {stats['crashed_fraction']:.2%} crashed, "
                  f"{stats['saturating_flights_fraction']:.1%} saturating")
     ax.legend()
-    tmp = ds.path / ".labels_hist.tmp.png"
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, ds.path / "labels_hist.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
-    os.replace(tmp, ds.path / "labels_hist.png")
     return stats
 

@@ -32,6 +32,7 @@ from .dataset import Dataset
 from .activations import ACTIVATIONS, get_activation
 from .model import TrackingCostModel
 
+MAX_WIDTH, MAX_DEPTH, MAX_EPOCHS = 4096, 16, 100_000
 MIN_STD = 1e-12  # inputs with a smaller spread (constant coefficients) are only centred
 
 
@@ -61,6 +62,8 @@ class TrainConfig:
             raise InputError(f"unknown optimizer {self.optimizer!r}; use sgd or adam")
         if self.epochs < 1 or self.batch_size < 1 or not self.hidden or min(self.hidden) < 1:
             raise InputError("epochs, batch size and hidden layer sizes must be positive")
+        if max(self.hidden) > MAX_WIDTH or len(self.hidden) > MAX_DEPTH or self.epochs > MAX_EPOCHS:
+            raise InputError(f"at most {MAX_DEPTH} hidden layers of at most {MAX_WIDTH} units and {MAX_EPOCHS} epochs are trained")
         if not 0 < self.validation_fraction < 1:
             raise InputError("the validation fraction must lie strictly between 0 and 1")
         if not (np.isfinite(self.gradient_weight) and self.gradient_weight >= 0):
@@ -269,19 +272,28 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
 
 
 def plot_losses(history: dict, path, title: str = "", kept_epoch: int | None = None) -> None:
+    """The training and validation losses per epoch (and, where gradients were fitted, the
+    validation loss's two terms), with the kept epoch marked."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.semilogy(history["train_loss"], label="train")
-    ax.semilogy(history["validation_loss"], label="validation")
+    both = "validation_gradient_loss" in history
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    ax.semilogy(history["train_loss"], label="train (total)")
+    ax.semilogy(history["validation_loss"], label="validation (total)")
+    if both:
+        ax.semilogy(history["validation_value_loss"], ls=":", color="C1", label="validation: values")
+        ax.semilogy(history["validation_gradient_loss"], ls="--", color="C1", label="validation: gradients")
     if kept_epoch is not None:
         ax.axvline(kept_epoch, color="gray", ls="--", lw=0.8, label=f"kept: epoch {kept_epoch}")
     ax.set_xlabel("epoch")
-    ax.set_ylabel("MSE of standardised log cost")
-    ax.set_title(title)
-    ax.legend()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    ax.set_ylabel("value MSE + w x gradient MSE" if both else "MSE of standardised log cost")
+    ax.set_title(title + (" (values: MSE of standardised log cost; gradients: relative MSE along null(A))" if both else ""),
+                 fontsize=9 if both else None)
+    ax.legend(fontsize=8)
+    from ..io import save_figure
+
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
