@@ -159,6 +159,24 @@ def test_consistently_rehashed_but_broken_models_are_refused(model_folder, tmp_p
             TrackingCostModel.load(folder)
 
 
+def test_truncated_weights_with_matching_digests_and_deep_json_are_refused(model_folder):
+    import hashlib
+
+    from dragaware.learned.model import model_digest
+
+    data = (model_folder / "weights.npz").read_bytes()[:5000]
+    (model_folder / "weights.npz").write_bytes(data)
+    meta = json.loads((model_folder / "model.json").read_text())
+    meta["weights_sha256"] = hashlib.sha256(data).hexdigest()
+    meta["model_sha256"] = model_digest(meta, data)  # a careful tamperer
+    (model_folder / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(da.InputError, match="malformed"):
+        TrackingCostModel.load(model_folder)
+    (model_folder / "model.json").write_text('{"a": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    with pytest.raises(da.InputError, match="unreadable"):
+        TrackingCostModel.load(model_folder)
+
+
 def test_unreadable_model_folders_are_one_error(model_folder, tmp_path, capsys):
     (tmp_path / "kf.json").write_text(json.dumps({"points": KF}))
     loop = tmp_path / "loop"

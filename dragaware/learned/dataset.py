@@ -53,6 +53,8 @@ def write_shard(folder: Path, index: int, records: np.ndarray) -> str:
     tmp = folder / f".{shard_name(index)}.{os.getpid()}.tmp"
     with open(tmp, "wb") as f:
         f.write(data)
+        f.flush()
+        os.fsync(f.fileno())  # on disk before the rename and before the manifest names it
     os.replace(tmp, path)
     return hashlib.sha256(data).hexdigest()
 

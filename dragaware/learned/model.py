@@ -25,6 +25,7 @@ import io as _io
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,8 +85,12 @@ class TrackingCostModel:
         return self.log_cost(self._inputs(C), lambda W, b, z: z @ W.T + b, act)[:, 0]
 
     def predict(self, C) -> np.ndarray:
-        """Predicted cost(rho_bar) (n,) for decision vectors C (n, 4 m (n+1)) ordered as Plan.vector()."""
-        return np.exp(self.predict_log(C))
+        """Predicted cost(rho_bar) (n,) for decision vectors C (n, 4 m (n+1)) ordered as Plan.vector().
+        Far outside the training data the predicted log cost can pass float64's range (about 709):
+        the cost is then inf, never a wrapped or NaN number (the planners reject such trial points;
+        :meth:`predict_log` gives the finite log)."""
+        with np.errstate(over="ignore"):
+            return np.exp(self.predict_log(C))
 
     # -- the planners' penalty interface (durations: the keyframe sets', unused by this model) -----
 
@@ -247,7 +252,7 @@ class TrackingCostModel:
             norm = meta["normalisation"]
             model = cls(weights, arrays["input_mean"].astype(np.float64), arrays["input_std"].astype(np.float64),
                         float(norm["output_mean"]), float(norm["output_std"]), meta["activation"], meta)
-        except (KeyError, ValueError, TypeError, OSError, EOFError) as exc:
+        except (KeyError, ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise InputError(f"{where} is malformed: {type(exc).__name__} {exc}") from None
         problem = model._schema_problem(sizes)
         if problem:
@@ -290,8 +295,6 @@ def model_digest(meta: dict, weights: bytes) -> str:
 
 def _npz_bytes(arrays: dict) -> bytes:
     """An uncompressed .npz with fixed entry timestamps, so equal weights give equal bytes."""
-    import zipfile
-
     buf = _io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
         for name in sorted(arrays):
