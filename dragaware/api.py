@@ -19,7 +19,7 @@ from .control import get_controller
 from .errors import InputError
 from .keyframes import validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
-from .planners.verdict import verified_choice
+from .planners.verdict import NOISE_STREAMS, verified_choice
 from .sim.closed_loop import SAMPLE, ClosedLoop
 from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rollout
 from .vehicle import get_vehicle
@@ -122,11 +122,14 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     and the paper's). ``controller`` (a Controller or ``se3`` / ``se3-drag``; default: the model's,
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
     ``verify`` flies the candidates (PGD: each of its iterates; IPOPT: its result) and min-snap
-    (nominal vehicle, no noise, one batch) and keeps the candidate with the lowest true objective
-    c'Hc + weight * cost(rho_bar) among those below min-snap's with a position error no larger (else
-    min-snap); the default (None) verifies the learned planners' plans (31 flights for PGD, about
-    10 ms), so no plan they hand out flies worse than min-snap in the simulator (``verify=False`` to
-    skip); the exact planner's result is always judged by the simulator. ``iterations``: PGD iterations (default
+    (nominal vehicle, no noise, one batch), takes the candidate with the lowest true objective
+    c'Hc + weight * cost(rho_bar) among those below min-snap's with a position error no larger, and
+    keeps it if, flown with 8 streams of the vehicle's motor noise as min-snap is with the same
+    streams, its mean position error is no larger (else min-snap;
+    :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
+    planners' plans (47 flights for PGD, about 12 ms), so no plan they hand out flies worse than
+    min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
+    judged by the simulator (noiselessly). ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
     iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
@@ -279,14 +282,12 @@ def _weight(weight, default: float) -> float:
 
 
 def _verify(problem, candidate, status, loop, rho_bar, weight, path=None):
-    """Fly the candidate (with ``path``, PGD's iterates (K, 1, n_c): each of them) and min-snap (the
-    closed loop, nominal vehicle, no noise); keep the candidate with the lowest true objective among
-    those that beat min-snap's with no larger position error (the evaluation metric: a plan with less
-    velocity or yaw error can still drift further from its reference), else min-snap."""
+    """Judge the candidate (with ``path``, PGD's iterates (K, 1, n_c): each of them) against min-snap
+    by :func:`~dragaware.planners.verdict.verified_choice` and report it in ``status["verify"]``."""
     candidates = candidate[None, None] if path is None else path
     v = verified_choice(problem, candidates, loop, rho_bar, weight)
-    kept = int(v["kept"][0])
-    k = kept if kept >= 0 else len(candidates) - 1  # the numbers of the kept candidate, else of the last
+    kept, best = int(v["kept"][0]), int(v["best"][0])
+    k = best if best >= 0 else len(candidates) - 1  # the numbers of the best candidate, else of the last
     J, cost, err = (v[name][:, 0] for name in ("true_objective", "true_cost", "position_error"))
     status = dict(status)
     status["verify"] = {
@@ -299,11 +300,16 @@ def _verify(problem, candidate, status, loop, rho_bar, weight, path=None):
     }
     if path is not None:
         status["verify"]["iterate"] = k + 1  # PGD's iteration count at the reported candidate
+    if np.isfinite(v["noisy_position_error"][0, 0]):
+        status["verify"]["noisy_position_error"] = {"candidate": float(v["noisy_position_error"][0, 0]),
+                                                    "minsnap": float(v["noisy_position_error"][1, 0]),
+                                                    "streams": NOISE_STREAMS, "motor_noise": loop.vehicle.motor_noise_std}
+        status["verify"]["noise_rejected"] = bool(v["noise_rejected"][0])
     chosen = v["C"][0]
     if kept < 0 and not status["fallback"]:
         status["fallback"] = True
-        status["message"] = ("verification: min-snap flies with a lower true objective or position error; "
-                             "returned min-snap")
+        status["message"] = ("verification: min-snap flies with a lower true objective or position error "
+                             "(noiselessly, or on average under motor noise); returned min-snap")
     elif kept >= 0 and status["fallback"]:  # the network judged the plan no better; the simulator did
         status["fallback"], status["success"] = False, True
         status["message"] = "verification: an iterate flies with a lower true objective than min-snap"

@@ -162,9 +162,13 @@ def test_bundled_models_load_and_fit_the_paper_problem(recipe):
         model.check_fits(segments=3, degree=7)
         model.check_closed_loop(da.ClosedLoop("crazyflie-paper", "se3"))
         assert model.closed_loop() == da.ClosedLoop()
-        assert model.rho_bar == r and model.layer_sizes == [96, 100, 100, 20, 1]
-        if recipe == "planner-aware":  # its default weight was chosen when it was built
-            assert model.meta["default_weight"]["weight"] in (1e3, 3e3, 1e4, 3e4)
+        sizes = [96, 256, 256, 64, 1] if recipe == "planner-aware" else [96, 100, 100, 20, 1]  # ours; the paper's
+        assert model.rho_bar == r and model.layer_sizes == sizes
+        if recipe == "planner-aware":  # its default weight was chosen when it was built, from the candidates
+            from dragaware.learned.bundle import WEIGHTS
+
+            assert model.meta["default_weight"]["weight"] in WEIGHTS
+            assert model.meta["training"]["gradient_weight"] == 1.0
     with pytest.raises(da.InputError):
         da.bundled_model(0.3, recipe)
     with pytest.raises(da.InputError, match="recipe"):

@@ -90,6 +90,10 @@ def test_verify_reports_both_true_costs(model_dir):
     assert v["candidates"] == 30 and 1 <= v["iterate"] <= 30  # every PGD iterate is a candidate
     assert v["minsnap_true_cost"] > 0 and v["candidate_true_cost"] > 0
     beats = v["candidate_true_objective"] < v["minsnap_true_objective"] and v["candidate_position_error"] <= v["minsnap_position_error"]
+    if beats:  # then also judged under the vehicle's motor noise
+        noisy = v["noisy_position_error"]
+        assert noisy["streams"] == 8 and v["noise_rejected"] == (noisy["candidate"] > noisy["minsnap"])
+        beats = not v["noise_rejected"]
     assert v["kept"] == ("candidate" if beats else "minsnap")
     w = plan.objective["weight"]
     flown = da.simulate(plan, motor_noise=0.0)
@@ -113,7 +117,7 @@ def test_verified_choice_keeps_the_best_candidate_that_beats_minsnap():
     steps = rng.normal(size=(5, 2, problem.N.shape[2])) * np.array([0.0, 0.02, 0.05, 0.2, 1.0])[:, None, None]
     cands = problem.c0[None] + np.einsum("bij,kbj->kbi", problem.N, steps)  # the first candidate is min-snap itself
     loop, w = ClosedLoop(), 50.0
-    v = verified_choice(problem, cands, loop, 0.0, w)
+    v = verified_choice(problem, cands, loop, 0.0, w, noise_streams=0)  # the noiseless rule alone
     for b in range(2):  # brute force: each candidate flown on its own
         J0, _, f0 = true_objective(problem.take([b]), problem.c0[[b]], loop, 0.0, w)
         J, _, f = true_objective(problem.take([b] * 5), cands[:, b], loop, 0.0, w)
@@ -123,6 +127,17 @@ def test_verified_choice_keeps_the_best_candidate_that_beats_minsnap():
         assert v["kept"][b] == expect
         np.testing.assert_array_equal(v["C"][b], cands[expect, b] if expect >= 0 else problem.c0[b])
         np.testing.assert_allclose(v["true_objective"][:, b], np.append(J, J0), rtol=1e-12)
+    noisy = verified_choice(problem, cands, loop, 0.0, w)  # then the noise check, against flights flown here
+    from dragaware.planners.verdict import NOISE_SEED
+    from dragaware.sim.rollout import MotorNoise, rollout
+
+    for b in np.flatnonzero(v["kept"] >= 0):
+        plans = np.stack([v["C"][b]] * 8 + [problem.c0[b]] * 8)
+        f = rollout(spline.vector_to_coefficients(plans, 3), np.repeat(problem.durations[[b]], 16, axis=0), loop,
+                    MotorNoise(loop.vehicle.motor_noise_std, NOISE_SEED, np.tile(np.arange(8), 2)), (0.0,))
+        mean = f.position_error.reshape(2, 8).mean(axis=1)
+        np.testing.assert_allclose(noisy["noisy_position_error"][:, b], mean, rtol=1e-12)
+        assert noisy["kept"][b] == (v["kept"][b] if mean[0] <= mean[1] else -1)
 
 
 @pytest.mark.parametrize("planner", ["minsnap", "pgd", "ipopt"])

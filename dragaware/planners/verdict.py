@@ -7,8 +7,10 @@ the **true objective**, :func:`true_objective`: the one measure that verificatio
 planner's judge and every evaluation use.
 
 :func:`verified_choice`: fly candidate plans and min-snap and keep, per set, the candidate with the
-lowest true objective among those that beat min-snap's and drift no further from their reference
-(else min-snap): the rule behind verify-before-commit.
+lowest true objective among those that beat min-snap's and drift no further from their reference,
+provided that under the vehicle's motor noise (``NOISE_STREAMS`` streams from ``NOISE_SEED``, the
+same for both) it also drifts no further on average (else min-snap): the rule behind
+verify-before-commit.
 
 :func:`finalize`: a solve that fails, returns non-finite numbers, leaves A c = b or does not lower
 the objective below min-snap's returns min-snap with ``fallback`` true and a message.
@@ -22,6 +24,9 @@ from .problem import PlanningProblem
 
 # IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
 # when it lowers the objective (finalize checks that)
+# the noise check of verification: paired streams of the vehicle preset's motor noise, from a seed of
+# their own (no evaluation draws from it)
+NOISE_STREAMS, NOISE_SEED = 8, 917_503
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
 
 
@@ -52,16 +57,21 @@ def fly_noiseless(C: np.ndarray, durations: np.ndarray, loop, rho_bar: float):
     return rollout(spline.vector_to_coefficients(C, d.shape[1]), d, loop, None, (float(rho_bar),), SUMMARY_ONLY)
 
 
-def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_bar: float, weight: float) -> dict:
-    """Judge candidates (K, B, n_c), K per set, against min-snap by noiseless flights (one batch).
+def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_bar: float, weight: float,
+                    noise_streams: int = NOISE_STREAMS) -> dict:
+    """Judge candidates (K, B, n_c), K per set, against min-snap by flights (module doc).
 
     Per set, the kept candidate has the lowest true objective among those with a true objective
     below min-snap's and a position error no larger than min-snap's (the evaluation metric: a plan
-    with less velocity or yaw error can still drift further from its reference); where none
-    qualifies, min-snap is kept. Returns a dict of arrays: ``C`` (B, n_c) the kept plans, ``kept``
-    (B,) the candidate's index or -1 for min-snap, and (K + 1, B) each, the candidates' then
-    min-snap's (last row) ``true_objective``, ``true_cost`` (cost(rho_bar)) and ``position_error``
-    (m^2, summed over the 100 Hz samples).
+    with less velocity or yaw error can still drift further from its reference); it is then flown
+    with ``noise_streams`` streams of the loop's vehicle's motor noise, as min-snap is with the same
+    streams, and kept only if its mean position error is no larger (0 streams or a noiseless
+    vehicle: no such check). Where no candidate passes, min-snap is kept. Returns a dict of arrays:
+    ``C`` (B, n_c) the kept plans, ``kept`` (B,) the candidate's index or -1 for min-snap, ``best``
+    (B,) the best candidate before the noise check (or -1), ``noise_rejected`` (B,) where the noise check turned the best candidate down, ``noisy_position_error``
+    (2, B) the best candidate's and min-snap's mean under noise (NaN without the check), and
+    (K + 1, B) each, the candidates' then min-snap's (last row) ``true_objective``, ``true_cost``
+    (cost(rho_bar)) and ``position_error`` (m^2, summed over the 100 Hz samples).
     """
     K, B, _ = candidates.shape
     rows = np.concatenate([candidates.reshape(K * B, -1), problem.c0])
@@ -69,9 +79,33 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     true, _, flights = true_objective(problem.take(sets), rows, loop, rho_bar, weight)
     J, cost, err = (a.reshape(K + 1, B) for a in (true, flights.labels[:, 0], flights.position_error))
     better = (J[:K] < J[K]) & (err[:K] <= err[K])
-    kept = np.where(better.any(axis=0), np.where(better, J[:K], np.inf).argmin(axis=0), -1)
-    return {"C": np.where((kept >= 0)[:, None], candidates[np.maximum(kept, 0), np.arange(B)], problem.c0), "kept": kept,
+    kept = best = np.where(better.any(axis=0), np.where(better, J[:K], np.inf).argmin(axis=0), -1)
+    C = np.where((kept >= 0)[:, None], candidates[np.maximum(kept, 0), np.arange(B)], problem.c0)
+    noisy = np.full((2, B), np.nan)
+    rejected = np.zeros(B, bool)
+    std = float(loop.vehicle.motor_noise_std)
+    judged = np.flatnonzero(kept >= 0)
+    if noise_streams > 0 and std > 0 and judged.size:
+        noisy[:, judged] = _noisy_position_error(problem.take(judged), C[judged], loop, std, noise_streams)
+        rejected[judged] = noisy[0, judged] > noisy[1, judged]
+        kept = np.where(rejected, -1, kept)
+        C = np.where(rejected[:, None], problem.c0, C)
+    return {"C": C, "kept": kept, "best": best, "noise_rejected": rejected, "noisy_position_error": noisy,
             "true_objective": J, "true_cost": cost, "position_error": err}
+
+
+def _noisy_position_error(problem: PlanningProblem, C: np.ndarray, loop, std: float, streams: int) -> np.ndarray:
+    """(2, B): the mean position error of plans C and of min-snap over ``streams`` paired noise streams."""
+    from .. import spline
+    from ..sim.rollout import SUMMARY_ONLY, MotorNoise, rollout
+
+    B = problem.B
+    rows = np.concatenate([np.repeat(C, streams, axis=0), np.repeat(problem.c0, streams, axis=0)])
+    d = np.repeat(np.concatenate([problem.durations, problem.durations]), streams, axis=0)
+    index = np.tile(np.arange(streams), 2 * B)  # the same streams for a plan and its min-snap
+    flights = rollout(spline.vector_to_coefficients(rows, problem.m), d, loop, MotorNoise(std, NOISE_SEED, index),
+                      (0.0,), SUMMARY_ONLY)
+    return flights.position_error.reshape(2, B, streams).mean(axis=2)
 
 
 def new_info(B: int) -> dict:
