@@ -12,6 +12,7 @@ import stat
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -83,6 +84,7 @@ def _check(rc: int, err: str, argv) -> None:
         assert err.strip() == "", (argv, err)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # the command line prints no numeric warnings either
 @settings(settings.get_profile(PROFILE))
 @given(doc=st.one_of(valid_documents, valid_documents, documents, documents, raw_texts), target=targets, opts=options)
 def test_plan_then_simulate_exit_cleanly(capfd, doc, target, opts):

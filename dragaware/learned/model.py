@@ -108,11 +108,12 @@ class TrackingCostModel:
             pre.append(a)
             return act.numpy(a)
 
-        cost = np.exp(self.log_cost(self._inputs(C), lambda W, b, z: z @ W.T + b, keep)[:, 0])
-        W = self.weights[-1][0]
-        delta = np.broadcast_to(W, (len(cost), W.shape[1])) * (cost * self.output_std)[:, None]
-        for (W, _), a in zip(reversed(self.weights[:-1]), reversed(pre)):
-            delta = (delta * act.derivative(a)) @ W
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflowing cost is inf (see predict)
+            cost = np.exp(self.log_cost(self._inputs(C), lambda W, b, z: z @ W.T + b, keep)[:, 0])
+            W = self.weights[-1][0]
+            delta = np.broadcast_to(W, (len(cost), W.shape[1])) * (cost * self.output_std)[:, None]
+            for (W, _), a in zip(reversed(self.weights[:-1]), reversed(pre)):
+                delta = (delta * act.derivative(a)) @ W
         return cost, delta / self.input_std
 
     def casadi_function(self, durations=None, smoothing="default"):

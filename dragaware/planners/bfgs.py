@@ -52,6 +52,14 @@ def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, ma
     the batch's wall time shared equally between its sets, ``iterations`` the trial points of all
     starts together.
     """
+    # far outside the data the objective can overflow; such points are rejected (line search)
+    # or handed to the safety rules, never printed as warnings
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _solve_bfgs(problem, loop, rho_bar, weight, max_iter, ftol, patience, starts, threads)
+
+
+def _solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 300, ftol: float = 1e-7,
+               patience: int = 3, starts=STARTS, threads: int | None = None):
     t0 = time.perf_counter()
     starts = tuple(starts)
     if not starts or any(s not in STARTS for s in starts):

@@ -33,6 +33,13 @@ class PGDOptions:
 def solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: PGDOptions = PGDOptions()):
     """Projected gradient descent (module doc). Returns (C (B, n_c), info dict of arrays); ``info["path"]``
     (iterations + 1, B, n_c) holds every iterate from min-snap on, each projected onto A c = b."""
+    # far outside the data the objective can overflow; such points are rejected (line search)
+    # or handed to the safety rules, never printed as warnings
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _solve_pgd(problem, penalty, weight, options)
+
+
+def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: PGDOptions = PGDOptions()):
     t0 = time.perf_counter()
     d = problem.durations
     C = problem.c0.copy()
