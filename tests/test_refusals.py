@@ -177,6 +177,15 @@ def test_truncated_weights_with_matching_digests_and_deep_json_are_refused(model
         TrackingCostModel.load(model_folder)
 
 
+def test_predictions_that_overflow_are_refused_but_the_planners_see_inf():
+    model = TrackingCostModel.load(da.bundled_model(0.0))
+    far = np.full((1, model.n_inputs), 1e8)
+    assert np.isfinite(model.predict_log(far)).all() and model.predict_log(far)[0] > 710  # beyond float64's exp
+    with pytest.raises(da.InputError, match="overflows"):
+        model.predict(far)
+    assert np.isinf(model.value(far)).all()
+
+
 def test_unreadable_model_folders_are_one_error(model_folder, tmp_path, capsys):
     (tmp_path / "kf.json").write_text(json.dumps({"points": KF}))
     loop = tmp_path / "loop"

@@ -37,6 +37,7 @@ from .activations import ACTIVATIONS, get_activation
 
 MODEL_FORMAT = "dragaware.model/1"
 DIGEST = "model_sha256"
+LOG_FLOAT_MAX = float(np.log(np.finfo(float).max))  # about 709.8
 MAX_LOG_COST = 1e3  # |output_mean|: log cost labels lie far inside
 WEIGHTS = "weights.npz"
 META = "model.json"
@@ -87,16 +88,20 @@ class TrackingCostModel:
     def predict(self, C) -> np.ndarray:
         """Predicted cost(rho_bar) (n,) for decision vectors C (n, 4 m (n+1)) ordered as Plan.vector().
         Far outside the training data the predicted log cost can pass float64's range (about 709):
-        the cost is then inf, never a wrapped or NaN number (the planners reject such trial points;
-        :meth:`predict_log` gives the finite log)."""
-        with np.errstate(over="ignore"):
-            return np.exp(self.predict_log(C))
+        that is an InputError here (:meth:`predict_log` gives the finite log)."""
+        log_cost = self.predict_log(C)
+        if not np.all(log_cost < LOG_FLOAT_MAX):
+            raise InputError(f"the predicted cost overflows float64 (log cost up to {np.max(log_cost):.4g}): "
+                             "the decision vector lies far outside the model's training data")
+        return np.exp(log_cost)
 
     # -- the planners' penalty interface (durations: the keyframe sets', unused by this model) -----
 
     def value(self, C, durations=None) -> np.ndarray:
-        """Same as :meth:`predict`."""
-        return self.predict(C)
+        """:meth:`predict` for the planners: where the cost overflows it is inf, a trial point their
+        line searches and safety rules reject."""
+        with np.errstate(over="ignore"):
+            return np.exp(self.predict_log(C))
 
     def value_and_grad(self, C, durations=None) -> tuple[np.ndarray, np.ndarray]:
         """Predicted cost (n,) and its gradient with respect to C (n, n_inputs), by backpropagation
