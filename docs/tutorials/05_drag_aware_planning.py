@@ -40,16 +40,19 @@ for planner in ("pgd", "ipopt"):
 for name, p in plans.items():
     run = da.simulate(p, controller="se3")
     obj = p.objective
-    print(f"{name:8s} snap c'Hc {obj['snap']:9.4g}  predicted g {obj['tracking_cost_predicted'] or 0:8.4g}  "
+    g = obj["tracking_cost_predicted"]  # None for min-snap: no network was asked
+    print(f"{name:8s} snap c'Hc {obj['snap']:9.4g}  predicted g {'-' if g is None else f'{g:.4g}':>8s}  "
           f"flown position error {run.position_error:6.3f} m^2  plan {p.status['solve_time_s'] * 1e3:5.1f} ms")
 
 # %% [markdown]
 # **The weight w** trades smoothness (c'Hc, here of order 1e4 to 1e5) for predicted trackability.
-# The paper's w = 1 leaves the plan at min-snap on these scales; the default w = 1000 was chosen by
-# the planner evaluation (``experiments/planner_evaluation.py``).
+# The paper's w = 1 leaves the plan at min-snap on these scales. Without ``weight``, a bundled
+# planner-aware model's own weight is used, chosen when it was built on training-distribution sets
+# (``model.json``: ``default_weight``; 3e4 for rho_bar = 0); other models get 1000, the choice of the
+# planner evaluation (``experiments/planner_evaluation.py``) for the paper's recipe.
 
 # %%
-weights = [1, 10, 100, 1000, 10000]
+weights = [1, 10, 100, 1000, 1e4, 3e4, 1e5]
 errors = []
 for w in weights:
     p = da.plan(kf.points, kf.yaw, planner="pgd", weight=w)
@@ -63,16 +66,22 @@ plt.show()
 
 # %% [markdown]
 # **Safety rules.** A solve that fails, returns non-finite numbers or does not lower the objective
-# below min-snap's returns min-snap, with ``fallback`` true and a message. ``verify=True`` goes one
-# step further before committing: it flies the candidate and min-snap (nominal vehicle, no noise) and
-# keeps the one with the lower *true* objective c'Hc + w cost(rho_bar), so a plan on which the network
-# is wrong is never returned.
+# below min-snap's returns min-snap, with ``fallback`` true and a message. Verification (on by
+# default for the learned planners; ``verify=False`` skips it) goes further before committing: it
+# flies the candidates (every PGD iterate; IPOPT's result) and min-snap, nominal vehicle, no noise,
+# takes the candidate with the lowest *true* objective c'Hc + w cost(rho_bar) among those that beat
+# min-snap's without drifting further from the reference, and keeps it only if, on 8 streams of the
+# vehicle's motor noise, it also drifts no further on average than min-snap on the same streams.
+# So a plan on which the network is wrong is never returned.
 
 # %%
-checked = da.plan(kf.points, kf.yaw, planner="ipopt", verify=True)
-v = checked.status["verify"]
-print(f"kept {v['kept']}: true objective {v['candidate_true_objective']:.5g} (candidate) vs "
-      f"{v['minsnap_true_objective']:.5g} (min-snap); fallback {checked.status['fallback']}")
+for planner in ("pgd", "ipopt"):
+    v = plans[planner].status["verify"]
+    noisy = v.get("noisy_position_error")
+    print(f"{planner}: kept {v['kept']} of {v['candidates']} candidate(s); true objective "
+          f"{v['candidate_true_objective']:.5g} (candidate) vs {v['minsnap_true_objective']:.5g} (min-snap)"
+          + (f"; under noise {noisy['candidate']:.3g} vs {noisy['minsnap']:.3g} m^2" if noisy else ""))
+checked = plans["ipopt"]
 
 # %% [markdown]
 # **Export.** Every plan writes the public JSON and the Crazyflie's polynomial CSV (``dragaware plan
