@@ -68,8 +68,9 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     streams, and kept only if its mean position error is no larger (0 streams or a noiseless
     vehicle: no such check). Where no candidate passes, min-snap is kept. Returns a dict of arrays:
     ``C`` (B, n_c) the kept plans, ``kept`` (B,) the candidate's index or -1 for min-snap, ``best``
-    (B,) the best candidate before the noise check (or -1), ``noise_rejected`` (B,) where the noise check turned the best candidate down, ``noisy_position_error``
-    (2, B) the best candidate's and min-snap's mean under noise (NaN without the check), and
+    (B,) the best candidate before the noise check (or -1), ``noise_rejected`` (B,) where the noise
+    check turned the best candidate down, ``noisy_position_error`` (2, B) the best candidate's and
+    min-snap's mean under noise (NaN without the check), and
     (K + 1, B) each, the candidates' then min-snap's (last row) ``true_objective``, ``true_cost``
     (cost(rho_bar)) and ``position_error`` (m^2, summed over the 100 Hz samples).
     """
