@@ -16,7 +16,7 @@ import numpy as np
 
 from . import io, spline
 from .control import get_controller
-from .errors import InputError
+from .errors import InputError, is_number, is_seed
 from .keyframes import validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
 from .planners.verdict import NOISE_STREAMS, verified_choice
@@ -127,7 +127,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     keeps it if, flown with 8 streams of the vehicle's motor noise as min-snap is with the same
     streams, its mean position error is no larger (else min-snap;
     :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
-    planners' plans (47 flights for PGD, about 12 ms), so no plan they hand out flies worse than
+    planners' plans (47 flights for PGD, about 17 ms on one core), so no plan they hand out flies worse than
     min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
     judged by the simulator (noiselessly). ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
@@ -274,7 +274,7 @@ MAX_WEIGHT = 1e12
 
 def _weight(weight, default: float) -> float:
     w = default if weight is None else weight
-    if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) or not math.isfinite(w) or w < 0:
+    if not is_number(w) or not math.isfinite(w) or w < 0:
         raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
     if w > MAX_WEIGHT:
         raise InputError(f"the weight must be at most {MAX_WEIGHT:g} (the penalty would swamp the snap cost in rounding), got {w:g}")
@@ -389,9 +389,9 @@ def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
     if not plan.duration <= MAX_FLIGHT_S:
         raise InputError(f"the plan lasts {plan.duration:.4g} s; at most {MAX_FLIGHT_S:g} s is flown")
     tau = np.linspace(0.0, 1.0, samples_per_segment)
+    t = (plan.t_keyframes[:-1, None] + plan.durations[:, None] * tau).ravel()
     with np.errstate(all="ignore"):
         for order in range(5):
-            t = (plan.t_keyframes[:-1, None] + plan.durations[:, None] * tau).ravel()
             values = plan.evaluate(t, order)
             if not np.isfinite(values).all():
                 raise InputError(f"the plan's reference (derivative {order}) is not finite; it cannot be flown")
@@ -409,12 +409,12 @@ def simulate(plan: Plan, controller="se3", motor_noise: float | None = 0.0, seed
         loop = ClosedLoop(get_vehicle(vehicle), get_controller(controller))
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    if isinstance(motor_noise, bool) or not (motor_noise is None or isinstance(motor_noise, (int, float, np.integer, np.floating))):
+    if not (motor_noise is None or is_number(motor_noise)):
         raise InputError(f"motor noise must be a number (rad/s) or None, got {motor_noise!r}")
     noise = loop.vehicle.motor_noise_std if motor_noise is None else float(motor_noise)
     if not math.isfinite(noise) or noise < 0:
         raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_seed(seed):
         raise InputError(f"the seed must be a non-negative integer, got {seed!r}")
     check_flyable(plan)
     batch = rollout(plan.coefficients, plan.durations, loop, MotorNoise(noise, seed), options=RolloutOptions(backend=backend))

@@ -12,6 +12,7 @@ from .errors import InputError
 
 MAX_WORKERS = 256  # local worker processes of collect and reproduce
 
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own errors: one line, exit 2
         sys.stderr.write(f"error: {message}\n")
@@ -26,6 +27,17 @@ def _finite_float(text: str) -> float:
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
     return v
+
+
+def _workers(text: str) -> int:
+    """--workers: an integer from 1 to MAX_WORKERS."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 1 <= n <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be from 1 to {MAX_WORKERS}, got {n}")
+    return n
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -69,7 +81,7 @@ def _build_parser() -> argparse.ArgumentParser:
     co.add_argument("--rho-bar", default="0,0.1,0.5,1", help="comma-separated effort weights to label")
     co.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
     co.add_argument("--test-set", action="store_true", help="the paper's evaluation distribution (yaw keyframes zero)")
-    co.add_argument("--workers", type=int, default=1, help="worker processes")
+    co.add_argument("--workers", type=_workers, default=1, help="worker processes")
     co.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786): compute the shards on its workers")
     co.add_argument("--shard-size", type=int, default=5000, help="flights per shard")
@@ -84,7 +96,7 @@ def _build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="fit the tracking-cost network to a dataset")
     tr.add_argument("dataset", help="dataset folder (from dragaware collect)")
     tr.add_argument("--rho-bar", type=_finite_float, required=True, help="which label to fit")
-    tr.add_argument("--epochs", type=int, default=None, help="default: 1000 (paper), 200 (planner-aware)")
+    tr.add_argument("--epochs", type=int, default=None, help="default: 1000 (paper), 100 (planner-aware)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--hidden", default=None, help="hidden layer sizes, comma-separated (default: 100,100,20 (paper), 256,256,64 (planner-aware))")
     tr.add_argument("--gradient-weight", type=_finite_float, default=None,
@@ -114,7 +126,7 @@ def _build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true",
                     help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes")
     rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
-    rp.add_argument("--workers", type=int, default=2, help="local processes for --retrain and the OCP comparison's sets")
+    rp.add_argument("--workers", type=_workers, default=2, help="local processes for --retrain and the OCP comparison's sets")
     rp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="a Dask distributed scheduler: the OCP comparison's sets are solved on its workers")
     rp.add_argument("--resume", action="store_true",
@@ -172,8 +184,6 @@ def _collect(args) -> None:
         rho = tuple(_finite_float(r) for r in args.rho_bar.split(","))
     except argparse.ArgumentTypeError as exc:
         raise InputError(f"--rho-bar: {exc}") from None
-    if not 1 <= args.workers <= MAX_WORKERS:
-        raise InputError(f"--workers must be from 1 to {MAX_WORKERS}")
     if not 1 <= len(rho) <= 16 or min(rho) < 0:
         raise InputError("--rho-bar takes 1 to 16 non-negative numbers")
     try:
@@ -290,8 +300,6 @@ def main(argv=None) -> int:
         elif args.command == "reproduce":
             from .experiments.reproduce import reproduce
 
-            if not 1 <= args.workers <= MAX_WORKERS:
-                raise InputError(f"--workers must be from 1 to {MAX_WORKERS}")
             only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
             reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only,
                       scheduler=args.scheduler, resume=args.resume)

@@ -70,21 +70,22 @@ def _umask() -> int:
 
 
 def write_files(outputs, inputs=()) -> list[Path]:
-    """Write every (path, text) of ``outputs`` or none: all targets are checked (:func:`check_output`),
-    all written to temporaries and flushed to disk, then renamed into place."""
+    """Write every (path, content) of ``outputs`` (content: text, written as UTF-8, or bytes) or
+    none: all targets are checked (:func:`check_output`), all written to temporaries and flushed to
+    disk, then renamed into place."""
     targets = [check_output(path, inputs) for path, _ in outputs]
     if len({os.path.abspath(t) for t in targets}) < len(targets):
         raise InputError("two outputs of this command name the same file")
     temps, current = [], targets[0]
     mode = 0o666 & ~_umask()
     try:
-        for target, (_, text) in zip(targets, outputs):
+        for target, (_, content) in zip(targets, outputs):
             current = target
             folder = target.parent if str(target.parent) else Path(".")
             fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
             temps.append(tmp)
-            with os.fdopen(fd, "w", newline="") as f:
-                f.write(text)
+            with os.fdopen(fd, "wb") as f:
+                f.write(content.encode("utf-8") if isinstance(content, str) else content)
                 f.flush()
                 os.fsync(f.fileno())
             os.chmod(tmp, mode)
@@ -101,24 +102,11 @@ def write_files(outputs, inputs=()) -> list[Path]:
 
 
 def save_figure(fig, path, **savefig_kwargs) -> Path:
-    """Save a matplotlib figure through a flushed, uniquely named temporary and a rename (the format
-    from the target's suffix), so an interrupted run never leaves half a picture."""
-    target = check_output(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix or ".png", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format=(target.suffix or ".png")[1:], **savefig_kwargs)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise InputError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return target
+    """Save a matplotlib figure (the format from the target's suffix, default PNG) as
+    :func:`write_files` writes, so an interrupted run never leaves half a picture."""
+    buf = _io.BytesIO()
+    fig.savefig(buf, format=(Path(path).suffix or ".png")[1:], **savefig_kwargs)
+    return write_files([(path, buf.getvalue())])[0]
 
 
 def write_atomic(path: str | os.PathLike, text: str, inputs=()) -> Path:

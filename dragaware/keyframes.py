@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, is_number
 
 MIN_KEYFRAME_SPACING_M = 0.01
 MAX_KEYFRAMES = 100
@@ -37,10 +37,6 @@ class Keyframes:
     v_avg: float
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-
 def _finite_array(value, name: str) -> np.ndarray:
     """value as a float array, or one InputError: only real numbers (no strings, booleans, complex)."""
     if isinstance(value, np.ndarray):
@@ -54,7 +50,7 @@ def _finite_array(value, name: str) -> np.ndarray:
             raise InputError(f"{name} must be a list of numbers of one shape") from None
         if obj.size > 4 * MAX_KEYFRAMES or obj.ndim > 2:
             raise InputError(f"{name} must be a list of at most {MAX_KEYFRAMES} keyframes")
-        if not all(_is_number(v) for v in obj.ravel()):
+        if not all(is_number(v) for v in obj.ravel()):
             raise InputError(f"{name} must be real numbers (no strings, booleans, lists of another length or complex numbers)")
         arr = obj.astype(np.float64)
     if not np.isfinite(arr).all():
@@ -85,7 +81,7 @@ def validate_keyframes(points, yaw=None, v_avg=2.0) -> Keyframes:
             raise InputError(f"yaw must have one angle per keyframe ({len(pts)}), got shape {yaw_arr.shape}")
         if np.abs(yaw_arr).max() > MAX_YAW_RAD:
             raise InputError(f"yaw angles must lie within {MAX_YAW_RAD:g} rad")
-    if not _is_number(v_avg):
+    if not is_number(v_avg):
         raise InputError("v_avg must be a number")
     v = float(v_avg)
     if not (np.isfinite(v) and MIN_V_AVG <= v <= MAX_V_AVG):

@@ -65,9 +65,10 @@ def train_config(recipe: str, epochs: int | None = None) -> TrainConfig:
 
 def choose_weight(model, n: int = WEIGHT_SETS, seed: int = WEIGHT_SEED) -> dict:
     """The weight in :data:`WEIGHTS` with the lowest median position error / min-snap's of PGD plans,
-    verified as ``da.plan`` verifies them (the iterate kept by
-    :func:`~dragaware.planners.verdict.verified_choice`, noiseless), on n keyframe sets of the
-    training distribution; the medians per weight."""
+    verified as ``da.plan`` verifies them but noiselessly only (the iterate kept by
+    :func:`~dragaware.planners.verdict.verified_choice` without its noise check, as when the
+    bundled models chose theirs), on n keyframe sets of the training distribution; the medians per
+    weight."""
     from .. import spline
     from ..planners import PGDOptions, planning_problem, solve_pgd
     from ..planners.verdict import verified_choice
@@ -80,7 +81,7 @@ def choose_weight(model, n: int = WEIGHT_SETS, seed: int = WEIGHT_SEED) -> dict:
     medians = {}
     for w in WEIGHTS:
         _, info = solve_pgd(problem, model, w, PGDOptions())
-        v = verified_choice(problem, info["path"][1:], loop, model.rho_bar, w)
+        v = verified_choice(problem, info["path"][1:], loop, model.rho_bar, w, noise_streams=0)  # as the models were built
         err = v["position_error"]
         kept = np.where(v["kept"] >= 0, v["kept"], len(err) - 1)
         medians[f"{w:g}"] = float(np.median(err[kept, np.arange(problem.B)] / err[-1]))

@@ -23,7 +23,7 @@ import numpy as np
 from .. import spline
 from ..sim.closed_loop import PAPER_CLOSED_LOOP, ClosedLoop
 from ..sim.rollout import RHO_BARS, MotorNoise, RolloutOptions, rollout
-from ..errors import InputError
+from ..errors import InputError, is_seed
 from ..cluster import results_as_completed, scheduler_client
 from ..processes import pool_results_as_completed, process_pool
 from . import dataset as ds
@@ -72,7 +72,7 @@ class CollectConfig:
             raise ValueError("n and shard_size must be positive")
         if self.n > MAX_FLIGHTS:
             raise ValueError(f"at most {MAX_FLIGHTS:,} flights are collected into one dataset, got {self.n:,}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+        if not is_seed(self.seed):
             raise ValueError(f"the seed must be a non-negative integer, got {self.seed!r}")
         if not all(math.isfinite(r) and 0 <= r <= MAX_RHO_BAR for r in self.rho_bars):
             raise ValueError(f"rho_bar values must lie in [0, {MAX_RHO_BAR:g}]")

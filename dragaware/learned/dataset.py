@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import save_figure, write_json
+from ..io import save_figure, write_files, write_json
 
 MANIFEST = "manifest.json"
 
@@ -49,13 +49,7 @@ def write_shard(folder: Path, index: int, records: np.ndarray) -> str:
     buf = _io.BytesIO()
     np.save(buf, records, allow_pickle=False)
     data = buf.getvalue()
-    path = folder / shard_name(index)
-    tmp = folder / f".{shard_name(index)}.{os.getpid()}.tmp"
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())  # on disk before the rename and before the manifest names it
-    os.replace(tmp, path)
+    write_files([(folder / shard_name(index), data)])  # on disk before the manifest names it
     return hashlib.sha256(data).hexdigest()
 
 

@@ -23,15 +23,13 @@ from __future__ import annotations
 import hashlib
 import io as _io
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, is_number
 from ..io import write_files
 from .activations import ACTIVATIONS, get_activation
 
@@ -184,24 +182,13 @@ class TrackingCostModel:
     # -- files -------------------------------------------------------------------------------------
 
     def save(self, folder) -> Path:
-        """Write weights.npz and model.json into folder (each atomically, weights first)."""
+        """Write weights.npz and model.json into folder, both or neither (:func:`~dragaware.io.write_files`)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         arrays = {"input_mean": self.input_mean, "input_std": self.input_std}
         for k, (W, b) in enumerate(self.weights):
             arrays[f"W{k}"], arrays[f"b{k}"] = W, b
         data = _npz_bytes(arrays)
-        fd, tmp = tempfile.mkstemp(prefix=f".{WEIGHTS}.", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, folder / WEIGHTS)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         meta = {k: v for k, v in self.meta.items() if k not in ("path", DIGEST)}
         meta.update({
             "format": MODEL_FORMAT,
@@ -215,7 +202,7 @@ class TrackingCostModel:
             "output_transform": "cost = exp(network * output_std + output_mean)",
         })
         meta[DIGEST] = model_digest(meta, data)
-        write_files([(folder / META, json.dumps(meta, indent=2, allow_nan=False) + "\n")])
+        write_files([(folder / WEIGHTS, data), (folder / META, json.dumps(meta, indent=2, allow_nan=False) + "\n")])
         self.meta = meta
         return folder
 
@@ -286,7 +273,7 @@ class TrackingCostModel:
                 and abs(self.output_mean) <= MAX_LOG_COST):
             return f"output_std must be positive and output_mean within {MAX_LOG_COST:g} (a log cost)"
         rho = self.meta.get("rho_bar")
-        if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not (np.isfinite(rho) and rho >= 0):
+        if not is_number(rho) or not (np.isfinite(rho) and rho >= 0):  # a JSON value: int or float
             return "rho_bar must be a finite non-negative number"
         return ""
 

@@ -59,8 +59,7 @@ def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: 
         C_new, J_new = C.copy(), J.copy()
         for _ls in range(15):
             trial = C + t[:, None] * direction
-            with np.errstate(over="ignore", invalid="ignore"):  # a trial step far out may overflow: rejected below
-                Jt = problem.snap(trial) + weight * penalty.value(trial, d)
+            Jt = problem.snap(trial) + weight * penalty.value(trial, d)  # may overflow far out: rejected below
             ok = ~accepted & np.isfinite(Jt) & (Jt <= J - 1e-4 * t * dd)
             C_new[ok], J_new[ok], step[ok] = trial[ok], Jt[ok], t[ok]
             accepted |= ok
