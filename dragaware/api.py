@@ -19,7 +19,7 @@ from .control import get_controller
 from .errors import InputError, is_number, is_seed
 from .keyframes import validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
-from .planners.verdict import NOISE_STREAMS, verified_choice
+from .planners.verdict import verified_choice
 from .sim.closed_loop import SAMPLE, ClosedLoop
 from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rollout
 from .vehicle import get_vehicle
@@ -124,11 +124,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     ``verify`` flies the candidates (PGD: each of its iterates; IPOPT: its result) and min-snap
     (nominal vehicle, no noise, one batch), takes the candidate with the lowest true objective
     c'Hc + weight * cost(rho_bar) among those below min-snap's with a position error no larger, and
-    keeps it if, flown with 8 streams of the vehicle's motor noise as min-snap is with the same
-    streams, its mean position error is no larger (else min-snap;
+    keeps it if, flown with 8 streams of the vehicle's motor noise (64 where its noiseless flight
+    saturates a rotor) as min-snap is with the same streams, its mean position error is no larger
+    (else min-snap;
     :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
-    planners' plans (47 flights for PGD, about 17 ms on one core), so no plan they hand out flies worse than
-    min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
+    planners' plans (PGD: 47 flights, about 16 ms on one core; 159 flights, about 38 ms, where
+    the candidate saturates), so no plan they hand out flies worse than min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
     judged by the simulator (noiselessly). ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
     iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
@@ -303,7 +304,7 @@ def _verify(problem, candidate, status, loop, rho_bar, weight, path=None):
     if np.isfinite(v["noisy_position_error"][0, 0]):
         status["verify"]["noisy_position_error"] = {"candidate": float(v["noisy_position_error"][0, 0]),
                                                     "minsnap": float(v["noisy_position_error"][1, 0]),
-                                                    "streams": NOISE_STREAMS, "motor_noise": loop.vehicle.motor_noise_std}
+                                                    "streams": int(v["noise_streams"][0]), "motor_noise": loop.vehicle.motor_noise_std}
         status["verify"]["noise_rejected"] = bool(v["noise_rejected"][0])
     chosen = v["C"][0]
     if kept < 0 and not status["fallback"]:

@@ -92,7 +92,7 @@ def test_verify_reports_both_true_costs(model_dir):
     beats = v["candidate_true_objective"] < v["minsnap_true_objective"] and v["candidate_position_error"] <= v["minsnap_position_error"]
     if beats:  # then also judged under the vehicle's motor noise
         noisy = v["noisy_position_error"]
-        assert noisy["streams"] == 8 and v["noise_rejected"] == (noisy["candidate"] > noisy["minsnap"])
+        assert noisy["streams"] in (8, 64) and v["noise_rejected"] == (noisy["candidate"] > noisy["minsnap"])
         beats = not v["noise_rejected"]
     assert v["kept"] == ("candidate" if beats else "minsnap")
     w = plan.objective["weight"]
@@ -127,17 +127,41 @@ def test_verified_choice_keeps_the_best_candidate_that_beats_minsnap():
         assert v["kept"][b] == expect
         np.testing.assert_array_equal(v["C"][b], cands[expect, b] if expect >= 0 else problem.c0[b])
         np.testing.assert_allclose(v["true_objective"][:, b], np.append(J, J0), rtol=1e-12)
-    noisy = verified_choice(problem, cands, loop, 0.0, w)  # then the noise check, against flights flown here
-    from dragaware.planners.verdict import NOISE_SEED
+    # then the noise check, against flights flown here; 3 streams, or 5 where the candidate saturates
+    noisy = verified_choice(problem, cands, loop, 0.0, w, noise_streams=3, noise_streams_at_limits=5)
+    from dragaware.planners.verdict import NOISE_SEED, fly_noiseless
     from dragaware.sim.rollout import MotorNoise, rollout
 
-    for b in np.flatnonzero(v["kept"] >= 0):
-        plans = np.stack([v["C"][b]] * 8 + [problem.c0[b]] * 8)
-        f = rollout(spline.vector_to_coefficients(plans, 3), np.repeat(problem.durations[[b]], 16, axis=0), loop,
-                    MotorNoise(loop.vehicle.motor_noise_std, NOISE_SEED, np.tile(np.arange(8), 2)), (0.0,))
-        mean = f.position_error.reshape(2, 8).mean(axis=1)
+    judged = np.flatnonzero(v["kept"] >= 0)
+    assert judged.size
+    saturates = fly_noiseless(v["C"][judged], problem.durations[judged], loop, 0.0).saturated_fraction > 0
+    np.testing.assert_array_equal(noisy["noise_streams"][judged], np.where(saturates, 5, 3))
+    assert (noisy["noise_streams"][v["kept"] < 0] == 0).all()
+    for b in judged:
+        s = noisy["noise_streams"][b]
+        plans = np.stack([v["C"][b]] * s + [problem.c0[b]] * s)
+        f = rollout(spline.vector_to_coefficients(plans, 3), np.repeat(problem.durations[[b]], 2 * s, axis=0), loop,
+                    MotorNoise(loop.vehicle.motor_noise_std, NOISE_SEED, np.tile(np.arange(s), 2)), (0.0,))
+        mean = f.position_error.reshape(2, s).mean(axis=1)
         np.testing.assert_allclose(noisy["noisy_position_error"][:, b], mean, rtol=1e-12)
         assert noisy["kept"][b] == (v["kept"][b] if mean[0] <= mean[1] else -1)
+
+
+def test_noisy_position_error_takes_a_stream_count_per_set():
+    from dragaware.planners.verdict import NOISE_SEED, _noisy_position_error
+    from dragaware.sim.closed_loop import ClosedLoop
+    from dragaware.sim.rollout import MotorNoise, rollout
+
+    pts = np.array([KF, np.add(KF, [0.0, 0.5, 0.0]), np.multiply(KF, 1.5)])
+    problem = pl.planning_problem(pts, np.zeros((3, 4)), np.ones((3, 3)) * 1.1)
+    C = problem.c0 + 0.05 * problem.N[:, :, 0]
+    loop, std = ClosedLoop(), 100.0
+    got = _noisy_position_error(problem, C, loop, std, np.array([2, 6, 1]))
+    for b, s in enumerate((2, 6, 1)):  # each set on its own: its first s streams, the same for both plans
+        for row, plan in enumerate((C[b], problem.c0[b])):
+            f = rollout(spline.vector_to_coefficients(np.stack([plan] * s), 3), np.repeat(problem.durations[[b]], s, axis=0),
+                        loop, MotorNoise(std, NOISE_SEED, np.arange(s)), (0.0,))
+            assert got[row, b] == pytest.approx(f.position_error.mean(), rel=1e-12)
 
 
 @pytest.mark.parametrize("planner", ["minsnap", "pgd", "ipopt"])

@@ -9,8 +9,8 @@ planner's judge and every evaluation use.
 :func:`verified_choice`: fly candidate plans and min-snap and keep, per set, the candidate with the
 lowest true objective among those that beat min-snap's and drift no further from their reference,
 provided that under the vehicle's motor noise (``NOISE_STREAMS`` streams from ``NOISE_SEED``, the
-same for both) it also drifts no further on average (else min-snap): the rule behind
-verify-before-commit.
+same for both; ``NOISE_STREAMS_AT_LIMITS`` where the candidate's noiseless flight saturates a rotor)
+it also drifts no further on average (else min-snap): the rule behind verify-before-commit.
 
 :func:`finalize`: a solve that fails, returns non-finite numbers, leaves A c = b or does not lower
 the objective below min-snap's returns min-snap with ``fallback`` true and a message.
@@ -25,8 +25,12 @@ from .problem import PlanningProblem
 # IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
 # when it lowers the objective (finalize checks that)
 # the noise check of verification: paired streams of the vehicle preset's motor noise, from a seed of
-# their own (no evaluation draws from it)
-NOISE_STREAMS, NOISE_SEED = 8, 917_503
+# their own (no evaluation draws from it). A plan that saturates a rotor when flown noiselessly is
+# where noise can make the loop lose its reference (a rare stream, a large error), so it is flown on
+# more streams. On 3,000 development sets, 3 verified plans averaged more than 1.05 of min-snap's
+# error over 128 streams, all of them saturating; the worst (2.5 times, tracking lost on a few
+# streams) was rejected by 3 of 16 disjoint draws of 8 streams and by both draws of 64.
+NOISE_STREAMS, NOISE_STREAMS_AT_LIMITS, NOISE_SEED = 8, 64, 917_503
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
 
 
@@ -58,19 +62,21 @@ def fly_noiseless(C: np.ndarray, durations: np.ndarray, loop, rho_bar: float):
 
 
 def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_bar: float, weight: float,
-                    noise_streams: int = NOISE_STREAMS) -> dict:
+                    noise_streams: int = NOISE_STREAMS, noise_streams_at_limits: int = NOISE_STREAMS_AT_LIMITS) -> dict:
     """Judge candidates (K, B, n_c), K per set, against min-snap by flights (module doc).
 
     Per set, the kept candidate has the lowest true objective among those with a true objective
     below min-snap's and a position error no larger than min-snap's (the evaluation metric: a plan
     with less velocity or yaw error can still drift further from its reference); it is then flown
-    with ``noise_streams`` streams of the loop's vehicle's motor noise, as min-snap is with the same
-    streams, and kept only if its mean position error is no larger (0 streams or a noiseless
-    vehicle: no such check). Where no candidate passes, min-snap is kept. Returns a dict of arrays:
+    with ``noise_streams`` streams of the loop's vehicle's motor noise (``noise_streams_at_limits``
+    where its noiseless flight saturates a rotor), as min-snap is with the same streams, and kept
+    only if its mean position error is no larger (0 streams or a noiseless vehicle: no such check).
+    Where no candidate passes, min-snap is kept. Returns a dict of arrays:
     ``C`` (B, n_c) the kept plans, ``kept`` (B,) the candidate's index or -1 for min-snap, ``best``
     (B,) the best candidate before the noise check (or -1), ``noise_rejected`` (B,) where the noise
     check turned the best candidate down, ``noisy_position_error`` (2, B) the best candidate's and
-    min-snap's mean under noise (NaN without the check), and
+    min-snap's mean under noise (NaN without the check), ``noise_streams`` (B,) how many streams
+    judged each set (0: none), and
     (K + 1, B) each, the candidates' then min-snap's (last row) ``true_objective``, ``true_cost``
     (cost(rho_bar)) and ``position_error`` (m^2, summed over the 100 Hz samples).
     """
@@ -84,29 +90,36 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     C = np.where((kept >= 0)[:, None], candidates[np.maximum(kept, 0), np.arange(B)], problem.c0)
     noisy = np.full((2, B), np.nan)
     rejected = np.zeros(B, bool)
+    streams = np.zeros(B, int)
     std = float(loop.vehicle.motor_noise_std)
     judged = np.flatnonzero(kept >= 0)
     if noise_streams > 0 and std > 0 and judged.size:
-        noisy[:, judged] = _noisy_position_error(problem.take(judged), C[judged], loop, std, noise_streams)
+        saturates = flights.saturated_fraction.reshape(K + 1, B)[np.maximum(kept, 0), np.arange(B)] > 0
+        streams[judged] = np.where(saturates[judged], max(noise_streams, noise_streams_at_limits), noise_streams)
+        noisy[:, judged] = _noisy_position_error(problem.take(judged), C[judged], loop, std, streams[judged])
         rejected[judged] = noisy[0, judged] > noisy[1, judged]
         kept = np.where(rejected, -1, kept)
         C = np.where(rejected[:, None], problem.c0, C)
     return {"C": C, "kept": kept, "best": best, "noise_rejected": rejected, "noisy_position_error": noisy,
-            "true_objective": J, "true_cost": cost, "position_error": err}
+            "noise_streams": streams, "true_objective": J, "true_cost": cost, "position_error": err}
 
 
-def _noisy_position_error(problem: PlanningProblem, C: np.ndarray, loop, std: float, streams: int) -> np.ndarray:
-    """(2, B): the mean position error of plans C and of min-snap over ``streams`` paired noise streams."""
+def _noisy_position_error(problem: PlanningProblem, C: np.ndarray, loop, std: float, streams: np.ndarray) -> np.ndarray:
+    """(2, B): the mean position error of plans C and of min-snap over paired noise streams, the
+    first ``streams[i]`` streams of ``NOISE_SEED`` for set i."""
     from .. import spline
     from ..sim.rollout import SUMMARY_ONLY, MotorNoise, rollout
 
-    B = problem.B
-    rows = np.concatenate([np.repeat(C, streams, axis=0), np.repeat(problem.c0, streams, axis=0)])
-    d = np.repeat(np.concatenate([problem.durations, problem.durations]), streams, axis=0)
-    index = np.tile(np.arange(streams), 2 * B)  # the same streams for a plan and its min-snap
+    streams = np.asarray(streams, int)
+    per_set = np.repeat(np.arange(problem.B), streams)
+    rows = np.concatenate([C[per_set], problem.c0[per_set]])
+    d = np.concatenate([problem.durations[per_set]] * 2)
+    index = np.tile(np.concatenate([np.arange(s) for s in streams]), 2)  # the same streams for a plan and its min-snap
     flights = rollout(spline.vector_to_coefficients(rows, problem.m), d, loop, MotorNoise(std, NOISE_SEED, index),
                       (0.0,), SUMMARY_ONLY)
-    return flights.position_error.reshape(2, B, streams).mean(axis=2)
+    starts = np.concatenate([[0], np.cumsum(streams)[:-1]])
+    sums = np.add.reduceat(flights.position_error.reshape(2, -1), starts, axis=1)
+    return sums / streams
 
 
 def new_info(B: int) -> dict:
