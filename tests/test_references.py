@@ -93,3 +93,21 @@ def test_distribution_shift_experiment_runs(tmp_path):
     assert all(r["max_ratio"] <= 1.0 for r in rows if r["method"].split()[0] in ("pgd", "ipopt"))  # verified
     for name in ("table.md", "rows.csv", "results.json", "ratios.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_distribution_shift_rechecks_a_high_noisy_ratio_on_fresh_streams(monkeypatch):
+    from dragaware import planners as pl
+    from dragaware.experiments import distribution_shift as exp
+    from dragaware.experiments.toolkit import VEHICLE, fly
+
+    monkeypatch.setattr(exp, "RECHECK_STREAMS", 3)
+    pts = np.array([[[0.0, 0, 0], [1.5, 0, 0.2], [2.5, 1.0, 0.2]]] * 2)
+    d = np.full((2, 2), 0.8)
+    problem = pl.planning_problem(pts, np.zeros((2, 3)), d)
+    C = problem.c0 + 0.1 * problem.N[:, :, 0]
+    out, checked = exp.recheck(C, problem.c0, d, np.array([2.0, 0.9]), seed=4, first_stream=50)
+    streams = np.arange(50, 53)
+    mean = [fly(np.repeat(X[:1], 3, 0), np.repeat(d[:1], 3, 0), "se3", VEHICLE.motor_noise_std, 4, streams).position_error.mean()
+            for X in (C, problem.c0)]
+    assert out[0] == pytest.approx(mean[0] / mean[1], rel=1e-12) and out[1] == 0.9  # only the high one is flown again
+    assert checked == [{"set": 0, "ratio_first": 2.0, "ratio_rechecked": out[0]}]

@@ -12,8 +12,12 @@ flown in our simulator noiselessly and with the preset's motor noise (``noise_se
 set, the same streams for every planner). Per planner: position error / min-snap's (median, fraction
 improved, worst), the same with noise (per set, the mean over the streams / min-snap's), the share
 of the exact planner's median improvement, (1 - median) / (1 - exact's median), and the median plan
-time (one plan at a time, one core per worker, verification included). Writes table.md, rows.csv,
-results.json and ratios.png.
+time (one plan at a time, one core per worker, verification included). A ratio with noise above
+``RECHECK_ABOVE`` is measured again on ``RECHECK_STREAMS`` further streams (the plan and min-snap
+on the same ones, none of them among the first): the loop loses its reference on about one
+flight in a thousand near rotor saturation, min-snap's included, and ten streams cannot tell such an
+event from a worse plan; ``max_ratio_noisy_rechecked`` is the worst after that. Writes table.md,
+rows.csv, results.json (with the rechecked sets) and ratios.png.
 
     .venv/bin/python experiments/distribution_shift.py [--n 1000] [--seed 6000] [--noise-seeds 10] [--workers 2]
 """
@@ -27,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 DISTRIBUTIONS = {"paper": {}, "sphere": {"steps": "sphere"}, "wide": {"spacing_m": (0.5, 4.0)}}
+RECHECK_ABOVE, RECHECK_STREAMS = 1.05, 1000
 
 
 def planners():
@@ -71,7 +76,7 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = [p[0] for p in planners()]
-    rows, ratios = [], {}
+    rows, ratios, rechecked = [], {}, []
     for k, dist in enumerate(DISTRIBUTIONS):
         pts, yaw, d = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
         if workers > 1:
@@ -88,17 +93,22 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
             noisy[name] = np.mean([fly(C, d, "se3", VEHICLE.motor_noise_std, seed + k, idx + n * (s + 1)).position_error
                                    for s in range(noise_seeds)], axis=0)
         exact_gain = 1 - np.median(err["exact"] / err["minsnap"])
+        plans_of = {name: np.stack([p[name][0] for p in plans]) for name in names}
         for name in names:
             r, rn = err[name] / err["minsnap"], noisy[name] / noisy["minsnap"]
             ratios[(dist, name)] = r
+            rn_checked, checked = recheck(plans_of[name], plans_of["minsnap"], d, rn, seed + k, n * (noise_seeds + 1))
+            rechecked.extend({"distribution": dist, "method": name, **c} for c in checked)
             rows.append({"distribution": dist, "method": name, "median_ratio": float(np.median(r)),
                          "fraction_improved": float(np.mean(r < 1 - 1e-9)), "max_ratio": float(r.max()),
                          "median_ratio_noisy": float(np.median(rn)), "max_ratio_noisy": float(rn.max()),
+                         "max_ratio_noisy_rechecked": float(rn_checked.max()),
                          "share_of_exact_improvement": float((1 - np.median(r)) / exact_gain),
                          "median_plan_time_s": float(np.median([p[name][1] for p in plans]))})
     table = write_tables(rows, out / "table.md", out / "rows.csv")
     write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "workers": workers,
-                                      "motor_noise": VEHICLE.motor_noise_std, "rows": rows})
+                                      "motor_noise": VEHICLE.motor_noise_std, "recheck_above": RECHECK_ABOVE,
+                                      "recheck_streams": RECHECK_STREAMS, "rows": rows, "rechecked": rechecked})
     fig, axes = plt.subplots(1, len(DISTRIBUTIONS), figsize=(15, 4.8), sharey=True)
     for ax, dist in zip(axes, DISTRIBUTIONS):
         ax.boxplot([ratios[(dist, k)] for k in names[1:]], whis=(5, 95), showfliers=False)
@@ -111,6 +121,23 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     save_figure(fig, out / "ratios.png", dpi=130)
     plt.close(fig)
     return rows, table
+
+
+def recheck(C, C_minsnap, d, ratio, seed: int, first_stream: int):
+    """``ratio`` (B,) with each entry above RECHECK_ABOVE replaced by the ratio of mean position
+    errors over RECHECK_STREAMS streams of ``seed`` from ``first_stream`` on (plan and min-snap on
+    the same streams); returns (ratios, list of {set, ratio_first, ratio_rechecked})."""
+    from dragaware.experiments.toolkit import VEHICLE, fly
+
+    out, checked = np.array(ratio, float), []
+    for b in np.flatnonzero(out > RECHECK_ABOVE):
+        streams = first_stream + np.arange(RECHECK_STREAMS)
+        rows = np.concatenate([np.repeat(C[b:b + 1], RECHECK_STREAMS, 0), np.repeat(C_minsnap[b:b + 1], RECHECK_STREAMS, 0)])
+        e = fly(rows, np.repeat(d[b:b + 1], 2 * RECHECK_STREAMS, 0), "se3", VEHICLE.motor_noise_std, seed,
+                np.tile(streams, 2)).position_error.reshape(2, RECHECK_STREAMS)
+        checked.append({"set": int(b), "ratio_first": float(out[b]), "ratio_rechecked": float(e[0].mean() / e[1].mean())})
+        out[b] = checked[-1]["ratio_rechecked"]
+    return out, checked
 
 
 def main():
