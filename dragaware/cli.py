@@ -109,8 +109,13 @@ def _build_parser() -> argparse.ArgumentParser:
 
     oc = sub.add_parser("ocp", help="solve the full (or relaxed layered) nonlinear OCP through keyframes with IPOPT")
     oc.add_argument("keyframes", help="KEYFRAMES.json")
-    oc.add_argument("--relaxed", action="store_true", help="the relaxed layered OCP (spline reference c, A c = b)")
+    oc.add_argument("--relaxed", action="store_true", help="the relaxed layered OCP (a reference r, the gap to the states penalised)")
     oc.add_argument("--rho", type=_finite_float, default=None, help="weight of the reference gap (relaxed only; default 100)")
+    oc.add_argument("--reference", choices=("grid", "spline"), default=None,
+                    help="relaxed only: r free on the grid (exact in the limit) or a spline through the keyframes, "
+                         "A c = b (the paper's planning form; the default)")
+    oc.add_argument("--penalty", choices=("quadratic", "l1"), default=None,
+                    help="relaxed only: the gap's penalty (default quadratic; l1 is exact above the full OCP's multipliers)")
     oc.add_argument("--guess", choices=GUESSES, default="closed-loop",
                     help="initial guess: the SE(3) loop flying min-snap, or hover along straight lines")
     oc.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
@@ -263,18 +268,24 @@ def _ocp(args) -> None:
         rho = 100.0 if args.rho is None else args.rho
         if rho <= 0:
             raise InputError("--rho must be positive")
-        solution = solve_relaxed(kf.points, kf.yaw, rho, **common)
+        solution = solve_relaxed(kf.points, kf.yaw, rho, reference=args.reference or "spline",
+                                 penalty=args.penalty or "quadratic", **common)
     else:
-        if args.rho is not None:
-            raise InputError("--rho needs --relaxed")
+        for name in ("rho", "reference", "penalty"):
+            if getattr(args, name) is not None:
+                raise InputError(f"--{name} needs --relaxed")
         from .ocp.full import solve_full
 
         solution = solve_full(kf.points, kf.yaw, **common)
     solution.save(args.out)
     st = solution.status
     verdict = "converged" if st["success"] else f"NOT converged ({st['message']})"
+    obj = solution.objective
+    own = "" if solution.kind == "full" else f" (its own objective, gap included: {obj['value']:.6g})"
     print(f"{solution.kind} OCP {verdict} in {st['iterations']} iterations, {st['solve_time_s']:.1f} s: "
-          f"objective {solution.objective['objective']:.6g}, keyframe miss {st['keyframe_miss_m']:.2e} m -> {args.out}")
+          f"objective {obj['objective']:.6g}{own}, keyframe miss {st['keyframe_miss_m']:.2e} m -> {args.out}")
+    print("  objective: the paper's snap, yaw-rate and effort terms of the flown states (docs/interfaces.md); "
+          "IPOPT's log shows it divided by its value at the initial guess")
 
 
 def main(argv=None) -> int:

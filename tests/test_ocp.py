@@ -11,7 +11,7 @@ from dragaware.cli import main
 from dragaware.ocp.full import solve_full
 from dragaware.ocp.grid import keyframe_grid
 from dragaware.ocp.objective import paper_objective
-from dragaware.ocp.relaxed import rho_sweep
+from dragaware.ocp.relaxed import rho_sweep, solve_relaxed
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
 POINTS = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.3], [1.5, 0.8, 0.3]])  # 1 m apart: 100 intervals
@@ -85,6 +85,54 @@ def test_relaxed_ocp_sweep(sweep, full):
     assert pos <= 1e-5 and vel <= 1e-4 and eta <= 1.0, (pos, vel, eta)
 
 
+@pytest.fixture(scope="module")
+def grid_relaxations(full):
+    """The exact relaxation at three rho, each started from the full optimum with r = y(x)."""
+    return {rho: solve_relaxed(POINTS, YAW, rho, reference="grid", warm_start=full) for rho in (1e2, 1e4, 1e6)}
+
+
+def test_grid_relaxation_is_below_the_full_ocp_and_tends_to_it(full, grid_relaxations):
+    V_F = full.objective["value"]
+    values, gaps = [], []
+    for rho, s in sorted(grid_relaxations.items()):
+        assert s.status["success"], s.status
+        assert s.objective["value"] <= V_F * (1 + 1e-6), (rho, s.objective["value"], V_F)  # P1
+        values.append(s.objective["value"])
+        gaps.append(s.objective["parts"]["gap"])
+        assert s.status["reference_keyframe_miss_m"] <= 1e-9  # r in R_h
+    assert values == sorted(values) and gaps == sorted(gaps, reverse=True), (values, gaps)  # P2
+    assert (V_F - values[-1]) / V_F <= 1e-3  # rho = 1e6
+    assert values[0] < 0.5 * V_F  # and the relaxation is not trivially tight
+
+
+def test_l1_relaxation_is_exact_above_the_largest_multiplier(full):
+    rho_star = max(full.extra["multipliers"]["tie_max"].values())
+    assert rho_star > 0
+    V_F = full.objective["value"]
+    above = solve_relaxed(POINTS, YAW, 2 * rho_star, reference="grid", penalty="l1", warm_start=full)
+    assert above.status["success"] and abs(above.objective["value"] - V_F) <= 1e-6 * V_F
+    np.testing.assert_allclose(above.extra["reference"], full.extra["reference"], atol=1e-4)  # the same minimiser
+    below = solve_relaxed(POINTS, YAW, 0.05 * rho_star, reference="grid", penalty="l1", warm_start=full)
+    assert below.objective["value"] < (1 - 1e-3) * V_F  # below the threshold the penalty is not exact
+
+
+def test_spline_relaxation_is_above_the_grid_one(grid_relaxations):
+    for rho in (1e4,):  # each started from the other's solution
+        grid = grid_relaxations[rho]
+        spl = solve_relaxed(POINTS, YAW, rho, reference="spline", warm_start=grid)
+        assert spl.status["success"], spl.status
+        assert spl.objective["value"] >= grid.objective["value"] * (1 - 1e-6)  # P4
+        back = solve_relaxed(POINTS, YAW, rho, reference="grid", warm_start=spl)
+        assert back.objective["value"] <= spl.objective["value"] * (1 + 1e-6)
+
+
+def test_full_ocp_reference_is_its_state_trajectory(full):
+    from dragaware.ocp.layered import trajectory_of_states
+
+    np.testing.assert_allclose(full.extra["reference"], trajectory_of_states(CRAZYFLIE_PAPER, full.X), atol=1e-7)
+    assert full.objective["value"] == pytest.approx(full.objective["objective"], rel=1e-6)  # C_h(y(x)) + E
+
+
 def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsys):
     kf = tmp_path / "kf.json"
     kf.write_text(json.dumps({"points": POINTS.tolist()}))
@@ -94,13 +142,21 @@ def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsy
     obj = json.loads(out.read_text())
     assert obj["format"] == "dragaware.ocp/1" and obj["kind"] == "full"
     assert obj["status"]["success"] is False and obj["status"]["message"] == "Maximum_Iterations_Exceeded"
+    assert len(obj["multipliers"]["keyframes"]) == len(POINTS) and set(obj["multipliers"]["tie_max"]) == {"p", "v", "a", "yaw"}
     N = len(obj["control"]["eta_cmd"])
     assert len(obj["t"]) == N + 1 and all(len(obj["state"][k]) == N + 1 for k in ("x", "v", "q", "w", "eta"))
     assert main(["ocp", str(kf), "--relaxed", "--rho", "10", "--max-iter", "2", "--quiet", "--out", str(out)]) == 0
     rel = json.loads(out.read_text())
     assert rel["kind"] == "relaxed" and rel["rho"] == 10 and len(rel["segments"]) == 2
+    assert main(["ocp", str(kf), "--relaxed", "--reference", "grid", "--penalty", "l1", "--rho", "10", "--max-iter", "2",
+                 "--quiet", "--out", str(out)]) == 0
+    rel = json.loads(out.read_text())
+    assert rel["objective"]["relaxed"]["reference"] == "grid" and rel["objective"]["relaxed"]["penalty"] == "l1"
+    assert len(rel["reference"]["p"]) == N + 1 and "segments" not in rel
     assert main(["ocp", str(kf), "--rho", "10", "--out", str(out)]) == 2
     assert "error: --rho needs --relaxed" in capsys.readouterr().err
+    assert main(["ocp", str(kf), "--reference", "grid", "--out", str(out)]) == 2
+    assert "error: --reference needs --relaxed" in capsys.readouterr().err
 
 
 def test_ocp_comparison_experiment_runs(tmp_path):

@@ -54,28 +54,33 @@ def grid_yaw(X):
     return yaw_function().map(X.shape[1])(X)
 
 
+def trajectory_cost_terms(grid: KeyframeGrid, A, yaw) -> dict:
+    """C's two parts, ``snap`` and ``yaw_rate``, of accelerations A (3, N+1) m/s^2 and yaws (1, N+1)
+    rad on the grid (CasADi expressions, MX or DM)."""
+    h = grid.h
+    jerk = (A[:, 1:] - A[:, :-1]) * ca.repmat(ca.DM(1.0 / h).T, 3, 1)  # at interval midpoints
+    mid = 0.5 * (h[1:] + h[:-1])
+    snap = (jerk[:, 1:] - jerk[:, :-1]) * ca.repmat(ca.DM(1.0 / mid).T, 3, 1)  # (3, N-1) at interior points
+    dyaw = yaw[1:] - yaw[:-1]
+    yaw_rate = ca.atan2(ca.sin(dyaw), ca.cos(dyaw)) * ca.DM(1.0 / h).T
+    return {"snap": ca.sum2(ca.sum1(snap**2) * ca.DM(mid).T), "yaw_rate": ca.sum2(yaw_rate**2 * ca.DM(h).T)}
+
+
+def effort_term(vehicle: Vehicle, U):
+    """E = sum_k |u_k|^2 of commanded rotor speeds U (4, N) rad/s, u the wrench (N, N m)."""
+    return ca.sum1(ca.sum2(wrench_function(vehicle).map(U.shape[1])(U) ** 2))
+
+
 def objective_terms(vehicle: Vehicle, grid: KeyframeGrid, X, U, A=None, yaw=None) -> dict:
     """C's two parts and E as CasADi expressions of X (17, N+1) and U (4, N) (MX or DM).
 
     A (3, N+1) and yaw (1, N+1) may be given as lifted variables equal to :func:`grid_accelerations`
-    and :func:`grid_yaw` of X (the OCPs do, so that the snap term is quadratic and the Hessian keeps
-    the band structure of the grid); by default they are computed from X.
+    and :func:`grid_yaw` of X (so that the snap term is quadratic and the Hessian keeps the band
+    structure of the grid); by default they are computed from X.
     """
-    N = grid.N
-    h = grid.h
     A = grid_accelerations(vehicle, X) if A is None else A
-    jerk = (A[:, 1:] - A[:, :-1]) * ca.repmat(ca.DM(1.0 / h).T, 3, 1)  # at interval midpoints
-    mid = 0.5 * (h[1:] + h[:-1])
-    snap = (jerk[:, 1:] - jerk[:, :-1]) * ca.repmat(ca.DM(1.0 / mid).T, 3, 1)  # (3, N-1) at interior points
     yaw = grid_yaw(X) if yaw is None else yaw
-    dyaw = yaw[1:] - yaw[:-1]
-    yaw_rate = ca.atan2(ca.sin(dyaw), ca.cos(dyaw)) * ca.DM(1.0 / h).T
-    u = wrench_function(vehicle).map(N)(U)
-    return {
-        "snap": ca.sum2(ca.sum1(snap**2) * ca.DM(mid).T),
-        "yaw_rate": ca.sum2(yaw_rate**2 * ca.DM(h).T),
-        "effort": ca.sum1(ca.sum2(u**2)),
-    }
+    return {**trajectory_cost_terms(grid, A, yaw), "effort": effort_term(vehicle, U)}
 
 
 def paper_objective(vehicle: Vehicle, grid: KeyframeGrid, X: np.ndarray, U: np.ndarray) -> dict:

@@ -53,6 +53,18 @@ class OCPSolution:
         }
         if self.coefficients is not None:
             out["segments"] = io.segments_json(self.grid.durations, self.coefficients)
+        R = self.extra.get("reference")
+        if R is not None:  # r (full: y(x)) on the grid, and each grid point's weight omega_t (s)
+            out["reference"] = {"p": R[0:3].T.tolist(), "v": R[3:6].T.tolist(), "a": R[6:9].T.tolist(),
+                                "yaw": R[9].tolist(), "omega": np.asarray(self.extra["omega"]).tolist()}
+        mult = self.extra.get("multipliers")
+        if mult is not None:
+            out["multipliers"] = {"keyframes": np.asarray(mult["keyframes"]).tolist(), "rest": np.asarray(mult["rest"]).tolist()}
+            if "tie" in mult:
+                tie = mult["tie"]
+                out["multipliers"]["tie"] = {"p": tie[0:3].T.tolist(), "v": tie[3:6].T.tolist(), "a": tie[6:9].T.tolist(),
+                                             "yaw": tie[9].tolist()}
+                out["multipliers"]["tie_max"] = mult["tie_max"]
         return out
 
     def save(self, path) -> None:

@@ -26,7 +26,6 @@ from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import PAPER_CLOSED_LOOP
 from .grid import KeyframeGrid
 from .compiled import grid_point, interval_step
-from .objective import grid_accelerations, grid_yaw
 
 SUBSTEPS = 2  # RK4 sub-steps per interval, as the simulator; the defects against RotorPy's tight RK45 are tested
 THREADS = max(1, min(os.cpu_count() or 1, 8))  # the interval maps evaluate in parallel threads
@@ -91,23 +90,6 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
     lo, hi = state_bounds(vehicle)
     opti.subject_to(opti.bounded(ca.repmat(ca.DM(lo / x_scale), 1, N + 1), Xs, ca.repmat(ca.DM(hi / x_scale), 1, N + 1)))
     return Transcription(opti, vehicle, grid, X, U, Xs, Us, x_scale, u_scale)
-
-
-def lifted_objective_variables(tr: Transcription, compiled="auto"):
-    """Accelerations A (3, N+1) and yaw (1, N+1) as variables tied to the states by equalities, so the
-    paper's objective is quadratic in them (see objective.objective_terms). Returns (A, yaw)."""
-    opti, N = tr.opti, tr.grid.N
-    A = opti.variable(3, N + 1)
-    yaw = opti.variable(1, N + 1)
-    a_of_x, yaw_of_x = grid_point(tr.vehicle, compiled).map(N + 1, "thread", THREADS)(tr.X)
-    opti.subject_to(ca.vec(A - a_of_x) == 0)
-    opti.subject_to(ca.vec(yaw - yaw_of_x) == 0)
-    return A, yaw
-
-
-def set_lifted_initial(tr: Transcription, A, yaw, X: np.ndarray) -> None:
-    tr.opti.set_initial(A, np.asarray(grid_accelerations(tr.vehicle, ca.DM(X))))
-    tr.opti.set_initial(yaw, np.asarray(grid_yaw(ca.DM(X))))
 
 
 # Converged: the scaled KKT error below 1e-6 with constraints (keyframes, m; defects, state units) met
