@@ -197,3 +197,16 @@ def test_ocp_comparison_in_two_processes_equals_one_but_for_times(tmp_path):
     two, _, _ = exp.run(out=tmp_path / "two", workers=2, **kw)
     strip = [{k: v for k, v in r.items() if k != "time_s"} for r in one]
     assert [{k: v for k, v in r.items() if k != "time_s"} for r in two] == strip and len(two) == 12
+
+
+def test_relaxation_limit_experiment_runs(tmp_path):
+    from dragaware.experiments import relaxation_limit as exp
+
+    rows, table = exp.run(n=1, seed=5, out=tmp_path, rhos=(1e6, 1e5), max_iter=3, progress=False, example=False)
+    assert len(rows) == 1 and rows[0]["all_converged"] is False  # 3 iterations: reported, not hidden
+    assert "| 0 |" in table
+    for name in ("limit.json", "table.md", "limit.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    data = json.loads((tmp_path / "limit.json").read_text())
+    assert [g["rho"] for g in data["sets"][0]["grid"]] == [1e5, 1e6] and len(data["sets"][0]["l1"]) == 4
+    assert [s["rho"] for s in data["sets"][0]["spline"]] == [1e5, 1e6]  # whole decades

@@ -14,9 +14,10 @@ improved, worst), the same with noise (per set, the mean over the streams / min-
 of the exact planner's median improvement, (1 - median) / (1 - exact's median), and the median plan
 time (one plan at a time, one core per worker, verification included). A ratio with noise above
 ``RECHECK_ABOVE`` is measured again on ``RECHECK_STREAMS`` further streams (the plan and min-snap
-on the same ones, none of them among the first): the loop loses its reference on about one
-flight in a thousand near rotor saturation, min-snap's included, and ten streams cannot tell such an
-event from a worse plan; ``max_ratio_noisy_rechecked`` is the worst after that. Writes table.md,
+on the same ones, none of them among the first): near rotor saturation the loop loses its
+reference on about one flight in a thousand, min-snap's included, and one such flight (an error a
+hundred times the usual) moves a mean over ten streams, and even over a thousand by 10-20%;
+``max_ratio_noisy_rechecked`` is the worst after that. Writes table.md,
 rows.csv, results.json (with the rechecked sets) and ratios.png.
 
     .venv/bin/python experiments/distribution_shift.py [--n 1000] [--seed 6000] [--noise-seeds 10] [--workers 2]
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 DISTRIBUTIONS = {"paper": {}, "sphere": {"steps": "sphere"}, "wide": {"spacing_m": (0.5, 4.0)}}
-RECHECK_ABOVE, RECHECK_STREAMS = 1.05, 1000
+RECHECK_ABOVE, RECHECK_STREAMS = 1.05, 10_000
 
 
 def planners():

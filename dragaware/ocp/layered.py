@@ -172,7 +172,7 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         opti.subject_to(ca.vec(S + D) >= 0)
         J = cost["snap"] + cost["yaw_rate"] + effort + rho * np.sqrt(GAP_WEIGHT) * ca.sum1(ca.sum2(W * S))
 
-    X0, U0, R0, c0 = _start(warm_start, guess, vehicle, grid, kf, d, controller, substeps, spline_form)
+    X0, U0, R0, c0 = _start(warm_start, guess, vehicle, grid, kf, d, controller, substeps, spline_form, kind == "full")
     tr.set_initial(X0, U0)
     opti.set_initial(R, R0)
     if c is not None:
@@ -239,7 +239,7 @@ def trajectory_of_states(vehicle: Vehicle, X: np.ndarray) -> np.ndarray:
     return np.vstack([X[dynamics.P], X[dynamics.V], np.asarray(a), np.asarray(yaw)])
 
 
-def _start(warm, guess, vehicle, grid, kf, d, controller, substeps, spline_form):
+def _start(warm, guess, vehicle, grid, kf, d, controller, substeps, spline_form, full):
     """(X0, U0, R0, c0) from a warm start or the guess (module doc)."""
     if warm is not None:
         X0, U0 = warm.X, warm.U
@@ -255,7 +255,10 @@ def _start(warm, guess, vehicle, grid, kf, d, controller, substeps, spline_form)
         return X0, U0, R0, c0
     C_ms = minsnap_coefficients(kf.points[None], kf.yaw[None], d[None])[0]
     X0, U0 = initial_guess(guess, vehicle, grid, kf.points, kf.yaw, C_ms, controller, substeps)
-    return X0, U0, spline_samples(grid, C_ms), spline.coefficients_to_vector(C_ms)
+    # the full OCP starts with r = y(x) met (only the keyframes and the end state to repair, as the
+    # states alone would be); a relaxation with min-snap's samples, which lie in R_h
+    R0 = trajectory_of_states(vehicle, X0) if full else spline_samples(grid, C_ms)
+    return X0, U0, R0, spline.coefficients_to_vector(C_ms)
 
 
 def _fit_spline(grid, kf, d, R0) -> np.ndarray:

@@ -1,0 +1,200 @@
+"""The relaxation in the limit: the full OCP's optimum V_F against the relaxed OCPs over rho.
+
+Per keyframe set (by default the OCP comparison's sets, :func:`.ocp_comparison.keyframe_sets`, and
+the bundled example keyframes first), with one trajectory cost and one feasible set for all
+(:mod:`dragaware.ocp.layered`):
+
+* the full OCP, V_F, and its largest multiplier of r = y(x) per unit weight, rho*;
+* the exact relaxation, the reference free on the grid, quadratic gap: V_G(rho) for rho from 1e6
+  down to 1 in steps of sqrt(10), the first solve started from the full optimum with r = y(x), each
+  next one from the last;
+* the same with the l1 gap at rho = rho*/10, rho*/2, 2 rho*, 10 rho* (each from the full optimum);
+* the paper's planning form, the reference a spline with A c = b: V_S(rho) at each whole decade of
+  the sweep, started from the grid solution at that rho.
+
+Checked per set: V_G <= V_F (1 + 1e-6) (P1); V_G nondecreasing and the gap nonincreasing in rho,
+to solver tolerance, (V_F - V_G) / V_F at rho = 1e6 and the log-log slope of V_F - V_G against rho
+over the last decade (P2); |V_l1 - V_F| / V_F above rho* (exact penalty); V_S >= V_G (P4), the
+parameterisation gap V_S / V_G per rho. Writes limit.json, table.md and limit.png.
+
+    .venv/bin/python experiments/relaxation_limit.py [--n 10] [--seed 3000] [--workers 2] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+RHOS = tuple(10.0 ** (k / 2) for k in range(12, -1, -1))  # 1e6 down to 1, steps of sqrt(10)
+L1_FACTORS = (0.1, 0.5, 2.0, 10.0)
+TOLERANCE = 1e-6  # relative, for the orderings that hold exactly at the optima
+
+
+def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
+    """Every solve of one keyframe set (module doc); a pure function of its arguments."""
+    from dragaware.ocp.full import solve_full
+    from dragaware.ocp.relaxed import solve_relaxed
+
+    full = solve_full(points, yaw, max_iter=max_iter)
+    V_F = full.objective["value"]
+    rho_star = float(max(full.extra["multipliers"]["tie_max"].values()))
+    grid, spl, last = [], [], full
+    for rho in sorted(rhos, reverse=True):
+        g = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, max_iter=max_iter)
+        grid.append(_row(rho, g))
+        if float(np.log10(rho)).is_integer():
+            spl.append(_row(rho, solve_relaxed(points, yaw, rho, reference="spline", warm_start=g, max_iter=max_iter)))
+        last = g
+    l1 = [_row(f * rho_star, solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full,
+                                             max_iter=max_iter)) for f in L1_FACTORS]
+    return {"set": i, "points": np.asarray(points).tolist(), "full": {"value": V_F, **_status(full)}, "rho_star": rho_star,
+            "tie_max": full.extra["multipliers"]["tie_max"], "grid": grid[::-1], "spline": spl[::-1], "l1": l1}
+
+
+def _status(s) -> dict:
+    st = s.status
+    return {"success": bool(st["success"]), "iterations": int(st["iterations"]), "time_s": float(st["solve_time_s"]),
+            "message": st["message"]}
+
+
+def _row(rho: float, s) -> dict:
+    return {"rho": float(rho), "value": float(s.objective["value"]), "gap": float(s.objective["parts"]["gap"]),
+            "paper_objective": float(s.objective["objective"]), **_status(s)}
+
+
+def checks(result: dict) -> dict:
+    """The properties of one set's solves (module doc)."""
+    V_F = result["full"]["value"]
+    g = result["grid"]  # increasing rho
+    vals = np.array([r["value"] for r in g])
+    gaps = np.array([r["gap"] for r in g])
+    rhos = np.array([r["rho"] for r in g])
+    rel = (V_F - vals) / V_F
+    by_rho = {r["rho"]: r["value"] for r in g}
+    last = rhos >= rhos.max() / 10
+    slope = float(np.polyfit(np.log10(rhos[last]), np.log10(np.maximum(V_F - vals[last], 1e-300)), 1)[0]) if last.sum() > 1 else None
+    above = [r for r in result["l1"] if r["rho"] > result["rho_star"]]
+    return {
+        "set": result["set"], "V_F": V_F, "full_iterations": result["full"]["iterations"], "full_time_s": result["full"]["time_s"],
+        "all_converged": bool(result["full"]["success"] and all(r["success"] for k in ("grid", "spline", "l1") for r in result[k])),
+        "P1_max_VG_over_VF": float((vals / V_F).max()),
+        "P2_VG_nondecreasing": bool(np.all(np.diff(vals) >= -TOLERANCE * V_F)),
+        "P2_gap_nonincreasing": bool(np.all(np.diff(gaps) <= TOLERANCE * np.maximum(gaps[:-1], 1e-12) + 1e-9)),
+        "P2_rel_gap_at_max_rho": float(rel[-1]), "P2_slope_last_decade": slope,
+        "rho_star": result["rho_star"],
+        "l1_rel_error_above_rho_star": float(max(abs(r["value"] - V_F) / V_F for r in above)) if above else None,
+        "P4_min_VS_over_VG": float(min(s["value"] / by_rho[s["rho"]] for s in result["spline"])) if result["spline"] else None,
+        "VS_over_VF_at_max_rho": float(result["spline"][-1]["value"] / V_F) if result["spline"] else None,
+    }
+
+
+def keyframe_sets(n: int, seed: int, example: bool = True):
+    """The bundled example keyframes (when ``example``), then the OCP comparison's first sets."""
+    import json
+    from importlib import resources
+
+    from dragaware.experiments.ocp_comparison import keyframe_sets as comparison_sets
+
+    sets = []
+    if example:
+        kf = json.loads(resources.files("dragaware.data").joinpath("example_keyframes.json").read_text())
+        sets.append((np.array(kf["points"], float), np.array(kf.get("yaw", [0.0] * len(kf["points"])), float)))
+    return (sets + comparison_sets(n, seed))[:n]
+
+
+def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", rhos=RHOS, max_iter: int = 3000,
+        workers: int = 1, progress: bool = True, example: bool = True):
+    from tqdm.auto import tqdm
+
+    from dragaware.io import write_json
+    from dragaware.processes import pool_results_as_completed, process_pool
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sets = keyframe_sets(n, seed, example)
+    args = [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets)]
+    results = {}
+    with tqdm(total=len(args), desc="keyframe sets", unit="set", disable=not progress) as bar:
+        if workers > 1 and len(args) > 1:
+            with process_pool(min(workers, len(args))) as pool:
+                for i, r in pool_results_as_completed(pool, limit_one, args, list(range(len(args)))):
+                    results[i] = r
+                    bar.update()
+        else:
+            for a in args:
+                results[a[0]] = limit_one(*a)
+                bar.update()
+    results = [results[i] for i in sorted(results)]
+    rows = [checks(r) for r in results]
+    write_json(out / "limit.json", {"n": n, "seed": seed, "example": example, "rhos": list(rhos), "l1_factors": list(L1_FACTORS),
+                                    "checks": rows, "sets": results})
+    table = _table(rows)
+    (out / "table.md").write_text(table)
+    _figure(results, out / "limit.png")
+    return rows, table
+
+
+def _table(rows) -> str:
+    head = ("| set | V_F | full OCP iterations / s | max V_G/V_F | V_G nondecreasing | gap nonincreasing | "
+            "(V_F - V_G)/V_F at rho 1e6 | slope, last decade | rho* | l1 above rho*: rel. error | min V_S/V_G | V_S/V_F at 1e6 | converged |")
+    lines = [head, "|" + "---|" * 13]
+    for r in rows:
+        f = lambda v, fmt: "-" if v is None else format(v, fmt)  # noqa: E731
+        lines.append(f"| {r['set']} | {r['V_F']:.5g} | {r['full_iterations']} / {r['full_time_s']:.1f} | {r['P1_max_VG_over_VF']:.7f} | "
+                     f"{r['P2_VG_nondecreasing']} | {r['P2_gap_nonincreasing']} | {r['P2_rel_gap_at_max_rho']:.2e} | "
+                     f"{f(r['P2_slope_last_decade'], '.2f')} | {r['rho_star']:.3g} | {f(r['l1_rel_error_above_rho_star'], '.1e')} | "
+                     f"{f(r['P4_min_VS_over_VG'], '.4f')} | {f(r['VS_over_VF_at_max_rho'], '.3g')} | {r['all_converged']} |")
+    return "\n".join(lines) + "\n"
+
+
+def _figure(results, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dragaware.io import save_figure
+
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8))
+    colors = plt.cm.viridis(np.linspace(0, 0.9, len(results)))
+    for r, col in zip(results, colors):
+        V_F = r["full"]["value"]
+        rho = [g["rho"] for g in r["grid"]]
+        label = "example" if r["set"] == 0 else f"set {r['set']}"
+        ax0.loglog(rho, [g["value"] / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
+        ax0.loglog([s["rho"] for s in r["spline"]], [s["value"] / V_F for s in r["spline"]], "s--", color=col, ms=3, lw=0.8)
+        ax0.loglog([x["rho"] for x in r["l1"]], [x["value"] / V_F for x in r["l1"]], "^", color=col, ms=7, mfc="none")
+        ax0.axvline(r["rho_star"], color=col, lw=0.6, ls=":")
+        ax1.loglog(rho, [max(V_F - g["value"], 1e-12 * V_F) / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
+    ax0.axhline(1.0, color="k", lw=1.5, label="full OCP, V_F")
+    ax0.plot([], [], "ko-", ms=3, label="grid reference, quadratic gap: V_G")
+    ax0.plot([], [], "ks--", ms=3, lw=0.8, label="spline reference (A c = b): V_S")
+    ax0.plot([], [], "k^", ms=7, mfc="none", label="grid reference, l1 gap")
+    ax0.plot([], [], "k:", lw=0.6, label="rho*: the full OCP's largest multiplier")
+    ax0.set(xlabel="rho (gap weight, per mm^2 s)", ylabel="optimal value / V_F", title="relaxed optima against the full OCP's")
+    ax0.legend(fontsize=8, loc="upper left")
+    rr = np.array([1e4, 1e6])
+    ax1.loglog(rr, 1e-2 * (rr / 1e4) ** -1.0, "k:", lw=1, label="slope -1")
+    ax1.set(xlabel="rho (gap weight, per mm^2 s)", ylabel="(V_F - V_G(rho)) / V_F", title="the exact relaxation's gap to the full OCP")
+    ax1.axhline(1e-3, color="gray", lw=0.8, ls="--")
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=130)
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=10, help="keyframe sets, the example's first")
+    ap.add_argument("--seed", type=int, default=3000, help="the OCP comparison's keyframe seed")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--max-iter", type=int, default=3000)
+    ap.add_argument("--out", default="out/experiments/relaxation_limit")
+    args = ap.parse_args()
+    print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers)[1])
+
+
+if __name__ == "__main__":
+    main()
