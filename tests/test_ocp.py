@@ -111,7 +111,9 @@ def test_l1_relaxation_is_exact_above_the_largest_multiplier(full):
     V_F = full.objective["value"]
     above = solve_relaxed(POINTS, YAW, 2 * rho_star, reference="grid", penalty="l1", warm_start=full)
     assert above.status["success"] and abs(above.objective["value"] - V_F) <= 1e-6 * V_F
-    np.testing.assert_allclose(above.extra["reference"], full.extra["reference"], atol=1e-4)  # the same minimiser
+    # the same minimiser: p, v, a to 1e-6; the yaw, which its small cost pins down only loosely, to 1e-3 rad
+    np.testing.assert_allclose(above.extra["reference"][:9], full.extra["reference"][:9], atol=1e-6)
+    np.testing.assert_allclose(above.extra["reference"][9], full.extra["reference"][9], atol=1e-3)
     below = solve_relaxed(POINTS, YAW, 0.05 * rho_star, reference="grid", penalty="l1", warm_start=full)
     assert below.objective["value"] < (1 - 1e-3) * V_F  # below the threshold the penalty is not exact
 
