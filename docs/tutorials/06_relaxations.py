@@ -8,90 +8,135 @@
 # ---
 
 # %% [markdown]
-# # 6. Relaxations: the full OCP, the relaxed layered OCP, and the planners between them
+# # 6. Relaxations: the full OCP, its exact relaxation, the paper's planning form, and the planners
 #
 # The paper starts from an optimal control problem on the quadrotor itself (its eq.
 # quad-master-problem): choose the rotor commands so that the flown position passes the keyframes,
 # minimising the snap of the flown path, the yaw rate and the effort. Solving it is the ground truth.
-# Relaxing it (eq. relaxed-problem) introduces a reference spline c with A c = b, drops the keyframe
-# constraints on the state and penalises the gap between the reference and the flight with weight
-# rho; the layered architecture (planner + fixed tracking controller) is the limit in which the inner
-# problem is solved by the controller and its cost learned as g(c).
+# Its eq. relaxed-problem relaxes it: a reference r takes over the keyframes and the trajectory cost,
+# and the gap between r and the flight is penalised with weight rho. The layered architecture
+# (planner + fixed tracking controller) is the limit in which the inner problem is solved by the
+# controller and its cost learned as g(c).
 #
-# Here one keyframe set (consecutive keyframes 1 to 2 m apart, where the full OCP is feasible), every
-# method measured by the same function: the paper's objective of the flown (or optimised)
-# trajectory on one 10 ms grid.
+# `dragaware.ocp.layered` states all of them with **one trajectory cost and one feasible set**, on
+# grid trajectories y = (p, v, a, yaw) (position, velocity, acceleration, yaw at every grid point):
+#
+#     C_h(y) = sum_t mid_t |snap_t(a)|^2 + sum_k h_k yaw_rate_k^2     R_h = {p = keyframe at its time; v = a = 0 at both ends}
+#
+#     full      V_F    = min  C_h(y(x)) + E(u)                         y(x) in R_h
+#     grid      V_G(rho) = min  C_h(r) + E(u) + rho G(r, y(x))           r in R_h
+#     spline    V_S(rho) = min  the same                                  r = M c, A c = b (a spline through the keyframes)
+#
+# with y(x) the state's own trajectory (the model's acceleration, the attitude's yaw), E the effort
+# and G the gap, each grid point weighted by its share of the time and measured in mm, mm/s,
+# mm/s^2 and mrad. Three properties follow, and this tutorial measures them:
+#
+# 1. V_G(rho) <= V_F: r = y(x*) of the full optimum is feasible with no gap;
+# 2. V_G grows with rho towards V_F, the quadratic penalty's error shrinking like 1/rho; with the l1
+#    gap it is **exact**: V = V_F once rho exceeds the full OCP's largest multiplier of r = y(x);
+# 3. V_S(rho) >= V_G(rho): a spline is one grid trajectory among many (the parameterisation gap).
 
 # %%
 import time
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 import dragaware as da
-from dragaware import spline
-from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.ocp.full import solve_full
-from dragaware.ocp.grid import keyframe_grid
 from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
-from dragaware.ocp.relaxed import rho_sweep
+from dragaware.ocp.relaxed import solve_relaxed
 
-points, yaw = sample_keyframes(SamplerConfig.test_set(spacing_m=(1.0, 2.0)), 3000, 0)  # the OCP comparison's first set
-grid = keyframe_grid(spline.time_allocation(points, 2.0))
-print(f"{len(points)} keyframes, {grid.N} intervals of about {grid.h.mean() * 1e3:.1f} ms")
+points = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.3], [1.5, 0.8, 1.3], [2.3, 1.0, 1.0]])  # three short, brisk segments
+yaw = np.zeros(4)
 
 t0 = time.perf_counter()
 full = solve_full(points, yaw)
+V_F = full.objective["value"]
+rho_star = max(full.extra["multipliers"]["tie_max"].values())
 print(f"full OCP: {full.status['message']} in {full.status['iterations']} iterations, {time.perf_counter() - t0:.1f} s; "
-      f"objective {full.objective['objective']:.5g}, keyframe miss {full.keyframe_miss():.1e} m")
+      f"V_F = {V_F:.6g} on {full.grid.N} intervals of {full.grid.h.mean() * 1e3:.1f} ms; keyframe miss {full.keyframe_miss():.1e} m")
+print("largest multipliers of r = y(x) per unit l1 weight:",
+      {k: f"{v:.3g}" for k, v in full.extra["multipliers"]["tie_max"].items()}, f"-> rho* = {rho_star:.3g}")
 
 # %% [markdown]
-# The layered methods: a reference planned, then flown by the SE(3) controller (no noise). The exact
-# planner puts the simulated flight's own tracking cost in place of the network: the best a perfect
-# g could do within the layered architecture.
+# The exact relaxation over rho, from large to small, each solve started from the last (the first
+# from the full optimum with r = y(x)).
+
+# %%
+rhos = (1e6, 1e5, 1e4)
+grid, last = {}, full
+for rho in rhos:
+    grid[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last)
+for rho in sorted(grid):
+    s = grid[rho]
+    print(f"rho {rho:7.0e}: V_G / V_F = {s.objective['value'] / V_F:.6f}   (V_F - V_G) / V_F = {1 - s.objective['value'] / V_F:.2e}   "
+          f"gap {s.objective['parts']['gap']:.3g}   {s.status['message']}")
+
+# %% [markdown]
+# V_G stays below V_F and climbs to it, its error falling about tenfold per decade of rho: the
+# 1/rho rate of a quadratic penalty. The l1 gap needs no limit: below rho* it is still a
+# relaxation, above it the full OCP's solution itself.
+
+# %%
+l1 = {f: solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full) for f in (0.5, 2.0)}
+for f, s in l1.items():
+    print(f"l1, rho = {f:3.1f} rho*: V / V_F = {s.objective['value'] / V_F:.9f}   {s.status['message']}")
+
+# %% [markdown]
+# The paper's planning form: the reference is a spline through the keyframes (min-snap's
+# constraints A c = b, its time allocation), scored by the same C_h and gap, started from the
+# grid solution at rho = 1e4, then from its own solution there.
+
+# %%
+spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", warm_start=grid[1e4])}
+spline_form[1e6] = solve_relaxed(points, yaw, 1e6, reference="spline", warm_start=spline_form[1e4])
+v = da.CRAZYFLIE_PAPER
+for rho, s in spline_form.items():
+    at_limit = np.mean((s.U <= v.rotor_speed_min + 1e-3) | (s.U >= v.rotor_speed_max - 1e-3))
+    print(f"rho {rho:5.0e}: V_S / V_G = {s.objective['value'] / grid[rho].objective['value']:.1f}, V_S / V_F = {s.objective['value'] / V_F:.3g}, "
+          f"gap {s.objective['parts']['gap']:.3g}, commands at a rotor limit {at_limit:.0%} of the time")
+
+# %% [markdown]
+# Here V_S grows in proportion to rho: no flight within the rotors' range follows a spline through
+# these keyframes at min-snap's pace exactly, so its gap cannot close, and the planning form pays
+# rho times that residue. The layered planners live inside that form; flown by the SE(3) loop and
+# scored by the paper's objective of the flight on the same grid (a learned plan that does not fly
+# better than min-snap is handed out as min-snap, and the exact planner, which tracks best, pays for
+# it in flown snap):
 
 # %%
 layered = {}
-for name, kwargs in {"minsnap": {}, "pgd": {"planner": "pgd"}, "ipopt": {"planner": "ipopt"},
-                     "exact": {"planner": "exact"}}.items():
+for name, kwargs in {"minsnap": {}, "pgd": {"planner": "pgd"}, "exact": {"planner": "exact"}}.items():
     plan = da.plan(points, yaw, **kwargs)
-    X, U, saturated = fly_on_grid(da.CRAZYFLIE_PAPER, grid, plan.coefficients, "se3")
-    layered[name] = paper_objective(da.CRAZYFLIE_PAPER, grid, X, U)["objective"]
-    print(f"{name:8s} paper objective of the flight {layered[name]:10.5g}  ({layered[name] / full.objective['objective']:.3f} x full)")
-
-# %% [markdown]
-# The relaxed OCP over rho, each solve warm-started from the last. Its own objective
-# (c'Hc + effort + rho * gaps) and the paper's objective of its optimised states are both shown; the
-# gap sum |r - p|^2 shrinks as rho grows.
+    X, U, saturated = fly_on_grid(v, full.grid, plan.coefficients, "se3")
+    layered[name] = paper_objective(v, full.grid, X, U)["objective"]
+    print(f"{name:8s} flown: paper objective {layered[name]:10.5g} = {layered[name] / V_F:.3f} V_F; rotors saturated {saturated.mean():.0%} of the time")
 
 # %%
-rhos = (1.0, 100.0, 1e4)
-t0 = time.perf_counter()
-relaxed = rho_sweep(points, yaw, rhos)
-print(f"relaxed sweep: {time.perf_counter() - t0:.1f} s")
-for s in relaxed:
-    r = s.objective["relaxed"]
-    print(f"rho {s.rho:7g}: relaxed objective {r['relaxed_objective']:10.5g}, paper objective of its states "
-          f"{s.objective['objective']:10.5g}, gap {r['position_gap']:.2e} m^2, {s.status['message']}")
-
-# %%
-fig, ax = plt.subplots(figsize=(6.5, 4))
-ax.semilogx(rhos, [s.objective["relaxed"]["relaxed_objective"] for s in relaxed], "o-", label="relaxed OCP (its objective)")
-ax.semilogx(rhos, [s.objective["objective"] for s in relaxed], "s--", label="relaxed OCP (paper objective of its states)")
-ax.axhline(full.objective["objective"], color="k", lw=1.2, label="full OCP")
+fig, (near, wide) = plt.subplots(1, 2, figsize=(12, 4.5))
+G = sorted(grid)
+for ax in (near, wide):
+    ax.plot(G, [grid[r].objective["value"] / V_F for r in G], "o-", label="grid reference, quadratic gap: V_G")
+    ax.plot([f * rho_star for f in l1], [s.objective["value"] / V_F for s in l1.values()], "^", ms=10, mfc="none",
+            color="tab:green", label="grid reference, l1 gap")
+    ax.axvline(rho_star, color="gray", ls=":", lw=1, label="rho*: the full OCP's largest multiplier")
+    ax.axhline(1.0, color="k", lw=1.5, label="full OCP: V_F")
+    ax.set_xscale("log")
+    ax.set_xlabel("rho (gap weight)")
+near.set(ylabel="optimal value / V_F", ylim=(0.8, 1.02), title="near the full OCP: V_G below V_F, l1 exact above rho*")
+wide.plot(sorted(spline_form), [spline_form[r].objective["value"] / V_F for r in sorted(spline_form)], "s--",
+          label="spline reference: V_S")
 for name, value in layered.items():
-    ax.axhline(value, ls=":", lw=1, label=f"{name} flown", color={"minsnap": "r", "pgd": "b", "ipopt": "g", "exact": "m"}[name])
-ax.set(xlabel="rho", ylabel="objective", yscale="log")
-ax.legend(fontsize=7)
+    wide.axhline(value / V_F, ls="-.", lw=1, color={"minsnap": "tab:red", "pgd": "tab:blue", "exact": "tab:purple"}[name],
+                 label=f"{name}, flown by SE(3)")
+wide.set(yscale="log", ylabel="objective / V_F", title="all of them: the spline form and the layered planners above")
+near.legend(fontsize=8, loc="lower right")
+wide.legend(fontsize=8, loc="center right")
+fig.tight_layout()
 plt.show()
 
 # %% [markdown]
-# Reading the numbers: the full OCP is the lowest of the methods that meet the keyframes, since it
-# optimises the rotor commands against exactly this objective. The layered planners optimise
-# something else, c'Hc + w x (tracking cost of the controller), so on the paper's objective they can
-# sit above min-snap: the exact planner, which tracks best of all (tutorial 5 and
-# ``results/tables.md``), pays for it in flown snap on this set. The relaxed OCP's own objective
-# scores the reference's snap (c'Hc), not the flight's, so it is a different number from the full
-# objective even at large rho; the paper's objective of its states falls towards the full one on a
-# calm set like this one, and grows with rho where the rotors saturate (``results/README.md`` has the
-# 10-set comparison).
+# `experiments/relaxation_limit.py` runs the same sweep in steps of sqrt(10) from 1e6 down to 1 on
+# the bundled example keyframes and the OCP comparison's sets, with every property checked per set.

@@ -10,7 +10,7 @@ the bundled example keyframes first), with one trajectory cost and one feasible 
   next one from the last;
 * the same with the l1 gap at rho = rho*/10, rho*/2, 2 rho*, 10 rho* (each from the full optimum);
 * the paper's planning form, the reference a spline with A c = b: V_S(rho) at each whole decade of
-  the sweep, started from the grid solution at that rho.
+  the sweep, upwards, the first started from the grid solution at that rho.
 
 Checked per set: V_G <= V_F (1 + 1e-6) (P1); V_G nondecreasing and the gap nonincreasing in rho,
 to solver tolerance, (V_F - V_G) / V_F at rho = 1e6 and the log-log slope of V_F - V_G against rho
@@ -40,17 +40,21 @@ def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
     full = solve_full(points, yaw, max_iter=max_iter)
     V_F = full.objective["value"]
     rho_star = float(max(full.extra["multipliers"]["tie_max"].values()))
-    grid, spl, last = [], [], full
+    grid, spl, last, solved = [], [], full, {}
     for rho in sorted(rhos, reverse=True):
-        g = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, max_iter=max_iter)
-        grid.append(_row(rho, g))
-        if float(np.log10(rho)).is_integer():
-            spl.append(_row(rho, solve_relaxed(points, yaw, rho, reference="spline", warm_start=g, max_iter=max_iter)))
-        last = g
+        solved[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, max_iter=max_iter)
+        grid.append(_row(rho, last))
+    # the spline form from the smallest whole decade up, the first from the grid solution there, each
+    # next from the last spline solution (from the grid solution at a large rho IPOPT settles in a
+    # poorer local minimum: the spline cannot follow it)
+    last = None
+    for rho in sorted(r for r in rhos if float(np.log10(r)).is_integer()):
+        last = solve_relaxed(points, yaw, rho, reference="spline", warm_start=last or solved[rho], max_iter=max_iter)
+        spl.append(_row(rho, last))
     l1 = [_row(f * rho_star, solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full,
                                              max_iter=max_iter)) for f in L1_FACTORS]
     return {"set": i, "points": np.asarray(points).tolist(), "full": {"value": V_F, **_status(full)}, "rho_star": rho_star,
-            "tie_max": full.extra["multipliers"]["tie_max"], "grid": grid[::-1], "spline": spl[::-1], "l1": l1}
+            "tie_max": full.extra["multipliers"]["tie_max"], "grid": grid[::-1], "spline": spl, "l1": l1}
 
 
 def _status(s) -> dict:
