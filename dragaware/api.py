@@ -400,10 +400,12 @@ def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
                 raise InputError(f"the plan's reference leaves {10 * MAX_COORDINATE_M:g} m of the origin; it cannot be flown")
 
 
-def simulate(plan: Plan, controller="se3", motor_noise: float | None = 0.0, seed: int = 0,
+def simulate(plan: Plan, controller="se3", motor_noise: float | None = None, seed: int = 0,
              vehicle="crazyflie-paper", backend: str = "auto") -> Rollout:
     """Fly a plan closed-loop at 100 Hz. ``controller``: a Controller (``da.SE3(gains=...)``) or
-    ``se3`` / ``se3-drag``; ``motor_noise`` in rad/s (None: the vehicle preset's value)."""
+    ``se3`` / ``se3-drag``; ``motor_noise`` in rad/s, by default (None) the vehicle preset's value
+    (crazyflie-paper: 100 rad/s), as ``dragaware simulate`` and the demo; 0 flies noiselessly.
+    ``seed`` chooses the noise stream, so every run is reproducible."""
     if not isinstance(plan, Plan):
         raise InputError(f"simulate flies a Plan (from da.plan or da.Plan.load), got {type(plan).__name__}")
     try:

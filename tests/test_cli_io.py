@@ -170,3 +170,17 @@ def test_demo_writes_report(tmp_path, capsys):
     for name in ("minsnap", "pgd", "ipopt"):
         assert (tmp_path / "demo" / f"plan_{name}.json").exists()
     assert "| ipopt (drag-aware) + se3 |" in (tmp_path / "demo" / "report.md").read_text()
+
+
+def test_api_and_cli_fly_with_the_same_default_motor_noise(tmp_path):
+    plan = da.plan(GOOD["points"])
+    default = da.simulate(plan)
+    assert default.motor_noise == da.CRAZYFLIE_PAPER.motor_noise_std > 0  # the preset's, seeded 0
+    assert default.position_error == da.simulate(plan, motor_noise=None, seed=0).position_error
+    assert default.position_error != da.simulate(plan, motor_noise=0).position_error
+    path, log, summary = tmp_path / "p.json", tmp_path / "log.csv", tmp_path / "s.json"
+    plan.save(path)
+    assert main(["simulate", str(path), "--out", str(log), "--summary", str(summary)]) == 0
+    s = json.loads(summary.read_text())
+    assert s["motor_noise"] == default.motor_noise and s["seed"] == 0
+    assert s["position_error"] == pytest.approx(default.position_error, rel=1e-12)

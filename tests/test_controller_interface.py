@@ -39,7 +39,7 @@ class DampedSE3:
 def test_other_gains_fly_differently_and_are_recorded():
     plan = da.plan(KF)
     ctrl = da.SE3(gains=SOFT)
-    ours, paper = da.simulate(plan, controller=ctrl), da.simulate(plan, controller="se3")
+    ours, paper = da.simulate(plan, controller=ctrl, motor_noise=0), da.simulate(plan, controller="se3", motor_noise=0)
     assert ours.position_error != pytest.approx(paper.position_error, rel=1e-3)
     assert ours.summary()["controller"] == "se3"
     again = rollout(plan.coefficients, plan.durations, da.ClosedLoop(controller=ctrl), options=SUMMARY_ONLY)
@@ -47,7 +47,7 @@ def test_other_gains_fly_differently_and_are_recorded():
     loop = da.ClosedLoop(controller=ctrl)
     assert tuple(loop.to_dict()["controller"]["parameters"]["gains"]["kp_pos"]) == (4.0, 4.0, 10.0)
     assert loop.digest() != da.ClosedLoop().digest()
-    custom = da.simulate(plan, controller=DampedSE3())
+    custom = da.simulate(plan, controller=DampedSE3(), motor_noise=0)
     assert np.isfinite(custom.position_error) and custom.position_error != paper.position_error
 
 
@@ -82,7 +82,7 @@ def test_exact_planner_and_ocp_guess_use_the_controller():
     ctrl = da.SE3(gains=SOFT)
     plan = da.plan(KF, planner="exact", controller=ctrl, iterations=8)
     assert plan.model["closed_loop_digest"] == da.ClosedLoop(controller=ctrl).digest()
-    flown = da.simulate(plan, controller=ctrl)
+    flown = da.simulate(plan, controller=ctrl, motor_noise=0)
     assert plan.status["tracking_cost_true"] == pytest.approx(flown.cost(0.0), rel=1e-12)
     custom = da.plan(KF, planner="exact", controller=DampedSE3(), iterations=3)
     assert custom.model["controller"] == "damped-se3"

@@ -31,12 +31,13 @@ print(f"IPOPT: objective {ours.status['objective']:.4g} vs min-snap's {ours.stat
       f"{ours.status['solve_time_s'] * 1e3:.0f} ms, fallback {ours.status['fallback']}")
 
 # %% [markdown]
-# Fly both with the SE(3) controller, noiselessly (``motor_noise=None`` would use the preset's
-# 100 rad/s rotor noise). ``position_error`` is the paper's metric: the sum over the 100 Hz samples of
+# Fly both with the SE(3) controller, noiselessly (``motor_noise=0``; by default ``da.simulate``, like
+# ``dragaware simulate``, flies with the preset's 100 rad/s rotor noise, seeded). ``position_error`` is the paper's metric: the sum over the 100 Hz samples of
 # |p - p_ref|^2.
 
 # %%
-flights = {"min-snap": da.simulate(minsnap, controller="se3"), "drag-aware (IPOPT)": da.simulate(ours, controller="se3")}
+flights = {"min-snap": da.simulate(minsnap, controller="se3", motor_noise=0),
+           "drag-aware (IPOPT)": da.simulate(ours, controller="se3", motor_noise=0)}
 for name, run in flights.items():
     print(f"{name:20s} position error {run.position_error:8.3f} m^2, saturated {run.saturated_fraction:5.1%}, "
           f"crashed {run.crashed}")

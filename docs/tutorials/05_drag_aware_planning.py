@@ -38,7 +38,7 @@ plans = {"minsnap": da.plan(kf.points, kf.yaw)}
 for planner in ("pgd", "ipopt"):
     plans[planner] = da.plan(kf.points, kf.yaw, planner=planner)
 for name, p in plans.items():
-    run = da.simulate(p, controller="se3")
+    run = da.simulate(p, controller="se3", motor_noise=0)  # the nominal, noiseless flight
     obj = p.objective
     g = obj["tracking_cost_predicted"]  # None for min-snap: no network was asked
     print(f"{name:8s} snap c'Hc {obj['snap']:9.4g}  predicted g {'-' if g is None else f'{g:.4g}':>8s}  "
@@ -56,8 +56,8 @@ weights = [1, 10, 100, 1000, 1e4, 3e4, 1e5]
 errors = []
 for w in weights:
     p = da.plan(kf.points, kf.yaw, planner="pgd", weight=w)
-    errors.append(da.simulate(p, controller="se3").position_error)
-base = da.simulate(plans["minsnap"], controller="se3").position_error
+    errors.append(da.simulate(p, controller="se3", motor_noise=0).position_error)
+base = da.simulate(plans["minsnap"], controller="se3", motor_noise=0).position_error
 fig, ax = plt.subplots(figsize=(5, 3.2))
 ax.semilogx(weights, np.array(errors) / base, "o-")
 ax.axhline(1.0, color="k", lw=0.8)
