@@ -150,11 +150,12 @@ def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsy
     assert main(["ocp", str(kf), "--relaxed", "--rho", "10", "--max-iter", "2", "--quiet", "--out", str(out)]) == 0
     rel = json.loads(out.read_text())
     assert rel["kind"] == "relaxed" and rel["rho"] == 10 and len(rel["segments"]) == 2
+    assert rel["reference"]["segments"] == rel["segments"] and rel["objective"]["relaxed"]["reference"] == "spline"
     assert main(["ocp", str(kf), "--relaxed", "--reference", "grid", "--penalty", "l1", "--rho", "10", "--max-iter", "2",
                  "--quiet", "--out", str(out)]) == 0
     rel = json.loads(out.read_text())
     assert rel["objective"]["relaxed"]["reference"] == "grid" and rel["objective"]["relaxed"]["penalty"] == "l1"
-    assert len(rel["reference"]["p"]) == N + 1 and "segments" not in rel
+    assert len(rel["reference"]["p"]) == N + 1 and "segments" not in rel and "segments" not in rel["reference"]
     assert main(["ocp", str(kf), "--rho", "10", "--out", str(out)]) == 2
     assert "error: --rho needs --relaxed" in capsys.readouterr().err
     assert main(["ocp", str(kf), "--reference", "grid", "--out", str(out)]) == 2

@@ -57,6 +57,8 @@ class OCPSolution:
         if R is not None:  # r (full: y(x)) on the grid, and each grid point's weight omega_t (s)
             out["reference"] = {"p": R[0:3].T.tolist(), "v": R[3:6].T.tolist(), "a": R[6:9].T.tolist(),
                                 "yaw": R[9].tolist(), "omega": np.asarray(self.extra["omega"]).tolist()}
+            if self.coefficients is not None:  # a spline reference: also as PLAN.json's segments
+                out["reference"]["segments"] = out["segments"]
         mult = self.extra.get("multipliers")
         if mult is not None:
             out["multipliers"] = {"keyframes": np.asarray(mult["keyframes"]).tolist(), "rest": np.asarray(mult["rest"]).tolist()}
