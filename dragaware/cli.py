@@ -212,6 +212,7 @@ def _train(args) -> None:
     import tempfile
     from pathlib import Path
 
+    from . import io
     from .learned.dataset import Dataset
     from .learned.training import PLANNER_AWARE_TRAINING, TrainConfig, train
 
@@ -232,15 +233,12 @@ def _train(args) -> None:
         raise InputError(f"model folder {str(out)!r} exists and is not a folder")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"model folder {str(out)!r} exists and is not empty")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"output folder {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise InputError(f"cannot write to output folder {str(parent)!r}")
+    parent = io.writable_folder(out.parent if str(out.parent) else Path("."))
+    data = Dataset(args.dataset)
+    io.make_folder(parent)  # the inputs are good: the folders the model goes in may be made
     for stale in parent.glob(f".{out.name}.*"):  # what a killed train into this folder left
         if stale.is_dir():
             shutil.rmtree(stale, ignore_errors=True)
-    data = Dataset(args.dataset)
     with tempfile.TemporaryDirectory(dir=parent, prefix=f".{out.name}.") as tmp:
         model = train(data, args.rho_bar, config, progress=not args.quiet, loss_plot=os.path.join(tmp, "loss.png"))
         model.save(tmp)

@@ -37,8 +37,9 @@ _TEMP_EXTRA = 24  # the temporary name's prefix and suffix around the target's n
 
 def check_output(path, inputs=()) -> Path:
     """The target ``path`` as a Path, or one InputError: an empty name, a name ending in a separator,
-    a name too long for its temporary, a missing or read-only folder, an existing target that is not a
-    regular file, or a target that is one of ``inputs``."""
+    a name too long for its temporary, a folder that cannot be made or written (a missing folder is
+    fine: :func:`write_files` creates it, with its parents, when it writes), an existing target that
+    is not a regular file, or a target that is one of ``inputs``."""
     text = os.fspath(path)
     if not text:
         raise InputError("the output file name is empty")
@@ -47,9 +48,7 @@ def check_output(path, inputs=()) -> Path:
     path = Path(text)
     if len(os.fsencode(path.name)) + _TEMP_EXTRA > NAME_MAX:
         raise InputError(f"output file name {path.name[:40]!r}... is too long (at most {NAME_MAX - _TEMP_EXTRA} bytes)")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"output folder {str(folder)!r} does not exist")
+    folder = writable_folder(path.parent if str(path.parent) else Path("."))
     if os.path.lexists(path):
         mode = os.stat(path).st_mode if path.exists() else os.lstat(path).st_mode
         if not stat.S_ISREG(mode):
@@ -58,9 +57,28 @@ def check_output(path, inputs=()) -> Path:
         for given in inputs:
             if given is not None and os.path.exists(given) and os.path.samefile(path, given):
                 raise InputError(f"output {text!r} is also an input of this command; write elsewhere")
-    if not os.access(folder, os.W_OK):
-        raise InputError(f"cannot write to output folder {str(folder)!r} (permission denied or read-only)")
     return path
+
+
+def writable_folder(folder: Path) -> Path:
+    """``folder`` if it is, or can be made as, a writable folder (its nearest existing ancestor a
+    writable folder); else one InputError. Nothing is created here."""
+    existing = folder
+    while not os.path.lexists(existing) and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"output folder {str(folder)!r} cannot be made: {str(existing)!r} is not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write to output folder {str(existing)!r} (permission denied or read-only)")
+    return folder
+
+
+def make_folder(folder: Path) -> None:
+    """Create ``folder`` and its parents where missing (a no-op for an existing one)."""
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot make output folder {str(folder)!r}: {exc.strerror or exc}") from None
 
 
 def _umask() -> int:
@@ -78,6 +96,8 @@ def write_files(outputs, inputs=()) -> list[Path]:
         raise InputError("two outputs of this command name the same file")
     temps, current = [], targets[0]
     mode = 0o666 & ~_umask()
+    for target in targets:
+        make_folder(target.parent if str(target.parent) else Path("."))
     try:
         for target, (_, content) in zip(targets, outputs):
             current = target

@@ -128,7 +128,7 @@ def test_bad_plans_and_arguments(tmp_path, capsys):
         "unknown_planner": ["plan", _write(tmp_path, "k2.json", GOOD), "--planner", "magic", "--out", str(tmp_path / "p2.json")],
         "missing_out": ["plan", _write(tmp_path, "k3.json", GOOD)],
         "bad_v_avg": ["plan", _write(tmp_path, "k4.json", GOOD), "--v-avg", "inf", "--out", str(tmp_path / "p3.json")],
-        "no_folder": ["plan", _write(tmp_path, "k5.json", GOOD), "--out", str(tmp_path / "no" / "p.json")],
+        "folder_is_a_file": ["plan", _write(tmp_path, "k5.json", GOOD), "--out", str(tmp_path / "k5.json" / "p.json")],
         "no_verify_minsnap": ["plan", _write(tmp_path, "k6.json", GOOD), "--no-verify", "--out", str(tmp_path / "p4.json")],
         "optimizer_pgd": ["plan", _write(tmp_path, "k7.json", GOOD), "--planner", "pgd", "--optimizer", "bfgs",
                           "--out", str(tmp_path / "p5.json")],

@@ -145,6 +145,11 @@ def test_train_cli(small_dataset, tmp_path, capsys):
     errs = capsys.readouterr().err.strip().splitlines()
     assert len(errs) == 3 and all(e.startswith("error: ") for e in errs)
     assert not (tmp_path / "n").exists()
+    nested = tmp_path / "models" / "rho_0.5"  # the folders a model goes in are made as needed
+    assert main(["train", str(small_dataset.path), "--rho-bar", "0.5", "--epochs", "1", "--out", str(nested), "--quiet"]) == 0
+    assert (nested / "model.json").is_file()
+    assert main(["train", str(tmp_path), "--rho-bar", "0", "--out", str(tmp_path / "more" / "m"), "--quiet"]) == 2
+    assert not (tmp_path / "more").exists()  # not for a command that fails on its inputs
 
 
 def test_model_quality_experiment_runs(small_model, tmp_path):

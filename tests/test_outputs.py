@@ -57,7 +57,7 @@ def test_a_fifo_and_a_device_given_as_output_are_left_untouched(here, capsys):
 
 def test_plan_writes_both_outputs_or_neither(here, capsys):
     (here / "csvdir").mkdir()
-    for csv in ("nodir/plan.csv", "csvdir"):
+    for csv in ("kf.json/plan.csv", "csvdir"):  # a folder that cannot be made; a folder in the way
         _refused(capsys, ["plan", "kf.json", "--out", "plan.json", "--crazyflie-csv", csv])
         assert _listing(here) == ["csvdir", "kf.json"]  # no plan.json, no temporary
     _refused(capsys, ["plan", "kf.json", "--out", "same.json", "--crazyflie-csv", "./same.json"])
@@ -70,11 +70,21 @@ def test_plan_writes_both_outputs_or_neither(here, capsys):
 
 def test_simulate_writes_log_and_summary_or_neither(here, capsys):
     assert main(["plan", "kf.json", "--out", "plan.json"]) == 0
-    _refused(capsys, ["simulate", "plan.json", "--out", "nodir/log.csv", "--summary", "s.json"])
-    _refused(capsys, ["simulate", "plan.json", "--out", "log.csv", "--summary", "nodir/s.json"])
+    _refused(capsys, ["simulate", "plan.json", "--out", "kf.json/log.csv", "--summary", "s.json"])
+    _refused(capsys, ["simulate", "plan.json", "--out", "log.csv", "--summary", "kf.json/x/s.json"])
     assert _listing(here) == ["kf.json", "plan.json"]
     assert main(["simulate", "plan.json", "--out", "log.csv", "--summary", "s.json"]) == 0
     assert _listing(here) == ["kf.json", "log.csv", "plan.json", "s.json"]
+
+
+def test_commands_make_the_folders_they_write_into(here, capsys):
+    assert main(["plan", "kf.json", "--out", "plans/a/plan.json", "--crazyflie-csv", "csv/plan.csv"]) == 0
+    assert (here / "plans" / "a" / "plan.json").is_file() and (here / "csv" / "plan.csv").is_file()
+    assert main(["simulate", "plans/a/plan.json", "--out", "logs/log.csv", "--summary", "logs/s/summary.json"]) == 0
+    assert (here / "logs" / "log.csv").is_file() and (here / "logs" / "s" / "summary.json").is_file()
+    before = _listing(here)
+    _refused(capsys, ["plan", "missing.json", "--out", "new/plan.json"])  # a failed command makes no folder
+    assert _listing(here) == before
 
 
 def test_a_command_does_not_overwrite_its_input(here, capsys):
