@@ -213,3 +213,6 @@ def test_relaxation_limit_experiment_runs(tmp_path):
     data = json.loads((tmp_path / "limit.json").read_text())
     assert [g["rho"] for g in data["sets"][0]["grid"]] == [1e5, 1e6] and len(data["sets"][0]["l1"]) == 4
     assert [s["rho"] for s in data["sets"][0]["spline"]] == [1e5, 1e6]  # whole decades
+    assert (tmp_path / "sets" / "set_0000.json").is_file()
+    again, _ = exp.run(n=1, seed=5, out=tmp_path, rhos=(1e6, 1e5), max_iter=3, progress=False, example=False, resume=True)
+    assert again == rows  # read back, not solved again

@@ -15,7 +15,8 @@ the bundled example keyframes first), with one trajectory cost and one feasible 
 Checked per set: V_G <= V_F (1 + 1e-6) (P1); V_G nondecreasing and the gap nonincreasing in rho,
 to solver tolerance, (V_F - V_G) / V_F at rho = 1e6 and the log-log slope of V_F - V_G against rho
 over the last decade (P2); |V_l1 - V_F| / V_F above rho* (exact penalty); V_S >= V_G (P4), the
-parameterisation gap V_S / V_G per rho. Writes limit.json, table.md and limit.png.
+parameterisation gap V_S / V_G per rho. Writes limit.json, table.md and limit.png; each finished
+set goes to ``sets/set_NNNN.json`` at once, and ``--resume`` keeps those of the same settings.
 
     .venv/bin/python experiments/relaxation_limit.py [--n 10] [--seed 3000] [--workers 2] [--out DIR]
 """
@@ -109,27 +110,40 @@ def keyframe_sets(n: int, seed: int, example: bool = True):
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", rhos=RHOS, max_iter: int = 3000,
-        workers: int = 1, progress: bool = True, example: bool = True):
+        workers: int = 1, progress: bool = True, example: bool = True, resume: bool = False):
     from tqdm.auto import tqdm
 
-    from dragaware.io import write_json
+    from dragaware.io import read_json, write_json
     from dragaware.processes import pool_results_as_completed, process_pool
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    (out / "sets").mkdir(parents=True, exist_ok=True)
+    settings = {"seed": seed, "example": example, "rhos": [float(r) for r in rhos], "max_iter": max_iter}
     sets = keyframe_sets(n, seed, example)
-    args = [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets)]
     results = {}
-    with tqdm(total=len(args), desc="keyframe sets", unit="set", disable=not progress) as bar:
+    for i in range(len(sets)):
+        path = out / "sets" / f"set_{i:04d}.json"
+        if path.exists():
+            saved = read_json(path, "set")
+            if resume and saved.get("settings") == settings:
+                results[i] = saved["result"]
+            else:
+                path.unlink()
+    args = [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets) if i not in results]
+
+    def keep(i, r):
+        results[i] = r
+        write_json(out / "sets" / f"set_{i:04d}.json", {"settings": settings, "result": r})
+        bar.update()
+
+    with tqdm(total=len(sets), initial=len(results), desc="keyframe sets", unit="set", disable=not progress) as bar:
         if workers > 1 and len(args) > 1:
             with process_pool(min(workers, len(args))) as pool:
-                for i, r in pool_results_as_completed(pool, limit_one, args, list(range(len(args)))):
-                    results[i] = r
-                    bar.update()
+                for i, r in pool_results_as_completed(pool, limit_one, args, [a[0] for a in args]):
+                    keep(i, r)
         else:
             for a in args:
-                results[a[0]] = limit_one(*a)
-                bar.update()
+                keep(a[0], limit_one(*a))
     results = [results[i] for i in sorted(results)]
     rows = [checks(r) for r in results]
     write_json(out / "limit.json", {"n": n, "seed": seed, "example": example, "rhos": list(rhos), "l1_factors": list(L1_FACTORS),
@@ -196,8 +210,9 @@ def main():
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--max-iter", type=int, default=3000)
     ap.add_argument("--out", default="out/experiments/relaxation_limit")
+    ap.add_argument("--resume", action="store_true", help="keep the sets a run with the same settings finished")
     args = ap.parse_args()
-    print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers)[1])
+    print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers, resume=args.resume)[1])
 
 
 if __name__ == "__main__":
