@@ -20,9 +20,12 @@ $(DOCS_STAMP): $(STAMP)
 	@touch $(DOCS_STAMP)
 
 # The static site in out/site: README as the front page, the tutorials executed, the API reference.
+# No MPLBACKEND here: the notebooks' kernel draws with its inline backend, so their figures are kept
+# (under Agg, plt.show() draws nothing and the pages had no figure).
 docs: $(DOCS_STAMP)
 	cp README.md docs/index.md
-	MPLBACKEND=Agg $(BIN)/mkdocs build --site-dir out/site
+	env -u MPLBACKEND $(BIN)/mkdocs build --site-dir out/site
+	$(BIN)/python -m pytest -q tests/test_docs_site.py
 
 test: venv
 	$(BIN)/python -m pytest -q

@@ -32,3 +32,5 @@ plugins:
             show_source: false
             docstring_style: google
             heading_level: 2
+            show_root_heading: true
+            show_root_full_path: true

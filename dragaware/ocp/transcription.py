@@ -25,7 +25,7 @@ from ..vehicle import Vehicle
 from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import PAPER_CLOSED_LOOP
 from .grid import KeyframeGrid
-from .compiled import grid_point, interval_step
+from .compiled import interval_step
 
 SUBSTEPS = 2  # RK4 sub-steps per interval, as the simulator; the defects against RotorPy's tight RK45 are tested
 THREADS = max(1, min(os.cpu_count() or 1, 8))  # the interval maps evaluate in parallel threads
