@@ -25,6 +25,7 @@ plugins:
       execute: true
       allow_errors: false
       include_source: true
+      cache: false  # run every tutorial on each build: a cached page keeps what an older build drew
   - mkdocstrings:
       handlers:
         python:

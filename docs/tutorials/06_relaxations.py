@@ -21,11 +21,12 @@
 # `dragaware.ocp.layered` states all of them with **one trajectory cost and one feasible set**, on
 # grid trajectories y = (p, v, a, yaw) (position, velocity, acceleration, yaw at every grid point):
 #
-#     C_h(y) = sum_t mid_t |snap_t(a)|^2 + sum_k h_k yaw_rate_k^2     R_h = {p = keyframe at its time; v = a = 0 at both ends}
+#     C_h(y) = sum_t mid_t |snap_t(a)|^2 + sum_k h_k yaw_rate_k^2
+#     R_h    = {p = keyframe at its time; v = a = 0 at both ends}
 #
-#     full      V_F    = min  C_h(y(x)) + E(u)                         y(x) in R_h
-#     grid      V_G(rho) = min  C_h(r) + E(u) + rho G(r, y(x))           r in R_h
-#     spline    V_S(rho) = min  the same                                  r = M c, A c = b (a spline through the keyframes)
+#     full    V_F      = min C_h(y(x)) + E(u)               y(x) in R_h
+#     grid    V_G(rho) = min C_h(r) + E(u) + rho G(r, y(x))    r in R_h
+#     spline  V_S(rho) = min the same, r = M c with A c = b
 #
 # with y(x) the state's own trajectory (the model's acceleration, the attitude's yaw), E the effort
 # and G the gap, each grid point weighted by its share of the time and measured in mm, mm/s,

@@ -238,14 +238,14 @@ def statistics(ds: Dataset) -> dict:
 
 def write_report(ds: Dataset) -> dict:
     """stats.json and labels_hist.png in the dataset folder."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a Figure of its own, not pyplot's: a library call must not switch the caller's backend (in a
+    # notebook that would hide every later figure)
+    from matplotlib.figure import Figure
 
     stats = statistics(ds)
     write_json(ds.path / "stats.json", stats)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     for r in ds.rho_bars:
         ax.hist(np.log10(np.maximum(ds.cost(r), 1e-12)), bins=80, histtype="step", label=f"rho_bar = {r:g}")
     ax.set_xlabel("log10 cost(rho_bar)")
@@ -254,6 +254,5 @@ def write_report(ds: Dataset) -> dict:
                  f"{stats['saturating_flights_fraction']:.1%} saturating")
     ax.legend()
     save_figure(fig, ds.path / "labels_hist.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return stats
 

@@ -274,13 +274,13 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
 def plot_losses(history: dict, path, title: str = "", kept_epoch: int | None = None) -> None:
     """The training and validation losses per epoch (and, where gradients were fitted, the
     validation loss's two terms), with the kept epoch marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a Figure of its own, not pyplot's: a library call must not switch the caller's backend (in a
+    # notebook that would hide every later figure)
+    from matplotlib.figure import Figure
 
     both = "validation_gradient_loss" in history
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    fig = Figure(figsize=(6.4, 3.8))
+    ax = fig.subplots()
     ax.semilogy(history["train_loss"], label="train (total)")
     ax.semilogy(history["validation_loss"], label="validation (total)")
     if both:
@@ -296,4 +296,3 @@ def plot_losses(history: dict, path, title: str = "", kept_epoch: int | None = N
     from ..io import save_figure
 
     save_figure(fig, path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
