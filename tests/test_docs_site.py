@@ -20,3 +20,10 @@ def test_every_tutorial_page_shows_its_figures(name):
     expected = source.count("plt.show()")
     shown = len(re.findall(r'<img[^>]*src="data:image/png;base64', html))  # the notebook's own outputs
     assert shown >= expected, f"{name}: {shown} figures on the page, {expected} plt.show() in the source"
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+@pytest.mark.parametrize("name", TUTORIALS)
+def test_no_tutorial_page_shows_a_widget_warning(name):
+    html = (SITE / "tutorials" / name / "index.html").read_text(encoding="utf-8")
+    assert "IProgress not found" not in html  # a progress bar that needs ipywidgets prints this box
