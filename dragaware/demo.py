@@ -67,19 +67,28 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
           f"{plan.duration:.2f} s, vehicle crazyflie-paper, motor noise {runs['min-snap + se3'].motor_noise:g} rad/s, seed {seed}")
     print(table)
 
-    ref = plan.evaluate(np.arange(0, plan.duration + 1e-9, SAMPLE_PERIOD_S))
-    fig = plt.figure(figsize=(7, 6))
+    # path_3d.png: each plan's reference dotted and its flights solid in the plan's colour; min-snap's
+    # two controllers in two shades; keyframes numbered in black; equal axes; the legend below
+    colours = {"min-snap + se3": "tab:blue", "min-snap + se3-drag": "tab:cyan"}
+    colours.update({f"{name} (drag-aware) + se3": c for name, c in zip(DRAG_AWARE, ("tab:green", "tab:orange"))})
+    fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(*ref[:, :3].T, "k:", label="reference (min-snap)")
-    for name in DRAG_AWARE:
-        ax.plot(*plans[name].evaluate(np.arange(0, plans[name].duration + 1e-9, SAMPLE_PERIOD_S))[:, :3].T, ":", label=f"reference ({name})")
+    for name, p in plans.items():
+        r = p.evaluate(np.arange(0, p.duration + 1e-9, SAMPLE_PERIOD_S))[:, :3]
+        key = "min-snap + se3" if name == "minsnap" else f"{name} (drag-aware) + se3"
+        ax.plot(*r.T, ":", color=colours[key], lw=1.6, label=f"reference: {'min-snap' if name == 'minsnap' else name}")
     for c, r in runs.items():
-        ax.plot(*r.states[:, :3].T, label=f"flown, {c}")
-    ax.scatter(*kf.points.T, c="r", marker="o", label="keyframes")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.legend()
+        ax.plot(*r.states[:, :3].T, color=colours[c], lw=1.2, label=f"flown: {c}")
+    ax.scatter(*kf.points.T, c="k", marker="o", s=30, depthshade=False, label="keyframes (in order)")
+    for j, pt in enumerate(kf.points):
+        ax.text(*pt, f"  {j}", color="k", fontsize=10)
+    every = np.concatenate([kf.points] + [r.states[:, :3] for r in runs.values()])
+    ax.set_box_aspect(np.ptp(every, axis=0) + 1e-3)  # equal scale on the three axes
+    ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    ax.locator_params(nbins=5)
+    ax.set_title(f"The example keyframes: references and flights (motor noise {runs['min-snap + se3'].motor_noise:g} rad/s)")
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=9, frameon=False)
+    fig.subplots_adjust(bottom=0.1, top=0.97)
     io.save_figure(fig, out / "path_3d.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
@@ -95,14 +104,20 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     io.save_figure(fig, out / "position_error.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
-    fig, axes = plt.subplots(len(runs), 1, figsize=(7, 2.5 * len(runs)), sharex=True)
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.4 * len(runs)), sharex=True)
+    v = next(iter(runs.values())).vehicle
     for ax, (c, r) in zip(axes, runs.items()):
-        ax.plot(r.t, r.states[:, 13:17], lw=0.8)
-        ax.axhline(r.vehicle.rotor_speed_max, color="r", ls="--", label=f"limit {r.vehicle.rotor_speed_max:g} rad/s")
-        ax.set_ylabel("rotor speed (rad/s)")
-        ax.set_title(c)
-        ax.legend(loc="lower right")
+        for j in range(4):
+            ax.plot(r.t, r.states[:, 13 + j], lw=0.8, label=f"rotor {j + 1}")
+        for bound, name in ((v.rotor_speed_max, "upper"), (v.rotor_speed_min, "lower")):
+            ax.axhline(bound, color="r", ls="--", lw=0.9)
+            ax.annotate(f"{name} limit {bound:g} rad/s", (1.0, bound), xycoords=("axes fraction", "data"), xytext=(4, 0),
+                        textcoords="offset points", va="center", fontsize=8, color="r")
+        ax.set_ylabel("rad/s")
+        ax.set_title(c, fontsize=10)
+    axes[0].legend(loc="lower left", bbox_to_anchor=(0, 1.25), ncol=4, fontsize=8, frameon=False)
     axes[-1].set_xlabel("t (s)")
+    fig.suptitle("Rotor speeds of every flight, with the rotors' range", y=1.02)
     io.save_figure(fig, out / "rotor_speeds.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
@@ -111,6 +126,10 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
         f"Min-snap, PGD and IPOPT (bundled rho_bar = 0 model, w = {weight:g}) through the bundled keyframes "
         f"({plan.duration:.2f} s), flown by the paper's Crazyflie with motor noise {runs['min-snap + se3'].motor_noise:g} rad/s "
         f"(seed {seed}); min-snap is also flown by the drag-compensated controller.", "",
+        "Keyframes (m): " + "; ".join(f"{j}: ({x:g}, {y:g}, {z:g})" for j, (x, y, z) in enumerate(kf.points))
+        + f", yaw {', '.join(f'{a:g}' for a in kf.yaw)} rad, average speed {kf.v_avg:g} m/s.", "",
+        "Position error: the sum over the 100 Hz samples of |p - p_ref|^2 (m^2); saturated: the share of "
+        "samples with a rotor command clipped to the rotors' range.", "",
         "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0]),
         *["| " + " | ".join(r) + " |" for r in rows[1:]], "",
         "Plan times: " + ", ".join(f"{n} {p.status['solve_time_s'] * 1e3:.0f} ms" for n, p in plans.items()
