@@ -52,18 +52,28 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, v
     ours = sc.flights["ours"].position_error
     reduction = {b: 1.0 - ours / sc.flights[b].position_error for b in ("minsnap", "minsnap+drag")}
     spread = _saturating_sets(size, models)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    # left: all three on a log axis (minsnap+drag can be orders of magnitude off); right: min-snap and
+    # ours on a linear axis, where the difference the figure is about can be read
+    fig, (ax, lin) = plt.subplots(1, 2, figsize=(12, 4.2))
     for name, f in sc.flights.items():
-        ax.plot(f.t, np.cumsum(f.position_error_per_sample), color=STYLE[name][1], label=name)
-    for tk in sc.t_keyframes:
-        ax.axvline(tk, color="0.85", lw=0.8, zorder=0)
-    ax.set_xlabel("t (s)")
+        cum = np.cumsum(f.position_error_per_sample)
+        ax.plot(f.t, cum, color=STYLE[name][1], label=f"{name}: {cum[-1]:.3g} m^2")
+        if name != "minsnap+drag":
+            lin.plot(f.t, cum, color=STYLE[name][1], label=f"{name}: {cum[-1]:.3g} m^2")
+    for a in (ax, lin):
+        for tk in sc.t_keyframes:
+            a.axvline(tk, color="0.85", lw=0.8, zorder=0)
+        a.set_xlabel("t (s); grey lines: keyframe times")
+        a.legend(fontsize=9, loc="upper left")
     ax.set_ylabel("cumulative position error (m^2)")
-    ax.set_yscale("log")  # the baselines can differ by orders of magnitude
+    ax.set_yscale("log")
     ax.set_ylim(bottom=1e-4)
-    ax.set_title(f"test set {sc.index}: ours {reduction['minsnap']:.0%} below min-snap, "
-                 f"{reduction['minsnap+drag']:.0%} below minsnap+drag")
-    ax.legend()
+    ax.set_title("all three flights (log scale)", fontsize=10)
+    lin.set_ylabel("cumulative position error (m^2)")
+    lin.set_title(f"min-snap and ours (linear): ours {reduction['minsnap']:.0%} below min-snap", fontsize=10)
+    fig.suptitle(f"Figure 2a: test set {sc.index}, flown with the SE(3) controller; "
+                 f"ours {reduction['minsnap+drag']:.0%} below minsnap+drag", fontsize=11)
+    fig.tight_layout()
     files = save_figure(fig, out, "fig2a")
     res = dict(summary(sc), reduction_vs=reduction, saturating_sets=spread, files=files)
     write_json(out / "fig2a.json", res)
