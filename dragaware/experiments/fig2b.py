@@ -52,19 +52,24 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
                              position_error=_stats(flown.position_error / base.position_error, base.position_error),
                              crashes=int(flown.crashed.sum()), minsnap_crashes=int(base.crashed.sum()),
                              fallbacks=int(sum(s["fallback"] for s in status)))
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.8))
     ax1.boxplot([ratios[r][0] for r in RHO_BARS], whis=(0, 100))  # whiskers at the extremes, as the paper
     ax1.set_xticks(range(1, len(RHO_BARS) + 1), [f"rho_bar = {r:g}" for r in RHO_BARS])
     ax1.axhline(1.0, color="k", lw=0.8)
     ax1.set_yscale("log")
-    ax1.set_ylabel("ours / min-snap tracking cost")
-    ax1.set_title(f"{size.test_sets} test sets, PGD, w = {OURS['weight']:g}")
+    ax1.set_ylabel("tracking cost cost(rho_bar), ours / min-snap")
+    ax1.set_title(f"{size.test_sets} test sets, PGD, w = {OURS['weight']:g}\n(boxes: quartiles and median; whiskers: min and max)",
+                  fontsize=10)
     for r, colour in zip(RHO_BARS, COLOURS):
         ax2.loglog(ratios[r][1], ratios[r][0], ".", color=colour, ms=4, alpha=0.7, label=f"rho_bar = {r:g}")
     ax2.axhline(1.0, color="k", lw=0.8)
-    ax2.set_xlabel("min-snap tracking cost cost(rho_bar)")
-    ax2.set_ylabel("ours / min-snap")
-    ax2.legend(fontsize=8)
+    ax2.set_xlabel("min-snap's tracking cost cost(rho_bar): the sum over the 100 Hz samples of\n"
+                   "|p - p_ref|^2 (m^2) + |v - v_ref|^2 ((m/s)^2) + yaw error^2 (rad^2) + rho_bar x effort (N^2)")
+    ax2.set_ylabel("tracking cost, ours / min-snap")
+    ax2.set_title("each test set: where the gain is", fontsize=10)
+    ax2.legend(fontsize=10, markerscale=3)
+    ax2.xaxis.set_minor_formatter(plt.NullFormatter())  # the minor labels of a log axis crowd each other
+    fig.tight_layout(w_pad=3)
     files = save_figure(fig, out, "fig2b")
     res = {"test_sets": size.test_sets, "planner": OURS["planner"], "weight": OURS["weight"], "per_rho_bar": per,
            "files": files}
