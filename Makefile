@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo reproduce docs models clean bench
+.PHONY: venv test demo reproduce docs notebooks models clean bench
 
 venv: $(STAMP)
 
@@ -18,6 +18,19 @@ DOCS_STAMP := $(VENV)/.docs-installed
 $(DOCS_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn,dask,docs]"
 	@touch $(DOCS_STAMP)
+
+NOTEBOOKS_STAMP := $(VENV)/.notebooks-installed
+
+$(NOTEBOOKS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,learn,dask,jupyter]"
+	@touch $(NOTEBOOKS_STAMP)
+
+# The tutorials in JupyterLab: jupytext opens each .py file as a notebook (its settings in a
+# configuration folder of the venv's own, so the user's JupyterLab settings are left alone).
+notebooks: $(NOTEBOOKS_STAMP)
+	JUPYTER_CONFIG_DIR=$(VENV)/etc/jupyter-dragaware $(BIN)/jupytext-config \
+		--settings-file $(VENV)/etc/jupyter-dragaware/labconfig/default_setting_overrides.json set-default-viewer python
+	JUPYTER_CONFIG_DIR=$(VENV)/etc/jupyter-dragaware $(BIN)/jupyter lab --notebook-dir=docs/tutorials $(LAB_ARGS)
 
 # The static site in out/site: README as the front page, the tutorials executed, the API reference.
 # No MPLBACKEND here: the notebooks' kernel draws with its inline backend, so their figures are kept

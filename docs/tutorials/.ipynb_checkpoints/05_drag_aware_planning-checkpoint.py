@@ -1,0 +1,99 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+# ---
+
+# %% [markdown]
+# # 5. Drag-aware planning: PGD and IPOPT, the weight, the safety rules
+#
+# The drag-aware planning problem (the paper's relaxation of its OCP):
+#
+#     minimise  c'Hc + w g(c)   subject to  A c = b,
+#
+# with g the learned tracking penalty of the fixed SE(3) controller. Two solvers, both started at
+# min-snap:
+#
+# * **PGD** (the paper's): projected gradient steps on the null space of A, backtracking, 30 iterations;
+# * **IPOPT** (ours): Newton steps on the 16 null-space coordinates with the exact Hessian of the
+#   network (its ReLU smoothed to softplus with beta = 100 for IPOPT, the result judged by the network
+#   as trained), started from PGD's iterate.
+
+# %%
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import dragaware as da
+from dragaware import io
+from dragaware.demo import example_keyframes_path
+
+kf = io.read_keyframes(example_keyframes_path())
+plans = {"minsnap": da.plan(kf.points, kf.yaw)}
+for planner in ("pgd", "ipopt"):
+    plans[planner] = da.plan(kf.points, kf.yaw, planner=planner)
+for name, p in plans.items():
+    run = da.simulate(p, controller="se3", motor_noise=0)  # the nominal, noiseless flight
+    obj = p.objective
+    g = obj["tracking_cost_predicted"]  # None for min-snap: no network was asked
+    print(f"{name:8s} snap c'Hc {obj['snap']:9.4g}  predicted g {'-' if g is None else f'{g:.4g}':>8s}  "
+          f"flown position error {run.position_error:6.3f} m^2  plan {p.status['solve_time_s'] * 1e3:5.1f} ms")
+
+# %% [markdown]
+# **The weight w** trades smoothness (c'Hc, here of order 1e4 to 1e5) for predicted trackability.
+# The paper's w = 1 leaves the plan at min-snap on these scales. Without ``weight``, a bundled
+# planner-aware model's own weight is used, chosen when it was built on training-distribution sets
+# (``model.json``: ``default_weight``; 3e4 for rho_bar = 0); other models get 1000, the choice of the
+# planner evaluation (``experiments/planner_evaluation.py``) for the paper's recipe.
+
+# %%
+weights = [1, 10, 100, 1000, 1e4, 3e4, 1e5]
+errors = []
+for w in weights:
+    p = da.plan(kf.points, kf.yaw, planner="pgd", weight=w)
+    errors.append(da.simulate(p, controller="se3", motor_noise=0).position_error)
+base = da.simulate(plans["minsnap"], controller="se3", motor_noise=0).position_error
+fig, ax = plt.subplots(figsize=(5, 3.2))
+ax.semilogx(weights, np.array(errors) / base, "o-")
+ax.axhline(1.0, color="k", lw=0.8)
+ax.set(xlabel="weight w", ylabel="position error / min-snap's", title="PGD on the bundled example")
+plt.show()
+
+# %% [markdown]
+# **Safety rules.** A solve that fails, returns non-finite numbers or does not lower the objective
+# below min-snap's returns min-snap, with ``fallback`` true and a message. Verification (on by
+# default for the learned planners; ``verify=False`` skips it) goes further before committing: it
+# flies the candidates (every PGD iterate; IPOPT's result) and min-snap, nominal vehicle, no noise,
+# takes the candidate with the lowest *true* objective c'Hc + w cost(rho_bar) among those that beat
+# min-snap's without drifting further from the reference, and keeps it only if, on 8 streams of the
+# vehicle's motor noise (64 where it saturates a rotor noiselessly), it also drifts no further on
+# average than min-snap on the same streams.
+# So a plan on which the network is wrong is never returned.
+
+# %%
+for planner in ("pgd", "ipopt"):
+    v = plans[planner].status["verify"]
+    noisy = v.get("noisy_position_error")
+    print(f"{planner}: kept {v['kept']} of {v['candidates']} candidate(s); true objective "
+          f"{v['candidate_true_objective']:.5g} (candidate) vs {v['minsnap_true_objective']:.5g} (min-snap)"
+          + (f"; under noise {noisy['candidate']:.3g} vs {noisy['minsnap']:.3g} m^2" if noisy else ""))
+checked = plans["ipopt"]
+
+# %% [markdown]
+# **Export.** Every plan writes the public JSON and the Crazyflie's polynomial CSV (``dragaware plan
+# ... --crazyflie-csv plan.csv`` on the command line): one row per segment, its duration and 8
+# ascending-power coefficients each for x, y, z and yaw, which the Crazyflie's high-level commander
+# uploads as a piecewise-polynomial trajectory.
+
+# %%
+folder = Path(tempfile.mkdtemp())
+checked.save(folder / "plan.json", crazyflie_csv=folder / "plan.csv")
+rows = (folder / "plan.csv").read_text().strip().splitlines()
+print(rows[0][:100], "...")
+print(f"{len(rows) - 1} segments; A c = b holds to "
+      f"{np.abs(np.concatenate([checked.evaluate(t)[0, :3] - p for t, p in zip(checked.t_keyframes, checked.waypoints)])).max():.1e} m at the keyframes")
