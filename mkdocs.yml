@@ -2,6 +2,8 @@ site_name: dragaware
 site_description: Drag-aware quadrotor trajectory planning, with the full OCP as ground truth
 docs_dir: docs
 site_dir: out/site
+exclude_docs: |
+  hooks/
 theme:
   name: material
   features:
@@ -18,6 +20,8 @@ nav:
   - Interfaces: interfaces.md
   - Running on a Dask cluster: cluster.md
   - API reference: api.md
+hooks:
+  - docs/hooks/mathml.py  # LaTeX in $...$ and $$...$$ typeset as MathML when the site is built
 plugins:
   - search
   - mkdocs-jupyter:

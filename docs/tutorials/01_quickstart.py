@@ -14,7 +14,10 @@
 # polynomial through the keyframes. The drag-aware planner (the paper's idea) adds a learned penalty
 # g(c) that predicts how badly the fixed SE(3) controller will track the reference c, and trades a
 # little smoothness for a reference the controller can follow. Both plans are flown by the same
-# simulated Crazyflie with aerodynamic drag, motor lag and rotor limits.
+# simulated Crazyflie with aerodynamic drag, motor lag and rotor limits, and judged by the paper's
+# metric, the position error summed over the 100 Hz samples k:
+#
+# $$e = \sum_k \lVert p_k - p^{\mathrm{ref}}_k \rVert_2^2 \quad (\mathrm{m}^2).$$
 
 # %%
 import matplotlib.pyplot as plt

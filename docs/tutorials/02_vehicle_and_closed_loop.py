@@ -13,7 +13,11 @@
 # The paper's vehicle is RotorPy's Crazyflie with the hummingbird's parasitic drag and a 5 ms motor
 # lag. Four things shape what it can track: the thrust limit (rotor speeds clip at 2500 rad/s), the
 # parasitic drag (quadratic in airspeed, body axes), the rotor drag (linear in airspeed and in rotor
-# speed) and the motor lag. The SE(3) controller is fixed: it does not know about drag.
+# speed) and the motor lag. The SE(3) controller is fixed: it does not know about drag. The
+# aerodynamic force in the body frame (the paper's eq. 9), with the parasitic drag C, the rotor
+# drag K and the summed rotor speed $\eta_s = \sum_i \eta_i$:
+#
+# $$f_a = -C \lVert v \rVert_2 R^\top v - K \eta_s R^\top v.$$
 
 # %%
 import dataclasses

@@ -13,7 +13,7 @@
 # A reference is a piecewise polynomial: m = 3 segments (4 keyframes) of degree 7 for each of the
 # four flat outputs x, y, z and yaw, so 4 x 3 x 8 = 96 coefficients c. Min-snap is
 #
-#     minimise  c'Hc   subject to  A c = b,
+# $$\min_{c}\; c^\top H c \quad \text{subject to} \quad A c = b,$$
 #
 # with c'Hc the integral of the squared snap (4th derivative) and A c = b the keyframe values at both
 # ends of every segment, continuity of derivatives 1..4 at the interior keyframes, and velocity,

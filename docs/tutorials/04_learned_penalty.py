@@ -14,7 +14,10 @@
 # simulations. Data: Monte Carlo flights of min-snap references through random keyframes (the
 # paper's distribution), each labelled with
 #
-#     cost(rho_bar) = sum_t |p - p_ref|^2 + |v - v_ref|^2 + (yaw - yaw_cmd)^2 + rho_bar (u1^2 + |u2|^2).
+# $$\mathrm{cost}(\bar\rho) = \sum_t \lVert p_t - p^{\mathrm{ref}}_t \rVert^2 + \lVert v_t - v^{\mathrm{ref}}_t \rVert^2
+#   + (\psi_t - \psi^{\mathrm{cmd}}_t)^2 + \bar\rho \left(u_{1,t}^2 + \lVert u_{2,t} \rVert^2\right),$$
+#
+# the closed loop's version of the paper's tracking penalty (its eq. 12).
 #
 # The network (96 -> 100 -> 100 -> 20 -> 1, ReLU) fits log cost from the 96 coefficients. Here a
 # small dataset and a short training, so the lesson runs in a minute; the bundled paper-recipe models come from

@@ -10,9 +10,9 @@
 # %% [markdown]
 # # 5. Drag-aware planning: PGD and IPOPT, the weight, the safety rules
 #
-# The drag-aware planning problem (the paper's relaxation of its OCP):
+# The drag-aware planning problem (the paper's relaxation of its OCP, its eq. 13):
 #
-#     minimise  c'Hc + w g(c)   subject to  A c = b,
+# $$\min_{c}\; c^\top H c + w\, g(c) \quad \text{subject to} \quad A c = b,$$
 #
 # with g the learned tracking penalty of the fixed SE(3) controller. Two solvers, both started at
 # min-snap:

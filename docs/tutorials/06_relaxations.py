@@ -21,19 +21,21 @@
 # `dragaware.ocp.layered` states all of them with **one trajectory cost and one feasible set**, on
 # grid trajectories y = (p, v, a, yaw) (position, velocity, acceleration, yaw at every grid point):
 #
-#     C_h(y) = sum_t mid_t |snap_t(a)|^2 + sum_k h_k yaw_rate_k^2
-#     R_h    = {p = keyframe at its time; v = a = 0 at both ends}
+# $$C_h(y) = \sum_t m_t \lVert s_t(a) \rVert^2 + \sum_k h_k \dot\psi_k^2, \qquad
+#   \mathcal{R}_h = \{\, p(t_{K_j}) = w_j,\; v = a = 0 \text{ at both ends} \,\}$$
 #
-#     full    V_F      = min C_h(y(x)) + E(u)               y(x) in R_h
-#     grid    V_G(rho) = min C_h(r) + E(u) + rho G(r, y(x))    r in R_h
-#     spline  V_S(rho) = min the same, r = M c with A c = b
+# ($s_t$ the snap from second differences of $a$, $m_t$ and $h_k$ the grid's weights), and
 #
-# with y(x) the state's own trajectory (the model's acceleration, the attitude's yaw), E the effort
+# $$V_F = \min_{x,u}\; C_h(y(x)) + E(u) \;\; \text{s.t.}\;\; y(x) \in \mathcal{R}_h \qquad \text{(the paper's eq. 11)}$$
+#
+# $$V_G(\rho) = \min_{x,u,r}\; C_h(r) + E(u) + \rho\, G(r, y(x)) \;\; \text{s.t.}\;\; r \in \mathcal{R}_h \qquad \text{(its eq. 3)}$$
+#
+# and $V_S(\rho)$ the same with $r = M c$, $A c = b$ (a spline through the keyframes). Here y(x) is the state's own trajectory (the model's acceleration, the attitude's yaw), E the effort
 # and G the gap, each grid point weighted by its share of the time and measured in mm, mm/s,
 # mm/s^2 and mrad. Three properties follow, and this tutorial measures them:
 #
-# 1. V_G(rho) <= V_F: r = y(x*) of the full optimum is feasible with no gap;
-# 2. V_G grows with rho towards V_F, the quadratic penalty's error shrinking like 1/rho; with the l1
+# 1. $V_G(\rho) \le V_F$: $r = y(x^*)$ of the full optimum is feasible with no gap;
+# 2. $V_G$ grows with $\rho$ towards $V_F$, the quadratic penalty's error shrinking like 1/rho; with the l1
 #    gap it is **exact**: V = V_F once rho exceeds the full OCP's largest multiplier of r = y(x);
 # 3. V_S(rho) >= V_G(rho): a spline is one grid trajectory among many (the parameterisation gap).
 
