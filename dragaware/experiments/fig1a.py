@@ -14,9 +14,7 @@ from .showcase import write_path_figure
 
 
 def _title(sc) -> str:
-    return (f"test set {sc.index}: min-snap (SE(3)) position error {sc.flights['minsnap'].position_error:.2f} m^2, "
-            f"saturated {sc.flights['minsnap'].saturated_fraction:.0%}; ours {sc.flights['ours'].position_error:.2f} m^2, "
-            f"saturated {sc.flights['ours'].saturated_fraction:.0%}")
+    return f"Figure 1a: min-snap and ours, both flown by SE(3), on test set {sc.index}"
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None) -> dict:

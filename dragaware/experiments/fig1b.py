@@ -14,9 +14,7 @@ from .showcase import write_path_figure
 
 
 def _title(sc) -> str:
-    return (f"test set {sc.index}: min-snap + se3-drag position error "
-            f"{sc.flights['minsnap+drag'].position_error:.2f} m^2, saturated {sc.flights['minsnap+drag'].saturated_fraction:.0%}; "
-            f"ours (SE(3)) {sc.flights['ours'].position_error:.2f} m^2")
+    return f"Figure 1b: min-snap flown by the drag-compensated SE(3), ours by SE(3), on test set {sc.index}"
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None) -> dict:

@@ -98,14 +98,16 @@ def path_figure(sc: Showcase, baseline: str, title: str):
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=(13, 6.5))
-    gs = fig.add_gridspec(4, 2, width_ratios=(1.15, 1), hspace=0.35)
+    gs = fig.add_gridspec(4, 2, width_ratios=(1.15, 1), hspace=0.35, wspace=0.22)
     ax3 = fig.add_subplot(gs[:, 0], projection="3d")
     axes = [fig.add_subplot(gs[k, 1]) for k in range(4)]
     for name in (baseline, "ours"):
         f = sc.flights[name]
         ref_c, fly_c = STYLE[name]
         ax3.plot(*f.reference.T, ":", color=ref_c, lw=2, label=f"{name} reference")
-        ax3.plot(*f.position.T, "-", color=fly_c, lw=1.2, label=f"{name} flown" + (" (crashed)" if f.crashed else ""))
+        ax3.plot(*f.position.T, "-", color=fly_c, lw=1.2,
+                 label=f"{name} flown: position error {f.position_error:.3g} m^2, rotors saturated {f.saturated_fraction:.0%}"
+                 + (" (crashed)" if f.crashed else ""))
         for k in range(3):
             axes[k].plot(f.t, f.reference[:, k], ":", color=ref_c, lw=2)
             axes[k].plot(f.t, f.position[:, k], "-", color=fly_c, lw=1.1)
@@ -117,7 +119,8 @@ def path_figure(sc: Showcase, baseline: str, title: str):
     ax3.set_xlabel("x (m)")
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
-    ax3.legend(loc="upper left", fontsize=8)
+    ax3.locator_params(nbins=4)  # fewer ticks: at print size the 3D axes' labels ran together
+    ax3.legend(loc="upper left", bbox_to_anchor=(0.0, 1.08), fontsize=8)
     for k, label in enumerate(("x (m)", "y (m)", "z (m)", "yaw (rad)")):
         keys = sc.points[:, k] if k < 3 else np.zeros(len(sc.points))
         axes[k].scatter(sc.t_keyframes, keys, c="k", s=15, zorder=3)
