@@ -150,7 +150,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
                                     "checks": rows, "sets": results})
     table = _table(rows)
     (out / "table.md").write_text(table)
-    _figure(results, out / "limit.png")
+    _figure(results, out / "limit.png", example)
     return rows, table
 
 
@@ -167,7 +167,7 @@ def _table(rows) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _figure(results, path) -> None:
+def _figure(results, path, example: bool = True) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,7 +180,7 @@ def _figure(results, path) -> None:
     for r, col in zip(results, colors):
         V_F = r["full"]["value"]
         rho = [g["rho"] for g in r["grid"]]
-        label = "example" if r["set"] == 0 else f"set {r['set']}"
+        label = "example keyframes" if example and r["set"] == 0 else f"set {r['set']}"
         ax0.loglog(rho, [g["value"] / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
         ax0.loglog([s["rho"] for s in r["spline"]], [s["value"] / V_F for s in r["spline"]], "s--", color=col, ms=3, lw=0.8)
         ax0.loglog([x["rho"] for x in r["l1"]], [x["value"] / V_F for x in r["l1"]], "^", color=col, ms=7, mfc="none")
