@@ -129,8 +129,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     (else min-snap;
     :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
     planners' plans (PGD: 47 flights, about 16 ms on one core; 159 flights, about 38 ms, where
-    the candidate saturates), so no plan they hand out flies worse than min-snap in the simulator (``verify=False`` to skip); the exact planner's result is always
-    judged by the simulator (noiselessly). ``iterations``: PGD iterations (default
+    the candidate saturates), so no plan they hand out flies worse than min-snap in the simulator
+    (``verify=False`` to skip); the exact planner's result is always judged by the simulator
+    (noiselessly). ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
     iterations); ``form`` (``reduced`` | ``full``) and ``hessian`` (``exact`` | ``limited-memory``)
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and

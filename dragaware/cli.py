@@ -43,6 +43,7 @@ def _workers(text: str) -> int:
 def _build_parser() -> argparse.ArgumentParser:
     from .api import PLANNERS
     from .ocp.guess import GUESSES
+    from .ocp.layered import PENALTIES, REFERENCES
     from .control import CONTROLLER_NAMES as CONTROLLERS
     from .vehicle import PRESETS
 
@@ -111,10 +112,10 @@ def _build_parser() -> argparse.ArgumentParser:
     oc.add_argument("keyframes", help="KEYFRAMES.json")
     oc.add_argument("--relaxed", action="store_true", help="the relaxed layered OCP (a reference r, the gap to the states penalised)")
     oc.add_argument("--rho", type=_finite_float, default=None, help="weight of the reference gap (relaxed only; default 100)")
-    oc.add_argument("--reference", choices=("grid", "spline"), default=None,
+    oc.add_argument("--reference", choices=REFERENCES, default=None,
                     help="relaxed only: r free on the grid (exact in the limit) or a spline through the keyframes, "
                          "A c = b (the paper's planning form; the default)")
-    oc.add_argument("--penalty", choices=("quadratic", "l1"), default=None,
+    oc.add_argument("--penalty", choices=PENALTIES, default=None,
                     help="relaxed only: the gap's penalty (default quadratic; l1 is exact above the full OCP's multipliers)")
     oc.add_argument("--guess", choices=GUESSES, default="closed-loop",
                     help="initial guess: the SE(3) loop flying min-snap, or hover along straight lines")
@@ -233,7 +234,7 @@ def _train(args) -> None:
         raise InputError(f"model folder {str(out)!r} exists and is not a folder")
     if out.exists() and any(out.iterdir()):
         raise InputError(f"model folder {str(out)!r} exists and is not empty")
-    parent = io.writable_folder(out.parent if str(out.parent) else Path("."))
+    parent = io.writable_folder(out.parent)
     data = Dataset(args.dataset)
     io.make_folder(parent)  # the inputs are good: the folders the model goes in may be made
     for stale in parent.glob(f".{out.name}.*"):  # what a killed train into this folder left

@@ -48,7 +48,7 @@ def check_output(path, inputs=()) -> Path:
     path = Path(text)
     if len(os.fsencode(path.name)) + _TEMP_EXTRA > NAME_MAX:
         raise InputError(f"output file name {path.name[:40]!r}... is too long (at most {NAME_MAX - _TEMP_EXTRA} bytes)")
-    folder = writable_folder(path.parent if str(path.parent) else Path("."))
+    writable_folder(path.parent)  # a Path's parent is never empty: '.' for a bare name
     if os.path.lexists(path):
         mode = os.stat(path).st_mode if path.exists() else os.lstat(path).st_mode
         if not stat.S_ISREG(mode):
@@ -97,12 +97,11 @@ def write_files(outputs, inputs=()) -> list[Path]:
     temps, current = [], targets[0]
     mode = 0o666 & ~_umask()
     for target in targets:
-        make_folder(target.parent if str(target.parent) else Path("."))
+        make_folder(target.parent)
     try:
         for target, (_, content) in zip(targets, outputs):
             current = target
-            folder = target.parent if str(target.parent) else Path(".")
-            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
             temps.append(tmp)
             with os.fdopen(fd, "wb") as f:
                 f.write(content.encode("utf-8") if isinstance(content, str) else content)

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics, spline
+from ..geometry import wrap_angle
 from ..keyframes import validate_keyframes
 from ..planners.minsnap import minsnap_coefficients
 from ..vehicle import Vehicle, get_vehicle
@@ -85,7 +86,7 @@ def wrapped_difference(R, Y):
     """R - Y with the yaw row wrapped to (-pi, pi] (smooth near zero, blind to 2 pi)."""
     d = R - Y
     dyaw = d[YAW_ROW, :]
-    return ca.vertcat(d[:YAW_ROW, :], ca.atan2(ca.sin(dyaw), ca.cos(dyaw)))
+    return ca.vertcat(d[:YAW_ROW, :], wrap_angle(dyaw))
 
 
 def constrain_to_feasible_set(opti, grid: KeyframeGrid, R, points) -> dict:
@@ -203,11 +204,11 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         extra["multipliers"] = _multipliers(opti, sol, cons, scale, omega)
     coefficients = None
     if c is not None:
-        coefficients = spline.vector_to_coefficients(np.asarray(sol.value(c)).ravel(), m, DEGREE)
-        status["constraint_residual"] = float(np.abs(A[0] @ np.asarray(sol.value(c)).ravel() - b[0]).max())
+        c_opt = np.asarray(sol.value(c)).ravel()
+        coefficients = spline.vector_to_coefficients(c_opt, m, DEGREE)
+        status["constraint_residual"] = float(np.abs(A[0] @ c_opt - b[0]).max())
     status["guess"] = "warm-start" if warm_start is not None else guess
-    label = "full" if kind == "full" else "relaxed"
-    solution = OCPSolution(label, None if kind == "full" else float(rho), grid, kf.points, kf.yaw, X, U, objective,
+    solution = OCPSolution(kind, None if kind == "full" else float(rho), grid, kf.points, kf.yaw, X, U, objective,
                            status, coefficients, extra)
     status["keyframe_miss_m"] = solution.keyframe_miss()
     status["reference_keyframe_miss_m"] = float(np.linalg.norm(R_opt[:3, grid.keyframe_index].T - kf.points, axis=1).max())

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics
-from ..geometry import hopf_yaw
+from ..geometry import hopf_yaw, wrap_angle
 from ..vehicle import Vehicle
 from .grid import KeyframeGrid
 
@@ -62,7 +62,7 @@ def trajectory_cost_terms(grid: KeyframeGrid, A, yaw) -> dict:
     mid = 0.5 * (h[1:] + h[:-1])
     snap = (jerk[:, 1:] - jerk[:, :-1]) * ca.repmat(ca.DM(1.0 / mid).T, 3, 1)  # (3, N-1) at interior points
     dyaw = yaw[1:] - yaw[:-1]
-    yaw_rate = ca.atan2(ca.sin(dyaw), ca.cos(dyaw)) * ca.DM(1.0 / h).T
+    yaw_rate = wrap_angle(dyaw) * ca.DM(1.0 / h).T
     return {"snap": ca.sum2(ca.sum1(snap**2) * ca.DM(mid).T), "yaw_rate": ca.sum2(yaw_rate**2 * ca.DM(h).T)}
 
 

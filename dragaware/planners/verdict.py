@@ -22,15 +22,15 @@ import numpy as np
 
 from .problem import PlanningProblem
 
-# IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
-# when it lowers the objective (finalize checks that)
 # the noise check of verification: paired streams of the vehicle preset's motor noise, from a seed of
 # their own (no evaluation draws from it). A plan that saturates a rotor when flown noiselessly is
 # where noise can make the loop lose its reference (a rare stream, a large error), so it is flown on
 # more streams. On 3,000 development sets, 3 verified plans averaged more than 1.05 of min-snap's
-# error over 128 streams, all of them saturating; the worst (2.5 times, tracking lost on a few
-# streams) was rejected by 3 of 16 disjoint draws of 8 streams and by both draws of 64.
+# error over 128 streams, all of them saturating; the worst (2.5 times) was rejected by 3 of 16
+# disjoint draws of 8 streams and by both draws of 64.
 NOISE_STREAMS, NOISE_STREAMS_AT_LIMITS, NOISE_SEED = 8, 64, 917_503
+# IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
+# when it lowers the objective (finalize checks that)
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
 
 
