@@ -125,7 +125,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     (nominal vehicle, no noise, one batch), takes the candidate with the lowest true objective
     c'Hc + weight * cost(rho_bar) among those below min-snap's with a position error no larger, and
     keeps it if, flown with 8 streams of the vehicle's motor noise (64 where its noiseless flight
-    saturates a rotor) as min-snap is with the same streams, its mean position error is no larger
+    saturates a rotor; doubled while the mean paired difference is within 2 standard errors of 0,
+    up to 1024) as min-snap is with the same streams, its mean position error is no larger
     (else min-snap;
     :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
     planners' plans (PGD: 47 flights, about 16 ms on one core; 159 flights, about 38 ms, where

@@ -127,28 +127,50 @@ def test_verified_choice_keeps_the_best_candidate_that_beats_minsnap():
         assert v["kept"][b] == expect
         np.testing.assert_array_equal(v["C"][b], cands[expect, b] if expect >= 0 else problem.c0[b])
         np.testing.assert_allclose(v["true_objective"][:, b], np.append(J, J0), rtol=1e-12)
-    # then the noise check, against flights flown here; 3 streams, or 5 where the candidate saturates
-    noisy = verified_choice(problem, cands, loop, 0.0, w, noise_streams=3, noise_streams_at_limits=5)
-    from dragaware.planners.verdict import NOISE_SEED, fly_noiseless
+    # then the noise check, against flights flown here: 3 streams, or 5 where the candidate saturates,
+    # doubled while inconclusive, up to 20
+    noisy = verified_choice(problem, cands, loop, 0.0, w, noise_streams=3, noise_streams_at_limits=5, noise_streams_max=20)
+    from dragaware.planners.verdict import NOISE_SEED, NOISE_Z, fly_noiseless
     from dragaware.sim.rollout import MotorNoise, rollout
 
     judged = np.flatnonzero(v["kept"] >= 0)
     assert judged.size
     saturates = fly_noiseless(v["C"][judged], problem.durations[judged], loop, 0.0).saturated_fraction > 0
-    np.testing.assert_array_equal(noisy["noise_streams"][judged], np.where(saturates, 5, 3))
     assert (noisy["noise_streams"][v["kept"] < 0] == 0).all()
-    for b in judged:
+    for b, first in zip(judged, np.where(saturates, 5, 3)):
         s = noisy["noise_streams"][b]
-        plans = np.stack([v["C"][b]] * s + [problem.c0[b]] * s)
-        f = rollout(spline.vector_to_coefficients(plans, 3), np.repeat(problem.durations[[b]], 2 * s, axis=0), loop,
-                    MotorNoise(loop.vehicle.motor_noise_std, NOISE_SEED, np.tile(np.arange(s), 2)), (0.0,))
-        mean = f.position_error.reshape(2, s).mean(axis=1)
-        np.testing.assert_allclose(noisy["noisy_position_error"][:, b], mean, rtol=1e-12)
-        assert noisy["kept"][b] == (v["kept"][b] if mean[0] <= mean[1] else -1)
+        plans = np.stack([v["C"][b]] * 20 + [problem.c0[b]] * 20)
+        f = rollout(spline.vector_to_coefficients(plans, 3), np.repeat(problem.durations[[b]], 40, axis=0), loop,
+                    MotorNoise(loop.vehicle.motor_noise_std, NOISE_SEED, np.tile(np.arange(20), 2)), (0.0,))
+        e = f.position_error.reshape(2, 20)
+        diff = e[0] - e[1]
+
+        def conclusive(k):
+            return abs(diff[:k].mean()) > NOISE_Z * diff[:k].std(ddof=1) / np.sqrt(k)
+
+        ladder = [k for k in (first, 2 * first, 4 * first, 20) if k <= 20]
+        stop = next(k for k in ladder if conclusive(k) or k == 20)
+        assert s == stop
+        np.testing.assert_allclose(noisy["noisy_position_error"][:, b], e[:, :s].mean(axis=1), rtol=1e-12)
+        assert noisy["kept"][b] == (v["kept"][b] if diff[:s].mean() <= 0 else -1)
 
 
-def test_noisy_position_error_takes_a_stream_count_per_set():
-    from dragaware.planners.verdict import NOISE_SEED, _noisy_position_error
+def test_sequential_noise_check_asks_for_more_streams_while_inconclusive():
+    from dragaware.planners import verdict
+    from dragaware.sim.closed_loop import ClosedLoop
+
+    pts = np.array([KF, np.add(KF, [0.0, 0.5, 0.0])])
+    problem = pl.planning_problem(pts, np.zeros((2, 4)), np.ones((2, 3)) * 1.1)
+    C = problem.c0.copy()
+    C[1] += 0.05 * problem.N[1, :, 0]
+    means, n, rejected = verdict._sequential_noise_check(problem, C, ClosedLoop(), 100.0, np.array([4, 4]), 32)
+    assert n[0] == 32 and not rejected[0]  # min-snap against itself: a difference of exactly 0 is never conclusive
+    np.testing.assert_array_equal(means[0, 0], means[1, 0])
+    assert 4 <= n[1] <= 32
+
+
+def test_paired_noisy_errors_take_a_stream_range_per_set():
+    from dragaware.planners.verdict import NOISE_SEED, _paired_noisy_errors
     from dragaware.sim.closed_loop import ClosedLoop
     from dragaware.sim.rollout import MotorNoise, rollout
 
@@ -156,12 +178,15 @@ def test_noisy_position_error_takes_a_stream_count_per_set():
     problem = pl.planning_problem(pts, np.zeros((3, 4)), np.ones((3, 3)) * 1.1)
     C = problem.c0 + 0.05 * problem.N[:, :, 0]
     loop, std = ClosedLoop(), 100.0
-    got = _noisy_position_error(problem, C, loop, std, np.array([2, 6, 1]))
-    for b, s in enumerate((2, 6, 1)):  # each set on its own: its first s streams, the same for both plans
+    start, count = np.array([0, 3, 7]), np.array([2, 6, 1])
+    got, owner = _paired_noisy_errors(problem, C, loop, std, start, count)
+    np.testing.assert_array_equal(owner, np.repeat(np.arange(3), count))
+    for b in range(3):  # each set on its own: its streams start..start+count-1, the same for both plans
         for row, plan in enumerate((C[b], problem.c0[b])):
-            f = rollout(spline.vector_to_coefficients(np.stack([plan] * s), 3), np.repeat(problem.durations[[b]], s, axis=0),
-                        loop, MotorNoise(std, NOISE_SEED, np.arange(s)), (0.0,))
-            assert got[row, b] == pytest.approx(f.position_error.mean(), rel=1e-12)
+            f = rollout(spline.vector_to_coefficients(np.stack([plan] * count[b]), 3),
+                        np.repeat(problem.durations[[b]], count[b], axis=0), loop,
+                        MotorNoise(std, NOISE_SEED, start[b] + np.arange(count[b])), (0.0,))
+            np.testing.assert_allclose(got[row, owner == b], f.position_error, rtol=1e-12)
 
 
 @pytest.mark.parametrize("planner", ["minsnap", "pgd", "ipopt"])

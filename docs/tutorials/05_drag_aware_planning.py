@@ -71,8 +71,9 @@ plt.show()
 # flies the candidates (every PGD iterate; IPOPT's result) and min-snap, nominal vehicle, no noise,
 # takes the candidate with the lowest *true* objective c'Hc + w cost(rho_bar) among those that beat
 # min-snap's without drifting further from the reference, and keeps it only if, on 8 streams of the
-# vehicle's motor noise (64 where it saturates a rotor noiselessly), it also drifts no further on
-# average than min-snap on the same streams.
+# vehicle's motor noise (64 where it saturates a rotor noiselessly; more, up to 1024, while the
+# difference is within 2 standard errors of 0), it also drifts no further on average than min-snap
+# on the same streams.
 # So a plan on which the network is wrong is never returned.
 
 # %%

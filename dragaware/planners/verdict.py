@@ -8,9 +8,12 @@ planner's judge and every evaluation use.
 
 :func:`verified_choice`: fly candidate plans and min-snap and keep, per set, the candidate with the
 lowest true objective among those that beat min-snap's and drift no further from their reference,
-provided that under the vehicle's motor noise (``NOISE_STREAMS`` streams from ``NOISE_SEED``, the
-same for both; ``NOISE_STREAMS_AT_LIMITS`` where the candidate's noiseless flight saturates a rotor)
-it also drifts no further on average (else min-snap): the rule behind verify-before-commit.
+provided that under the vehicle's motor noise (paired streams from ``NOISE_SEED``, the same for
+both) it also drifts no further on average (else min-snap): the rule behind verify-before-commit.
+The noise check is sequential: it starts from ``NOISE_STREAMS`` streams (``NOISE_STREAMS_AT_LIMITS``
+where the candidate's noiseless flight saturates a rotor) and doubles them while the mean paired
+difference lies within ``NOISE_Z`` standard errors of 0, up to ``NOISE_STREAMS_MAX``, where the sign
+of the mean decides.
 
 :func:`finalize`: a solve that fails, returns non-finite numbers, leaves A c = b or does not lower
 the objective below min-snap's returns min-snap with ``fallback`` true and a message.
@@ -27,8 +30,10 @@ from .problem import PlanningProblem
 # where noise can make the loop lose its reference (a rare stream, a large error), so it is flown on
 # more streams. On 3,000 development sets, 3 verified plans averaged more than 1.05 of min-snap's
 # error over 128 streams, all of them saturating; the worst (2.5 times) was rejected by 3 of 16
-# disjoint draws of 8 streams and by both draws of 64.
-NOISE_STREAMS, NOISE_STREAMS_AT_LIMITS, NOISE_SEED = 8, 64, 917_503
+# disjoint draws of 8 streams and by both draws of 64. Where min-snap itself loses its reference on
+# some streams, the paired errors are heavy-tailed and 64 streams can still point the wrong way, so
+# an inconclusive mean (within NOISE_Z standard errors of 0) is measured again on twice the streams.
+NOISE_STREAMS, NOISE_STREAMS_AT_LIMITS, NOISE_STREAMS_MAX, NOISE_Z, NOISE_SEED = 8, 64, 1024, 2.0, 917_503
 # IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
 # when it lowers the objective (finalize checks that)
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
@@ -62,16 +67,18 @@ def fly_noiseless(C: np.ndarray, durations: np.ndarray, loop, rho_bar: float):
 
 
 def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_bar: float, weight: float,
-                    noise_streams: int = NOISE_STREAMS, noise_streams_at_limits: int = NOISE_STREAMS_AT_LIMITS) -> dict:
+                    noise_streams: int = NOISE_STREAMS, noise_streams_at_limits: int = NOISE_STREAMS_AT_LIMITS,
+                    noise_streams_max: int = NOISE_STREAMS_MAX) -> dict:
     """Judge candidates (K, B, n_c), K per set, against min-snap by flights (module doc).
 
     Per set, the kept candidate has the lowest true objective among those with a true objective
     below min-snap's and a position error no larger than min-snap's (the evaluation metric: a plan
     with less velocity or yaw error can still drift further from its reference); it is then flown
-    with ``noise_streams`` streams of the loop's vehicle's motor noise (``noise_streams_at_limits``
-    where its noiseless flight saturates a rotor), as min-snap is with the same streams, and kept
-    only if its mean position error is no larger (0 streams or a noiseless vehicle: no such check).
-    Where no candidate passes, min-snap is kept. Returns a dict of arrays:
+    with streams of the loop's vehicle's motor noise, as min-snap is with the same streams, and kept
+    only if its mean position error is no larger (0 streams or a noiseless vehicle: no such check):
+    ``noise_streams`` streams first (``noise_streams_at_limits`` where its noiseless flight saturates
+    a rotor), doubled while the mean paired difference is within ``NOISE_Z`` standard errors of 0,
+    up to ``noise_streams_max``. Where no candidate passes, min-snap is kept. Returns a dict of arrays:
     ``C`` (B, n_c) the kept plans, ``kept`` (B,) the candidate's index or -1 for min-snap, ``best``
     (B,) the best candidate before the noise check (or -1), ``noise_rejected`` (B,) where the noise
     check turned the best candidate down, ``noisy_position_error`` (2, B) the best candidate's and
@@ -95,31 +102,53 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     judged = np.flatnonzero(kept >= 0)
     if noise_streams > 0 and std > 0 and judged.size:
         saturates = flights.saturated_fraction.reshape(K + 1, B)[np.maximum(kept, 0), np.arange(B)] > 0
-        streams[judged] = np.where(saturates[judged], max(noise_streams, noise_streams_at_limits), noise_streams)
-        noisy[:, judged] = _noisy_position_error(problem.take(judged), C[judged], loop, std, streams[judged])
-        rejected[judged] = noisy[0, judged] > noisy[1, judged]
+        first = np.where(saturates[judged], max(noise_streams, noise_streams_at_limits), noise_streams)
+        check = _sequential_noise_check(problem.take(judged), C[judged], loop, std, first, max(noise_streams_max, first.max()))
+        noisy[:, judged], streams[judged], rejected[judged] = check
         kept = np.where(rejected, -1, kept)
         C = np.where(rejected[:, None], problem.c0, C)
     return {"C": C, "kept": kept, "best": best, "noise_rejected": rejected, "noisy_position_error": noisy,
             "noise_streams": streams, "true_objective": J, "true_cost": cost, "position_error": err}
 
 
-def _noisy_position_error(problem: PlanningProblem, C: np.ndarray, loop, std: float, streams: np.ndarray) -> np.ndarray:
-    """(2, B): the mean position error of plans C and of min-snap over paired noise streams, the
-    first ``streams[i]`` streams of ``NOISE_SEED`` for set i."""
+def _sequential_noise_check(problem: PlanningProblem, C: np.ndarray, loop, std: float, first: np.ndarray, most: int):
+    """(means (2, B) of the plans' and min-snap's position error, streams (B,), rejected (B,)): set i
+    is flown on streams 0..first[i]-1 of ``NOISE_SEED``, then on as many again while the mean paired
+    difference (plan - min-snap) lies within NOISE_Z standard errors of 0 and fewer than ``most``
+    streams have been flown; rejected where the final mean difference is positive."""
+    B = problem.B
+    n = np.zeros(B, int)
+    sums, sum_d, sum_d2 = np.zeros((2, B)), np.zeros(B), np.zeros(B)
+    todo, count = np.arange(B), np.asarray(first, int).copy()
+    while todo.size:
+        e, owner = _paired_noisy_errors(problem.take(todo), C[todo], loop, std, n[todo], count)
+        d = e[0] - e[1]
+        np.add.at(sums, (slice(None), todo[owner]), e)
+        np.add.at(sum_d, todo[owner], d)
+        np.add.at(sum_d2, todo[owner], d * d)
+        n[todo] += count
+        mean = sum_d[todo] / n[todo]
+        var = np.maximum(sum_d2[todo] - n[todo] * mean**2, 0.0) / np.maximum(n[todo] - 1, 1)
+        undecided = (np.abs(mean) <= NOISE_Z * np.sqrt(var / n[todo])) & (n[todo] < most)
+        count = np.minimum(n[todo], most - n[todo])[undecided]
+        todo = todo[undecided]
+    return sums / n, n, sum_d > 0
+
+
+def _paired_noisy_errors(problem: PlanningProblem, C: np.ndarray, loop, std: float, start: np.ndarray, count: np.ndarray):
+    """(errors (2, S), owner (S,)): the position errors (m^2) of plans C (first row) and of min-snap
+    (second) over paired noise streams start[i]..start[i]+count[i]-1 of ``NOISE_SEED`` for set i,
+    and the set each of the S = sum(count) pairs belongs to."""
     from .. import spline
     from ..sim.rollout import SUMMARY_ONLY, MotorNoise, rollout
 
-    streams = np.asarray(streams, int)
-    per_set = np.repeat(np.arange(problem.B), streams)
-    rows = np.concatenate([C[per_set], problem.c0[per_set]])
-    d = np.concatenate([problem.durations[per_set]] * 2)
-    index = np.tile(np.concatenate([np.arange(s) for s in streams]), 2)  # the same streams for a plan and its min-snap
-    flights = rollout(spline.vector_to_coefficients(rows, problem.m), d, loop, MotorNoise(std, NOISE_SEED, index),
-                      (0.0,), SUMMARY_ONLY)
-    starts = np.concatenate([[0], np.cumsum(streams)[:-1]])
-    sums = np.add.reduceat(flights.position_error.reshape(2, -1), starts, axis=1)
-    return sums / streams
+    owner = np.repeat(np.arange(problem.B), count)
+    rows = np.concatenate([C[owner], problem.c0[owner]])
+    d = np.concatenate([problem.durations[owner]] * 2)
+    index = np.concatenate([np.arange(a, a + k) for a, k in zip(start, count)])
+    flights = rollout(spline.vector_to_coefficients(rows, problem.m), d, loop, MotorNoise(std, NOISE_SEED, np.tile(index, 2)),
+                      (0.0,), SUMMARY_ONLY)  # the same streams for a plan and its min-snap
+    return flights.position_error.reshape(2, -1), owner
 
 
 def new_info(B: int) -> dict:
