@@ -74,12 +74,12 @@ def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_
     def strip(rows):
         return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
 
-    assert strip(remote) == strip(local) and len(local) == 2 * 6
+    assert strip(remote) == strip(local) and len(local) == 2 * 10
     # a client restarted after one set: the cluster solves only the other, as a local resume would
     partial = tmp_path / "partial"
     first, _, _ = ocp_comparison.run(out=partial, **{**kw, "n": 1})
     resumed, _, _ = ocp_comparison.run(out=partial, scheduler=address, resume=True, **kw)
-    assert resumed[:6] == first and strip(resumed) == strip(local)  # set 0 kept, times included
+    assert resumed[:10] == first and strip(resumed) == strip(local)  # set 0 kept, times included
 
 
 def test_learned_vs_exact_through_cluster_equals_local_but_for_times(cluster, tmp_path):

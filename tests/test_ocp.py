@@ -165,11 +165,19 @@ def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsy
 def test_ocp_comparison_experiment_runs(tmp_path):
     from dragaware.experiments import ocp_comparison as exp
     rows, table, per_set = exp.run(n=1, seed=5, out=tmp_path, rhos=(1.0,), max_iter=3, progress=False)
-    assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "relaxed rho=1", "full"]
+    assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "pgd unverified", "learned converged",
+                                           "exact", "relaxed spline rho=1", "full", "relaxed grid rho=1"]
     assert all(np.isfinite(float(r["paper_objective"])) for r in rows)
     assert "not converged" in per_set  # 3 IPOPT iterations: reported, not hidden
-    for name in ("rows.csv", "table.md", "objective_per_set.md", "objective_vs_rho.png", "config.json", "checks.json"):
+    for name in ("rows.csv", "table.md", "objective_per_set.md", "ladder.md", "objective_vs_rho.png", "config.json",
+                 "checks.json"):
         assert (tmp_path / name).stat().st_size > 0
+    by = {r["method"]: r for r in rows}
+    lad = json.loads((tmp_path / "checks.json").read_text())["ladder"]
+    gaps = lad["per_set"][0]["gap"]  # each step's gap from the rows themselves
+    assert gaps["relaxation"] == pytest.approx(float(by["full"]["value"]) - float(by["relaxed grid rho=1"]["value"]))
+    assert gaps["parameterisation"] == pytest.approx(float(by["relaxed spline rho=1"]["value"]) - float(by["relaxed grid rho=1"]["value"]))
+    assert gaps["min-snap"] == pytest.approx(by["minsnap"]["paper_objective"] - by["pgd"]["paper_objective"])
 
 
 def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch):
@@ -183,9 +191,9 @@ def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch):
     monkeypatch.setattr(exp, "compare_one", lambda i, *a: solved.append(i) or real(i, *a))
     resumed, _, _ = exp.run(n=2, resume=True, **kw)
     assert solved == [1]
-    assert resumed[:6] == first  # set 0 read back as it was written, times included
+    assert resumed[:10] == first  # set 0 read back as it was written, times included
     fresh, _, _ = exp.run(n=2, **kw)
-    assert solved == [1, 0, 1] and len(fresh) == 12
+    assert solved == [1, 0, 1] and len(fresh) == 20
     strip = [{k: v for k, v in r.items() if k != "time_s"} for r in fresh]
     assert strip == [{k: v for k, v in r.items() if k != "time_s"} for r in resumed]
     with pytest.raises(InputError, match="different comparison"):
@@ -199,7 +207,7 @@ def test_ocp_comparison_in_two_processes_equals_one_but_for_times(tmp_path):
     one, _, _ = exp.run(out=tmp_path / "one", **kw)
     two, _, _ = exp.run(out=tmp_path / "two", workers=2, **kw)
     strip = [{k: v for k, v in r.items() if k != "time_s"} for r in one]
-    assert [{k: v for k, v in r.items() if k != "time_s"} for r in two] == strip and len(two) == 12
+    assert [{k: v for k, v in r.items() if k != "time_s"} for r in two] == strip and len(two) == 20
 
 
 def test_relaxation_limit_experiment_runs(tmp_path):

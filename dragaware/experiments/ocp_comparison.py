@@ -1,22 +1,37 @@
-"""Every relaxation against the ground truth: the layered planners, the relaxed OCP over rho, the full OCP.
+"""Every relaxation against the ground truth, and the gap from the full OCP down to min-snap taken apart.
 
 Keyframe sets: 4 keyframes, consecutive ones 1 to 2 m apart (so the full OCP is feasible), yaw
 zero, time by distance / 2 m/s. Every method is put on the same keyframe-aligned grid
-(dragaware.ocp.grid) and measured by the same function, the paper's objective of the flown (or
-optimised) trajectory (dragaware.ocp.objective):
+(dragaware.ocp.grid) and measured by the same function, the full OCP's objective
+V = C_h(y) + E(u) of the flown (or optimised) trajectory (dragaware.ocp.objective); the relaxed
+OCPs also by their own optimal value (``value``):
 
-  (a) minsnap         min-snap flown by SE(3)            (b) minsnap+drag  min-snap flown by se3-drag
-  (c) pgd             PGD plan (bundled rho_bar = 0 model, default w) flown by SE(3)
-  (d) ipopt           IPOPT plan (same model and w) flown by SE(3)
-  (e) relaxed rho=R   the relaxed layered OCP, rho swept (each warm-started from the last)
-  (f) full            the full OCP
+  minsnap              min-snap flown by SE(3)          minsnap+drag        min-snap flown by se3-drag
+  pgd, ipopt           the learned planners as a user gets them (bundled rho_bar = 0 model, its
+                       weight, verified), flown by SE(3)
+  pgd unverified       PGD's 30th iterate, unverified   learned converged   IPOPT on the same learned
+                                                                            objective to convergence
+  exact                the exact planner (the simulated loop's cost in place of the network)
+  relaxed spline rho=R the relaxed OCP with a spline reference (A c = b), rho swept upwards
+  full                 the full OCP
+  relaxed grid rho=R   the exact relaxation (reference free on the grid), rho swept downwards
+                       from the full OCP's solution
 
-Flights are noiseless, one controller update per grid interval. Columns: paper objective (and the
-relaxed objective for (e)), keyframe miss (largest distance at the keyframe times), position error
-against the method's own reference (sum over grid points of |p - r|^2, m^2; none for the full OCP,
-which has no reference), saturated fraction (closed loop: intervals whose raw rotor command left
+The ladder (:func:`ladder`, ladder.md): per set, each step's gap in V with its cause: relaxation
+V_F - V_G(rho), parameterisation V_S(rho) - V_G(rho), fixed policy V(exact) - V_F, learning
+V(learned converged) - V(exact), optimiser V(pgd unverified) - V(learned converged), verification
+V(pgd) - V(pgd unverified), and min-snap V(minsnap) - V(pgd). The first two are bounds of the
+theory (non-negative up to solver tolerance); the others compare flown trajectories, which miss
+the keyframes and the rest conditions by their tracking error, so they are not bounded by V_F and
+may take either sign: their objective is the planners' own (c'Hc + w cost), not V.
+
+Flights are noiseless, one controller update per grid interval. Columns: paper objective V (and the
+relaxed problem's own optimum for the relaxed OCPs), the learned planners' own objective
+c'Hc + w g(c), keyframe miss (largest distance at the keyframe times), position error against
+the method's own reference (sum over grid points of |p - r|^2, m^2; none for the full OCP, which
+has no reference), saturated fraction (closed loop: intervals whose raw rotor command left
 [min, max]; OCPs: intervals with a command at a bound), solve or plan time, IPOPT's verdict.
-Writes rows.csv, table.md (per method: medians over the sets), objective_per_set.md,
+Writes rows.csv, table.md (per method: medians over the sets), objective_per_set.md, ladder.md,
 checks.json (the acceptance figures per set) and objective_vs_rho.png, and each set's rows to
 sets/set_NNNN.json as it finishes; ``--resume`` solves only the sets an interrupted run did not
 finish. ``--from-rows DIR`` rebuilds the tables, checks and figure from an earlier run's rows.csv.
@@ -50,12 +65,13 @@ from dragaware.ocp.relaxed import rho_sweep
 from dragaware.processes import pool_results_as_completed, process_pool
 from dragaware.vehicle import CRAZYFLIE_PAPER
 from dragaware.experiments.toolkit import csv_table
-from dragaware.planners import LEARNED_DEFAULT_WEIGHT
 
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
 SPACING_M = (1.0, 2.0)
-COLUMNS = ("set", "method", "rho", "paper_objective", "relaxed_objective", "keyframe_miss_m", "position_error_m2",
-           "saturated_fraction", "time_s", "success", "iterations", "message", "constraint_residual")
+COLUMNS = ("set", "method", "rho", "paper_objective", "value", "relaxed_objective", "gap", "planner_objective", "keyframe_miss_m",
+           "position_error_m2", "saturated_fraction", "time_s", "success", "iterations", "message", "constraint_residual")
+FLOWN = ("minsnap", "minsnap+drag", "pgd", "ipopt", "pgd unverified", "learned converged", "exact")
+CONVERGED_ITERATIONS = 1000  # IPOPT's limit for the learned objective's converged solve
 
 
 def keyframe_sets(n: int, seed: int):
@@ -63,14 +79,14 @@ def keyframe_sets(n: int, seed: int):
     return [sample_keyframes(cfg, seed, i) for i in range(n)]
 
 
-def _flown_row(i, name, grid, pts, C, controller, plan_time):
+def _flown_row(i, name, grid, pts, C, controller, plan_time, planner_objective="", iterations=""):
     X, U, sat = fly_on_grid(CRAZYFLIE_PAPER, grid, C, controller)
     ref = spline.evaluate(C, grid.t[grid.keyframe_index], grid.t)[:, :3]
     miss = np.linalg.norm(X[dynamics.P].T[grid.keyframe_index] - pts, axis=1).max()
     return {"set": i, "method": name, "rho": "", "paper_objective": paper_objective(CRAZYFLIE_PAPER, grid, X, U)["objective"],
-            "relaxed_objective": "", "keyframe_miss_m": miss, "position_error_m2": float(np.sum((X[dynamics.P].T - ref) ** 2)),
-            "saturated_fraction": float(sat.mean()), "time_s": plan_time, "success": True, "iterations": "", "message": "",
-            "constraint_residual": ""}
+            "value": "", "relaxed_objective": "", "gap": "", "planner_objective": planner_objective, "keyframe_miss_m": miss,
+            "position_error_m2": float(np.sum((X[dynamics.P].T - ref) ** 2)), "saturated_fraction": float(sat.mean()),
+            "time_s": plan_time, "success": True, "iterations": iterations, "message": "", "constraint_residual": ""}
 
 
 def _at_bound_fraction(U):
@@ -82,7 +98,8 @@ def _at_bound_fraction(U):
 def _ocp_row(i, name, s):
     gap = s.objective.get("relaxed", {}).get("position_gap", "")
     return {"set": i, "method": name, "rho": "" if s.rho is None else s.rho, "paper_objective": s.objective["objective"],
-            "relaxed_objective": s.objective.get("relaxed", {}).get("relaxed_objective", ""),
+            "value": s.objective["value"], "relaxed_objective": s.objective.get("relaxed", {}).get("relaxed_objective", ""),
+            "gap": s.objective["parts"].get("gap", ""), "planner_objective": "",
             "keyframe_miss_m": s.keyframe_miss(), "position_error_m2": gap, "saturated_fraction": _at_bound_fraction(s.U),
             "time_s": s.status["solve_time_s"], "success": s.status["success"], "iterations": s.status["iterations"],
             "message": s.status["message"], "constraint_residual": s.status.get("constraint_residual", "")}
@@ -97,13 +114,22 @@ def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000, model=None):
     C0 = minsnap_coefficients(pts[None], yaw[None], d[None])[0]
     t_ms = time.perf_counter() - t0
     rows = [_flown_row(i, "minsnap", grid, pts, C0, "se3", t_ms), _flown_row(i, "minsnap+drag", grid, pts, C0, "se3-drag", t_ms)]
-    for planner in ("pgd", "ipopt"):
-        plan = da.plan(pts, yaw, planner=planner, model=model)
-        rows.append(_flown_row(i, planner, grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"]))
-    for s in rho_sweep(pts, yaw, rhos, max_iter=max_iter):
-        rows.append(_ocp_row(i, f"relaxed rho={s.rho:g}", s))
-    rows.append(_ocp_row(i, "full", solve_full(pts, yaw, max_iter=max_iter)))
-    return rows
+    for name, kw in (("pgd", {"planner": "pgd"}), ("ipopt", {"planner": "ipopt"}),
+                     ("pgd unverified", {"planner": "pgd", "verify": False}),
+                     ("learned converged", {"planner": "ipopt", "verify": False, "iterations": CONVERGED_ITERATIONS})):
+        plan = da.plan(pts, yaw, model=model, **kw)
+        rows.append(_flown_row(i, name, grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"],
+                               plan.status["objective"], plan.status["iterations"]))
+    plan = da.plan(pts, yaw, planner="exact", model=model)
+    rows.append(_flown_row(i, "exact", grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"],
+                           plan.status["objective"], plan.status["iterations"]))
+    for s in rho_sweep(pts, yaw, rhos, max_iter=max_iter, reference="spline"):
+        rows.append(_ocp_row(i, f"relaxed spline rho={s.rho:g}", s))
+    full = solve_full(pts, yaw, max_iter=max_iter)
+    rows.append(_ocp_row(i, "full", full))
+    grid_rows = [_ocp_row(i, f"relaxed grid rho={s.rho:g}", s)
+                 for s in rho_sweep(pts, yaw, sorted(rhos, reverse=True), max_iter=max_iter, reference="grid", warm_start=full)]
+    return rows + grid_rows[::-1]
 
 
 def _ok(row) -> bool:
@@ -113,8 +139,9 @@ def _ok(row) -> bool:
 def _tables(rows):
     methods = list(dict.fromkeys(r["method"] for r in rows))
     sets = sorted({r["set"] for r in rows})
-    lines = ["| method | median paper objective | median relaxed objective | max keyframe miss (m) | median position error (m^2) "
-             "| median saturated fraction | median time (s) | converged |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| method | median paper objective V | median own optimum | median planner objective | max keyframe miss (m) "
+             "| median position error (m^2) | median saturated fraction | median time (s) | converged |",
+             "|---|---|---|---|---|---|---|---|---|"]
 
     def med(vals):
         vals = [float(v) for v in vals if v != ""]
@@ -122,84 +149,161 @@ def _tables(rows):
 
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
-        lines.append(f"| {m} | {med(r['paper_objective'] for r in rs)} | {med(r['relaxed_objective'] for r in rs)} | "
+        lines.append(f"| {m} | {med(r['paper_objective'] for r in rs)} | {med(r['value'] for r in rs)} | "
+                     f"{med(r['planner_objective'] for r in rs)} | "
                      f"{max(float(r['keyframe_miss_m']) for r in rs):.2e} | {med(r['position_error_m2'] for r in rs)} | "
                      f"{med(r['saturated_fraction'] for r in rs)} | {med(r['time_s'] for r in rs)} | "
                      f"{sum(_ok(r) for r in rs)}/{len(rs)} |")
-    per_set = ["| set | " + " | ".join(methods) + " | full lowest of (a)-(d), (f) |", "|---" * (len(methods) + 2) + "|"]
+    per_set = ["| set | " + " | ".join(methods) + " | full lowest of the flown |", "|---" * (len(methods) + 2) + "|"]
     for s in sets:
         by = {r["method"]: r for r in rows if r["set"] == s}
-        layered = [float(by[m]["paper_objective"]) for m in ("minsnap", "minsnap+drag", "pgd", "ipopt")]
         full = by["full"]
-        lowest = "yes" if float(full["paper_objective"]) < min(layered) else "NO"
+        lowest = "yes" if float(full["paper_objective"]) < min(float(by[m]["paper_objective"]) for m in FLOWN) else "NO"
         if not _ok(full):
             lowest += f" (full OCP not converged: {full['message']})"
         per_set.append(f"| {s} | " + " | ".join(f"{float(by[m]['paper_objective']):.4g}" for m in methods) + f" | {lowest} |")
     return "\n".join(lines) + "\n", "\n".join(per_set) + "\n"
 
 
+def _relaxed(by: dict, reference: str) -> dict:
+    """{rho: row} of one set's relaxed solves with this reference."""
+    prefix = f"relaxed {reference} rho="
+    return {float(r["rho"]): r for m, r in by.items() if m.startswith(prefix)}
+
+
+# (name, cause, upper rung, lower rung): each gap is V(upper) - V(lower); rungs name a method, or
+# "grid" / "spline" for the relaxed OCPs' own optimum at the ladder's rho
+LADDER = (
+    ("relaxation", "r free, the gap to y(x) penalised instead of r = y(x)", "full", "grid"),
+    ("parameterisation", "r a spline through the keyframes (A c = b) instead of free on the grid", "spline", "grid"),
+    ("fixed policy", "the states flown by the fixed SE(3) loop from a spline reference, not optimised", "exact", "full"),
+    ("learning", "the network's cost in place of the simulated loop's", "learned converged", "exact"),
+    ("optimiser", "PGD's 30 iterations in place of a converged solve", "pgd unverified", "learned converged"),
+    ("verification", "the flown iterate with the lowest true objective (or min-snap) in place of PGD's last", "pgd", "pgd unverified"),
+    ("min-snap", "min-snap in place of the default learned plan", "minsnap", "pgd"),
+)
+
+
+def ladder(rows, rho: float | None = None) -> dict:
+    """Per set, V at each rung and each step's gap (LADDER) at the relaxed OCPs' ``rho`` (default:
+    the largest of the run), absolute and relative to V_F; with medians, minima and maxima."""
+    sets = sorted({int(r["set"]) for r in rows})
+    out = {"rho": None, "steps": [{"name": n, "cause": c, "upper": u, "lower": lo} for n, c, u, lo in LADDER], "per_set": []}
+    for s in sets:
+        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+        grid, spl = _relaxed(by, "grid"), _relaxed(by, "spline")
+        at = rho if rho is not None else max(set(grid) & set(spl))
+        out["rho"] = at
+        V = {m: float(by[m]["paper_objective"]) for m in FLOWN}
+        V["full"] = float(by["full"]["value"])
+        V["grid"], V["spline"] = float(grid[at]["value"]), float(spl[at]["value"])
+        gaps = {n: V[u] - V[lo] for n, _, u, lo in LADDER}
+        out["per_set"].append({"set": s, "V": V, "gap": gaps, "gap_over_full": {n: g / V["full"] for n, g in gaps.items()}})
+    out["summary"] = {}
+    for n, *_ in LADDER:
+        rel = np.array([p["gap_over_full"][n] for p in out["per_set"]])
+        out["summary"][n] = {"median_over_full": float(np.median(rel)), "min_over_full": float(rel.min()),
+                             "max_over_full": float(rel.max()), "negative_sets": int((rel < 0).sum())}
+    return out
+
+
+def ladder_table(lad: dict) -> str:
+    lines = [f"The gap from the full OCP down to min-snap, step by step, at rho = {lad['rho']:g} (gap / V_F over the "
+             f"{len(lad['per_set'])} sets; V the full OCP's objective of each trajectory).", "",
+             "| step | V(upper) - V(lower) | cause | median | min | max | sets below 0 |", "|---|---|---|---|---|---|---|"]
+    for step in lad["steps"]:
+        sm = lad["summary"][step["name"]]
+        lines.append(f"| {step['name']} | V({step['upper']}) - V({step['lower']}) | {step['cause']} | "
+                     f"{sm['median_over_full']:.4g} | {sm['min_over_full']:.4g} | {sm['max_over_full']:.4g} | "
+                     f"{sm['negative_sets']} |")
+    lines += ["", "| set | " + " | ".join(lad["per_set"][0]["V"]) + " |", "|---" * (len(lad["per_set"][0]["V"]) + 1) + "|"]
+    for p in lad["per_set"]:
+        lines.append(f"| {p['set']} | " + " | ".join(f"{v:.5g}" for v in p["V"].values()) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def checks(rows) -> dict:
-    """The issue's acceptance figures from the rows: full-OCP convergence, time and keyframe miss; the
-    relaxed reference gap along rho; relaxed objective / full objective per rho; full lowest of (a)-(d)."""
+    """The acceptance figures from the rows: full-OCP convergence, time and keyframe miss; the exact
+    relaxation below V_F (P1), monotone in rho with a falling gap (P2); the spline relaxation above
+    the grid one (P4); the relaxed objectives over V_F per rho; the full OCP lowest of the flown."""
     sets = sorted({int(r["set"]) for r in rows})
     out = {"sets": len(sets), "per_set": []}
     for s in sets:
         by = {r["method"]: r for r in rows if int(r["set"]) == s}
         full = by["full"]
-        rel = sorted((float(r["rho"]), r) for m, r in by.items() if m.startswith("relaxed"))
-        gaps = {rho: float(r["position_error_m2"]) for rho, r in rel}
-        chain = [gaps[r] for r in (1.0, 100.0, 1e4) if r in gaps]
-        layered = min(float(by[m]["paper_objective"]) for m in ("minsnap", "minsnap+drag", "pgd", "ipopt"))
+        VF = float(full["value"])
+        grid, spl = _relaxed(by, "grid"), _relaxed(by, "spline")
+        rg = sorted(grid)
+        VG = [float(grid[r]["value"]) for r in rg]
+        gap = [float(grid[r]["gap"]) for r in rg]
+        flown = min(float(by[m]["paper_objective"]) for m in FLOWN)
         out["per_set"].append({
             "set": s, "full_converged": _ok(full), "full_time_s": float(full["time_s"]),
             "full_iterations": int(full["iterations"]), "full_keyframe_miss_m": float(full["keyframe_miss_m"]),
-            "full_objective": float(full["paper_objective"]), "best_layered_objective": layered,
-            "full_lowest": float(full["paper_objective"]) < layered,
-            "gap_strictly_decreasing_1_1e2_1e4": all(a > b for a, b in zip(chain, chain[1:])),
-            "relaxed_over_full_objective": {f"{rho:g}": float(r["relaxed_objective"]) / float(full["paper_objective"]) for rho, r in rel},
-            "relaxed_paper_objective_over_full": {f"{rho:g}": float(r["paper_objective"]) / float(full["paper_objective"]) for rho, r in rel},
+            "full_objective": VF, "best_flown_objective": flown, "full_lowest": float(full["paper_objective"]) < flown,
+            "grid_converged": all(_ok(grid[r]) for r in rg), "spline_converged": all(_ok(r) for r in spl.values()),
+            "P1_grid_below_full": all(v <= VF * (1 + 1e-6) for v in VG),
+            "P2_grid_nondecreasing": all(b >= a * (1 - 1e-6) for a, b in zip(VG, VG[1:])),
+            "P2_gap_nonincreasing": all(b <= a * (1 + 1e-6) + 1e-12 for a, b in zip(gap, gap[1:])),
+            "P4_spline_above_grid": all(float(spl[r]["value"]) >= float(grid[r]["value"]) * (1 - 1e-6) for r in rg if r in spl),
+            "relaxation_gap_over_full": {f"{r:g}": (VF - v) / VF for r, v in zip(rg, VG)},
+            "spline_over_full": {f"{r:g}": float(spl[r]["value"]) / VF for r in sorted(spl)},
+            "spline_paper_objective_over_full": {f"{r:g}": float(spl[r]["paper_objective"]) / VF for r in sorted(spl)},
         })
     ps = out["per_set"]
     out["full_converged"] = sum(p["full_converged"] for p in ps)
     out["full_max_time_s"] = max(p["full_time_s"] for p in ps)
     out["full_max_keyframe_miss_m"] = max(p["full_keyframe_miss_m"] for p in ps if p["full_converged"]) if out["full_converged"] else None
     out["full_lowest_where_converged"] = all(p["full_lowest"] for p in ps if p["full_converged"])
-    out["gap_decreasing_on_every_set"] = all(p["gap_strictly_decreasing_1_1e2_1e4"] for p in ps)
+    for key in ("P1_grid_below_full", "P2_grid_nondecreasing", "P2_gap_nonincreasing", "P4_spline_above_grid"):
+        out[key + "_on_every_set"] = all(p[key] for p in ps)
     return out
 
 
 def _figure(rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
+    """Left: the relaxed optima over rho, each set's V_G / V_F and V_S / V_F; right: the ladder's
+    rungs, V / V_F per set (dots) and their median (bar)."""
     import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    sets = sorted({r["set"] for r in rows})
-    cols = min(5, len(sets))
-    nrow = int(np.ceil(len(sets) / cols))
-    fig, axes = plt.subplots(nrow, cols, figsize=(3.2 * cols, 2.8 * nrow), squeeze=False)
-    styles = {"minsnap": ("tab:red", "--"), "minsnap+drag": ("tab:orange", "--"), "pgd": ("tab:green", ":"),
-              "ipopt": ("tab:blue", ":"), "full": ("black", "-")}
-    for ax, s in zip(axes.ravel(), sets):
-        by = [r for r in rows if r["set"] == s]
-        rel = [r for r in by if r["method"].startswith("relaxed")]
-        rho = [float(r["rho"]) for r in rel]
-        ax.loglog(rho, [float(r["paper_objective"]) for r in rel], "o-", color="tab:purple", label="relaxed: paper objective")
-        ax.loglog(rho, [float(r["relaxed_objective"]) for r in rel], "s-", color="tab:gray", label="relaxed: its objective")
-        for r in by:
-            if r["method"] in styles:
-                c, ls = styles[r["method"]]
-                ax.axhline(float(r["paper_objective"]), color=c, ls=ls, lw=1.2, label=r["method"])
-        ax.set_title(f"set {s}", fontsize=9)
-        ax.set_xlabel("rho")
-    for ax in axes.ravel()[len(sets):]:
-        ax.axis("off")
-    axes[0, 0].set_ylabel("objective")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    sets = sorted({int(r["set"]) for r in rows})
+    fig = Figure(figsize=(12, 4.8))
+    left, right = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.25]})
+    colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(sets), 1)))
+    for s, colour in zip(sets, colours):
+        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+        VF = float(by["full"]["value"])
+        for reference, style in (("grid", "o-"), ("spline", "s--")):
+            rel = _relaxed(by, reference)
+            rho = sorted(rel)
+            left.loglog(rho, [float(rel[r]["value"]) / VF for r in rho], style, color=colour, lw=1, ms=4, alpha=0.8)
+    left.axhline(1.0, color="black", lw=2.5, zorder=5)
+    left.plot([], [], "o-", color="gray", label="grid reference (exact relaxation): V_G / V_F")
+    left.plot([], [], "s--", color="gray", label="spline reference (A c = b): V_S / V_F")
+    left.plot([], [], color="black", lw=2.5, label="full OCP (V_F)")
+    left.set_xlabel("rho (gap weight, per mm^2 s)", fontsize=11)
+    left.set_ylabel("optimal value / full OCP's", fontsize=11)
+    left.set_title(f"relaxed optima over rho ({len(sets)} sets, one colour each)", fontsize=12)
+    left.legend(fontsize=9, loc="upper left")
+    lad = ladder(rows)
+    rungs = ["grid", "full", "spline", "exact", "learned converged", "pgd unverified", "pgd", "minsnap"]
+    labels = [f"relaxed grid\nrho={lad['rho']:g}", "full OCP", f"relaxed spline\nrho={lad['rho']:g}", "exact\nplanner",
+              "learned,\nconverged", "PGD 30 it.\nunverified", "PGD\n(default)", "min-snap"]
+    for k, rung in enumerate(rungs):
+        ratio = np.array([p["V"][rung] / p["V"]["full"] for p in lad["per_set"]])
+        right.scatter(np.full(len(ratio), k) + np.linspace(-0.15, 0.15, len(ratio)), ratio, s=18, color=colours[:len(ratio)],
+                      zorder=3)
+        right.hlines(np.median(ratio), k - 0.3, k + 0.3, color="black", lw=2, zorder=4)
+    right.axhline(1.0, color="black", lw=1, ls=":", zorder=1)
+    right.set_yscale("log")
+    right.set_xticks(range(len(rungs)), labels, fontsize=9)
+    right.set_ylabel("V / V_F (the full OCP's objective)", fontsize=11)
+    right.set_title("the ladder: each method under the full OCP's objective (bar: median)", fontsize=12)
+    for ax in (left, right):
+        ax.tick_params(labelsize=10)
+        ax.grid(True, which="major", alpha=0.3)
+    fig.tight_layout()
     save_figure(fig, path, dpi=130)
-    plt.close(fig)
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rhos=RHOS, max_iter: int = 3000,
@@ -218,7 +322,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
 
     out = Path(out)
     config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
-              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": LEARNED_DEFAULT_WEIGHT}
+              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": "the model's default"}
     with contextlib.ExitStack() as stack:
         client = stack.enter_context(scheduler_client(scheduler))  # before anything is written
         per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")
@@ -288,7 +392,8 @@ def write_summaries(rows, out: Path):
     table, per_set = _tables(rows)
     write_atomic(out / "table.md", table)
     write_atomic(out / "objective_per_set.md", per_set)
-    write_json(out / "checks.json", checks(rows))
+    write_json(out / "checks.json", {**checks(rows), "ladder": ladder(rows)})
+    write_atomic(out / "ladder.md", ladder_table(ladder(rows)))
     _figure(rows, out / "objective_vs_rho.png")
     return table, per_set
 

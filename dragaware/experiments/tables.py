@@ -72,8 +72,9 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
         scheduler: str | None = None, resume: bool = False, workers: int = 1) -> dict:
     """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved;
     ``resume``: keep the OCP sets an interrupted run finished, ``workers``: local processes solving
-    them (see :func:`.ocp_comparison.run`). The OCP comparison's learned planners use the same
-    rho_bar = 0 model as the test-set rows."""
+    them (see :func:`.ocp_comparison.run`). The OCP comparison's learned planners use the default
+    bundled rho_bar = 0 model (planner-aware) at its own weight, as ``da.plan`` does (the test-set
+    rows: the paper recipe's, w as the paper's planner); with ``--retrain``, the retrained one."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = test_set_rows(size, models, progress)
@@ -88,11 +89,11 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
         from . import ocp_comparison
 
         ocp_model = None if models is None else models_or_bundled(models)[OURS["rho_bar"]]  # --retrain: the new one
-        _, table, per_set = ocp_comparison.run(n=size.ocp_sets, out=out / "ocp_comparison", max_iter=size.ocp_max_iter,
+        ocp_rows, table, per_set = ocp_comparison.run(n=size.ocp_sets, out=out / "ocp_comparison", max_iter=size.ocp_max_iter,
                                                progress=progress, scheduler=scheduler, resume=resume, model=ocp_model,
                                                workers=workers)
         md += [f"## OCP comparison sets ({size.ocp_sets}, keyframes 1 to 2 m apart; see ocp_comparison/)", "", table, "",
-               per_set]
+               per_set, ""] + ([ocp_comparison.ladder_table(ocp_comparison.ladder(ocp_rows))] if ocp_rows else [])
         res["ocp_checks"] = "ocp_comparison/checks.json"
     else:
         md += ["## OCP comparison", "", f"Not part of the {size.name} run (the full run solves the OCPs on 10 sets).", ""]
