@@ -130,7 +130,10 @@ def _build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("reproduce", help="regenerate the paper's figures 1a, 1b, 2a, 2b and the comparison tables")
     rp.add_argument("--quick", action="store_true",
-                    help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes")
+                    help="smaller sets (20 test sets, the exact planner on 5, the OCPs on 1 set), a few minutes (--size quick)")
+    rp.add_argument("--size", choices=("tiny", "quick", "full"), default=None,
+                    help="tiny: 3 test sets, the exact planner on 1, no OCPs, a check of an install in about a "
+                         "minute; quick: as --quick; full: the paper's size (the default)")
     rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
     rp.add_argument("--workers", type=_workers, default=2, help="local processes for --retrain and the OCP comparison's sets")
     rp.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -310,8 +313,13 @@ def main(argv=None) -> int:
         elif args.command == "reproduce":
             from .experiments.reproduce import reproduce
 
+            from .experiments.paper_setup import SIZES
+
             only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
-            reproduce(args.out, quick=args.quick, retrain=args.retrain, workers=args.workers, only=only,
+            if args.quick and args.size not in (None, "quick"):
+                raise InputError(f"--quick and --size {args.size} contradict each other")
+            size = SIZES[args.size or ("quick" if args.quick else "full")]
+            reproduce(args.out, retrain=args.retrain, size=size, workers=args.workers, only=only,
                       scheduler=args.scheduler, resume=args.resume)
     except InputError as exc:
         sys.stderr.write(f"error: {exc}\n")

@@ -59,6 +59,9 @@ def test_reproduce_only_reruns_named_experiments_into_the_summary(tmp_path, caps
     assert main(["reproduce", "--quick", "--only", "fig9", "--out", str(tmp_path)]) == 2
     assert main(["reproduce", "--quick", "--only", "fig2a", "--out", str(tmp_path)]) == 2  # a tiny folder
     assert "from a tiny run" in capsys.readouterr().err
+    assert main(["reproduce", "--size", "tiny", "--only", "fig2a", "--out", str(tmp_path)]) == 0  # the same size
+    assert main(["reproduce", "--quick", "--size", "tiny", "--only", "fig2a", "--out", str(tmp_path / "x")]) == 2
+    assert "--quick and --size tiny contradict" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
 
 def test_tables_hand_the_ocp_comparison_resume_and_the_run_s_model(tmp_path, monkeypatch):

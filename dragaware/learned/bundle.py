@@ -14,6 +14,7 @@ One network per rho_bar in {0, 0.1, 0.5, 1}, two trained at a time; ``build.json
 models records the settings and the wall times.
 
     python -m dragaware.learned.bundle [--recipe both|paper|planner-aware] [--workers 2] [--work out/models]
+        [--n FLIGHTS] [--epochs EPOCHS] [--target DIR]
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 import time
 from importlib import resources
 from pathlib import Path
@@ -124,11 +126,14 @@ def main(argv=None) -> None:
     ap.add_argument("--epochs", type=int, default=None, help="epochs (default: the recipe's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", default="out/models")
+    ap.add_argument("--target", default=None,
+                    help="install the models here (DIR/rho_<r>/ for planner-aware, DIR/paper/rho_<r>/) instead of "
+                         "into the package's bundled folder")
     args = ap.parse_args(argv)
     for recipe in (RECIPES if args.recipe == "both" else (args.recipe,)):
         work = Path(args.work) / recipe
         data, t_collect, seconds, t_train = build_models(args.n, args.epochs, args.workers, work, recipe)
-        target = bundled_dir(recipe)
+        target = bundled_dir(recipe) if args.target is None else Path(args.target) / ("" if recipe == "planner-aware" else recipe)
         target.mkdir(parents=True, exist_ok=True)
         for r in RHO_BARS:
             dest = target / model_dirname(r)
@@ -136,7 +141,7 @@ def main(argv=None) -> None:
                 shutil.rmtree(dest)
             shutil.copytree(work / model_dirname(r), dest)
         write_json(target / "build.json", {
-            "command": "make models", "recipe": recipe, "flights": len(data), "epochs": train_config(recipe, args.epochs).epochs,
+            "command": " ".join(["python -m dragaware.learned.bundle", *(sys.argv[1:] if argv is None else argv)]), "recipe": recipe, "flights": len(data), "epochs": train_config(recipe, args.epochs).epochs,
             "workers": args.workers, "dataset_sha256": data.sha256, "collect_seconds": t_collect,
             "train_seconds_total": t_train, "train_seconds_per_model": seconds,
         })
