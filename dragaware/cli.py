@@ -117,8 +117,9 @@ def _build_parser() -> argparse.ArgumentParser:
                          "A c = b (the paper's planning form; the default)")
     oc.add_argument("--penalty", choices=PENALTIES, default=None,
                     help="relaxed only: the gap's penalty (default quadratic; l1 is exact above the full OCP's multipliers)")
-    oc.add_argument("--guess", choices=GUESSES, default="closed-loop",
-                    help="initial guess: the SE(3) loop flying min-snap, or hover along straight lines")
+    oc.add_argument("--guess", choices=GUESSES, default="exact",
+                    help="initial guess: the SE(3) loop flying the exact planner's plan (the default) or min-snap, "
+                         "or hover along straight lines")
     oc.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     oc.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s")
     oc.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")

@@ -224,3 +224,21 @@ def test_relaxation_limit_experiment_runs(tmp_path):
     assert (tmp_path / "sets" / "set_0000.json").is_file()
     again, _ = exp.run(n=1, seed=5, out=tmp_path, rhos=(1e6, 1e5), max_iter=3, progress=False, example=False, resume=True)
     assert again == rows  # read back, not solved again
+
+
+def test_the_default_guess_flies_the_exact_planner_s_plan():
+    import dragaware as da
+    from dragaware.ocp.guess import fly_on_grid, guess_reference, initial_guess
+    from dragaware.planners.minsnap import minsnap_coefficients
+
+    d = spline.time_allocation(POINTS, 2.0)
+    grid = keyframe_grid(d)
+    C_ms = minsnap_coefficients(POINTS[None], YAW[None], d[None])[0]
+    C = guess_reference("exact", POINTS, YAW, 2.0, d, C_ms)
+    np.testing.assert_array_equal(C, da.plan(POINTS, YAW, planner="exact").coefficients)
+    assert not np.allclose(C, C_ms)
+    X, U = initial_guess("exact", CRAZYFLIE_PAPER, grid, POINTS, YAW, C)
+    X_ref, U_ref, _ = fly_on_grid(CRAZYFLIE_PAPER, grid, C)
+    np.testing.assert_array_equal(X, X_ref)
+    np.testing.assert_array_equal(U, U_ref)
+    assert guess_reference("closed-loop", POINTS, YAW, 2.0, d, C_ms) is C_ms

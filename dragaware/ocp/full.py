@@ -23,12 +23,12 @@ from .transcription import SUBSTEPS
 
 
 def solve_full(points, yaw=None, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
-               guess: str = "closed-loop", controller="se3", substeps: int = SUBSTEPS,
+               guess: str = "exact", controller="se3", substeps: int = SUBSTEPS,
                max_iter: int = 3000, verbose: bool = False, warm_start: OCPSolution | None = None) -> OCPSolution:
     """Solve the full OCP through keyframes ``points`` (n, 3) m, ``yaw`` (n,) rad.
 
-    guess: ``closed-loop`` (``controller``, a Controller or ``se3`` / ``se3-drag``, flying min-snap) or
-    ``plain`` (see .guess); warm_start: a solution of the same keyframes to start from. In the lifted
+    guess: ``exact`` (``controller``, a Controller or ``se3`` / ``se3-drag``, flying the exact
+    planner's plan), ``closed-loop`` (the same loop flying min-snap) or ``plain`` (see .guess); warm_start: a solution of the same keyframes to start from. In the lifted
     form of .layered, so ``extra["multipliers"]`` holds IPOPT's multipliers of the keyframes and of
     r = y(x). Non-convergence is reported in ``status`` (success false, IPOPT's message), never raised.
     """

@@ -52,7 +52,7 @@ from ..planners.minsnap import minsnap_coefficients
 from ..vehicle import Vehicle, get_vehicle
 from .compiled import grid_point
 from .grid import KeyframeGrid, keyframe_grid
-from .guess import initial_guess
+from .guess import guess_reference, initial_guess
 from .objective import effort_term, paper_objective, trajectory_cost_terms
 from .solution import OCPSolution
 from .transcription import SUBSTEPS, THREADS, multiple_shooting, solve_with_ipopt
@@ -111,7 +111,7 @@ def tie_mask(N: int) -> np.ndarray:
 
 def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None, reference: str = "grid",
                   penalty: str = "quadratic", vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
-                  guess: str = "closed-loop", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
+                  guess: str = "exact", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
                   verbose: bool = False, warm_start: OCPSolution | None = None, compiled="auto") -> OCPSolution:
     """Solve the full OCP (``kind="full"``) or a relaxed one (``kind="relaxed"``, rho > 0,
     ``reference`` grid | spline, ``penalty`` quadratic | l1) through keyframes ``points`` (n, 3) m,
@@ -119,7 +119,7 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
 
     warm_start: a solution of the same keyframes to start from (its states, commands and
     reference; a spline reference's coefficients are fitted to it where it has none); else
-    ``guess`` (.guess) with min-snap as the reference. Non-convergence is reported in ``status``,
+    ``guess`` (.guess), its flown spline as the reference. Non-convergence is reported in ``status``,
     never raised. ``objective``: the paper's objective of the states (``objective``, with its parts),
     ``value`` (the problem's own objective at the solution) and ``parts`` of it; ``extra``:
     ``reference`` (10, N+1) and, for the full OCP, ``multipliers``.
@@ -255,11 +255,12 @@ def _start(warm, guess, vehicle, grid, kf, d, controller, substeps, spline_form,
             R0 = spline_samples(grid, spline.vector_to_coefficients(c0, grid.m, DEGREE))
         return X0, U0, R0, c0
     C_ms = minsnap_coefficients(kf.points[None], kf.yaw[None], d[None])[0]
-    X0, U0 = initial_guess(guess, vehicle, grid, kf.points, kf.yaw, C_ms, controller, substeps)
+    C_ref = guess_reference(guess, kf.points, kf.yaw, kf.v_avg, d, C_ms, controller)
+    X0, U0 = initial_guess(guess, vehicle, grid, kf.points, kf.yaw, C_ref, controller, substeps)
     # the full OCP starts with r = y(x) met (only the keyframes and the end state to repair, as the
-    # states alone would be); a relaxation with min-snap's samples, which lie in R_h
-    R0 = trajectory_of_states(vehicle, X0) if full else spline_samples(grid, C_ms)
-    return X0, U0, R0, spline.coefficients_to_vector(C_ms)
+    # states alone would be); a relaxation with the flown spline's samples, which lie in R_h
+    R0 = trajectory_of_states(vehicle, X0) if full else spline_samples(grid, C_ref)
+    return X0, U0, R0, spline.coefficients_to_vector(C_ref)
 
 
 def _fit_spline(grid, kf, d, R0) -> np.ndarray:

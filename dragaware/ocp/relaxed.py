@@ -24,13 +24,13 @@ from .transcription import SUBSTEPS
 
 
 def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
-                  guess: str = "closed-loop", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
+                  guess: str = "exact", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
                   verbose: bool = False, warm_start: OCPSolution | None = None, reference: str = "spline",
                   penalty: str = "quadratic") -> OCPSolution:
     """Solve the relaxed OCP for one rho (> 0) through keyframes ``points`` (n, 3) m, ``yaw`` (n,) rad.
 
     warm_start: a solution of the same keyframes (another rho, the other reference, or the full
-    OCP) to start from; else ``guess`` with min-snap as the reference. ``objective["relaxed"]``
+    OCP) to start from; else ``guess`` (.guess) with the spline it flies as the reference. ``objective["relaxed"]``
     holds the relaxed objective and its parts, ``objective`` the paper's objective of the states.
     """
     return solve_layered(points, yaw, "relaxed", rho, reference, penalty, vehicle=vehicle, v_avg=v_avg, guess=guess,
