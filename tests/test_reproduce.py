@@ -45,6 +45,12 @@ def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
     assert fig2a["test_set"] == saturating[(len(saturating) - 1) // 2][1]
     assert fig2a["saturating_sets"]["sets"] == len(saturating)
     assert fig2a["saturating_sets"]["largest_saturation_set"]["test_set"] == int(np.argmax(sat))
+    # the showcase flies the same plan of ours as the sets behind fig2a's spread (the paper's PGD, unverified)
+    from dragaware.experiments.paper_setup import OURS, learned_plans, models_or_bundled
+
+    C, _, _ = learned_plans(TINY.test_sets, OURS["planner"], str(models_or_bundled()[OURS["rho_bar"]]), OURS["weight"])
+    i = fig2a["test_set"]
+    assert f["ours"]["position_error_m2"] == pytest.approx(float(fly(C[[i]], d[[i]], index=[i]).position_error[0]), rel=1e-9)
     out = capsys.readouterr().out
     assert "tiny run, smaller than the paper's" in out and "[fig2a]" in out
     assert json.loads((tmp_path / "summary.json").read_text())["size"] == "tiny"

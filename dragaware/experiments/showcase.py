@@ -79,7 +79,8 @@ def _showcase(size: RunSize, model) -> Showcase:
     pts, yaw, base = b.points, b.yaw, b.flights
     i = pick_typical(base.saturated_fraction)
     minsnap = da.plan(pts[i], yaw[i])
-    ours = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"])
+    # the paper's planner as fig2a's and fig2b's sets fly it: no verification (ours, not the paper's)
+    ours = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"], verify=False)
     flights = {}
     for name, plan, controller in (("minsnap", minsnap, "se3"), ("minsnap+drag", minsnap, "se3-drag"), ("ours", ours, "se3")):
         flights[name] = _flight(fly(plan.coefficients[None], plan.durations[None], controller, index=[i], record=True))
