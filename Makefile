@@ -32,11 +32,16 @@ notebooks: $(NOTEBOOKS_STAMP)
 		--settings-file $(VENV)/etc/jupyter-dragaware/labconfig/default_setting_overrides.json set-default-viewer python
 	JUPYTER_CONFIG_DIR=$(VENV)/etc/jupyter-dragaware $(BIN)/jupyter lab --notebook-dir=docs/tutorials $(LAB_ARGS)
 
-# The static site in out/site: README as the front page, the tutorials executed, the API reference.
+# The static site in out/site: the front page, the README as the guide, the tutorials executed, the
+# results pages (results/ and experiments/results/ with their figures), the API reference.
 # No MPLBACKEND here: the notebooks' kernel draws with its inline backend, so their figures are kept
 # (under Agg, plt.show() draws nothing and the pages had no figure).
 docs: $(DOCS_STAMP)
-	cp README.md docs/index.md
+	cp README.md docs/guide.md
+	rm -rf docs/results && mkdir -p docs/results/paper/ocp_comparison docs/results/experiments
+	cp results/README.md docs/results/paper/index.md && cp results/*.png docs/results/paper/
+	cp results/ocp_comparison/*.png docs/results/paper/ocp_comparison/
+	cp experiments/results/README.md docs/results/experiments/index.md && cp experiments/results/*.png docs/results/experiments/
 	env -u MPLBACKEND $(BIN)/mkdocs build --site-dir out/site
 	$(BIN)/python -m pytest -q tests/test_docs_site.py
 

@@ -10,6 +10,7 @@ theme:
     - navigation.sections
 nav:
   - Home: index.md
+  - Guide (the README): guide.md
   - Tutorials:
       - 1. Quickstart: tutorials/01_quickstart.py
       - 2. The vehicle and the closed loop: tutorials/02_vehicle_and_closed_loop.py
@@ -17,11 +18,17 @@ nav:
       - 4. Data and the learned penalty: tutorials/04_learned_penalty.py
       - 5. Drag-aware planning: tutorials/05_drag_aware_planning.py
       - 6. Relaxations: tutorials/06_relaxations.py
+  - Results:
+      - The paper reproduced: results/paper/index.md
+      - Learned penalties, exact planner, relaxation limit: results/experiments/index.md
   - Interfaces: interfaces.md
   - Running on a Dask cluster: cluster.md
   - API reference: api.md
+extra_css:
+  - stylesheets/extra.css
 hooks:
   - docs/hooks/mathml.py  # LaTeX in $...$ and $$...$$ typeset as MathML when the site is built
+  - docs/hooks/sphinx_roles.py  # the docstrings' :func: and :mod: roles as code, linked to their entries
 plugins:
   - search
   - mkdocs-jupyter:

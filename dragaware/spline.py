@@ -6,9 +6,11 @@ tau in [0, duration_i]: ``x(t_i + tau) = sum_k C[i, 0, k] tau^k``. The planner's
 orders them (variable > segment > power): ``c = C.transpose(1, 0, 2).ravel()``.
 
 Equalities A c = b, per variable (and block-diagonal over the four):
-  * value at both ends of every segment equals the keyframes (2m rows);
-  * derivatives 1..4 continuous at each interior keyframe (4(m-1) rows);
-  * derivatives 1..3 (velocity, acceleration, jerk) zero at both ends (6 rows).
+
+- value at both ends of every segment equals the keyframes (2m rows);
+- derivatives 1..4 continuous at each interior keyframe (4(m-1) rows);
+- derivatives 1..3 (velocity, acceleration, jerk) zero at both ends (6 rows).
+
 For m = 3, n = 7: 20 rows and 24 coefficients per variable, 80 x 96 in all, 16 degrees of freedom.
 H is the integral of the squared 4th derivative (snap), block-diagonal over variables and segments,
 so that c'Hc is the min-snap cost (m^2/s^7 for position, rad^2/s^7 for yaw).

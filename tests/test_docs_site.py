@@ -49,3 +49,47 @@ def test_the_math_hook_typesets_outside_code_only():
     spec.loader.exec_module(hook)
     out = hook.typeset("<p>$c^\\top H c$ and $$J = x$$, <code>$kept$</code>, costs $5 each</p>")
     assert out.count("<math") == 2 and 'display="block"' in out and "<code>$kept$</code>" in out and "$5 each" in out
+
+
+def _images_shown(page: Path) -> list[Path]:
+    """The image files a built page embeds by relative path, resolved against the page's folder."""
+    html = page.read_text(encoding="utf-8")
+    return [(page.parent / src).resolve() for src in re.findall(r'<img[^>]*src="(?!data:|https?:)([^"]+)"', html)]
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+def test_the_front_page_shows_one_picture_and_one_table():
+    page = SITE / "index.html"
+    images = _images_shown(page)
+    assert len(images) == 1 and images[0].is_file(), images
+    assert page.read_text(encoding="utf-8").count("<table") == 1
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+@pytest.mark.parametrize("name, source", [("paper", ROOT / "results" / "README.md"),
+                                          ("experiments", ROOT / "experiments" / "results" / "README.md")])
+def test_the_results_pages_show_their_figures(name, source):
+    page = SITE / "results" / name / "index.html"
+    images = _images_shown(page)
+    assert len(images) == source.read_text().count("![") > 0
+    assert all(p.is_file() and p.stat().st_size > 0 for p in images), images
+
+
+def test_the_roles_hook_shows_code_and_links_documented_objects():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sphinx_roles", ROOT / "docs" / "hooks" / "sphinx_roles.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    page = ('<h2 id="dragaware.planners.verdict.verified_choice">x</h2><p>:func:<code>~dragaware.planners.verdict.verified_choice</code>, '
+            ":mod:<code>dragaware.sim</code>, :func:<code>.verdict.verified_choice</code></p>")
+    out = hook.link_roles(page)
+    assert ":func:" not in out and ":mod:" not in out
+    assert out.count('<a href="#dragaware.planners.verdict.verified_choice"><code>') == 2
+    assert "<code>verified_choice</code>" in out and "<code>dragaware.sim</code>" in out  # not documented: no link
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+def test_the_api_page_shows_no_raw_cross_reference_role():
+    html = (SITE / "api" / "index.html").read_text(encoding="utf-8")
+    assert not re.search(r":(func|mod|class|meth|data|attr|obj):<code>", html)
