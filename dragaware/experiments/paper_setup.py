@@ -1,6 +1,6 @@
 """What every reproduction of the paper's results shares: run sizes, test sets, flights, figure files.
 
-Test sets: the paper's evaluation distribution (4 keyframes, consecutive ones 1 to 4 m apart, yaw
+Test sets: the paper's evaluation distribution (4 keyframes, consecutive ones 1 to 3 m apart, yaw
 zero, time by distance / 2 m/s; :meth:`SamplerConfig.test_set`), seed ``SEED``, apart from the
 training data (seed 0). The paper's own evaluation script flies 100 such sets (its seeds 0..99);
 the full run does the same. Flights: the paper's Crazyflie with the SE(3) controller (or
