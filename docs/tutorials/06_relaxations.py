@@ -36,8 +36,8 @@
 #
 # 1. $V_G(\rho) \le V_F$: $r = y(x^*)$ of the full optimum is feasible with no gap;
 # 2. $V_G$ grows with $\rho$ towards $V_F$, the quadratic penalty's error shrinking like 1/rho; with the l1
-#    gap it is **exact**: V = V_F once rho exceeds the full OCP's largest multiplier of r = y(x);
-# 3. V_S(rho) >= V_G(rho): a spline is one grid trajectory among many (the parameterisation gap).
+#    gap it is **exact**: $V = V_F$ once $\rho$ exceeds the full OCP's largest multiplier of $r = y(x)$;
+# 3. $V_S(\rho) \ge V_G(\rho)$: a spline is one grid trajectory among many (the parameterisation gap).
 
 # %%
 import time
