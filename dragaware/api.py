@@ -19,6 +19,7 @@ from .control import get_controller
 from .errors import InputError, is_number, is_seed
 from .keyframes import validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
+from .planners.bounded_minsnap import V_MAX, YAW_RATE_MAX, bounded_minsnap_coefficients
 from .planners.verdict import verified_choice
 from .sim.closed_loop import SAMPLE, ClosedLoop
 from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rollout
@@ -111,7 +112,8 @@ class Plan:
 
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool | None = None,
          controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
-         start: str | None = None, smoothing="default", optimizer: str | None = None) -> Plan:
+         start: str | None = None, smoothing="default", optimizer: str | None = None, v_max: float | None = None,
+         yaw_rate_max: float | None = None) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
@@ -139,7 +141,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the
     result is judged by the network as trained. ``optimizer``: the exact planner's, ``bfgs`` (the
     default: compiled flight gradients, about 70 ms a plan) or ``ipopt`` (CasADi's virtual machine,
-    the first path, about 0.9 s).
+    the first path, about 0.9 s). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s), min-snap only:
+    bound each axis's velocity and the yaw rate from above at every segment's midpoint, as RotorPy
+    3.0.0's ``MinSnap`` does (:mod:`dragaware.planners.bounded_minsnap`); either one given, the
+    other takes RotorPy's default (3 m/s, 2 pi rad/s); ``status["bounds"]`` says which are active.
     """
     try:
         spec = get_planner(planner)
@@ -149,6 +154,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     d = spline.time_allocation(kf.points, kf.v_avg)
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
+    bounds = _bounds(v_max, yaw_rate_max, planner)
     if verify is not None and not isinstance(verify, (bool, np.bool_)):
         raise InputError(f"verify must be True, False or None, got {verify!r}")
     if verify is None:
@@ -178,6 +184,11 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     status, chosen = statuses[0], C[0]
     if spec.penalty == "none":
         status = {k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")}
+        if bounds is not None:
+            C_b, active = bounded_minsnap_coefficients(kf.points[None], kf.yaw[None], d[None], **bounds)
+            chosen = spline.coefficients_to_vector(C_b[0])
+            status["bounds"] = {**bounds, "active": {name: [int(i) for i in np.flatnonzero(active[0, v])]
+                                                     for v, name in enumerate(("x", "y", "z", "yaw"))}}
         status["solve_time_s"] = time.perf_counter() - t0
         objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
     elif spec.penalty == "exact":
@@ -270,6 +281,19 @@ def _bundled_name(model):
     except ValueError:
         raise InputError(f"{model!r}: rho_bar must be a number, as in {prefix}:0.1") from None
     return bundled_model(rho_bar, recipes[prefix])
+
+
+def _bounds(v_max, yaw_rate_max, planner: str) -> dict | None:
+    """RotorPy's midpoint bounds for min-snap (None: none), checked."""
+    if v_max is None and yaw_rate_max is None:
+        return None
+    if planner != "minsnap":
+        raise InputError("v_max and yaw_rate_max bound the min-snap planner only")
+    out = {"v_max": V_MAX if v_max is None else v_max, "yaw_rate_max": YAW_RATE_MAX if yaw_rate_max is None else yaw_rate_max}
+    for name, value in out.items():
+        if not is_number(value) or not math.isfinite(value) or value <= 0:
+            raise InputError(f"{name} must be a positive number, got {value!r}")
+    return {k: float(v) for k, v in out.items()}
 
 
 MAX_WEIGHT = 1e12

@@ -63,6 +63,10 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--optimizer", choices=("bfgs", "ipopt"), default=None,
                     help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
+    pl.add_argument("--v-max", type=_finite_float, default=None,
+                    help="minsnap only: bound each axis's velocity at every segment's midpoint, m/s (RotorPy's MinSnap: 3)")
+    pl.add_argument("--yaw-rate-max", type=_finite_float, default=None,
+                    help="minsnap only: bound the yaw rate at every segment's midpoint, rad/s (RotorPy's MinSnap: 6.2832)")
     pl.add_argument("--out", required=True, help="PLAN.json to write")
     pl.add_argument("--crazyflie-csv", default=None, help="also write the Crazyflie polynomial CSV")
 
@@ -158,8 +162,12 @@ def _plan(args) -> None:
     extra = {}
     if args.planner != "minsnap":
         extra = {"model": args.model, "weight": args.weight, "verify": args.verify}
+        if args.v_max is not None or args.yaw_rate_max is not None:
+            raise InputError("--v-max and --yaw-rate-max bound --planner minsnap only")
     elif args.model or args.weight is not None or args.verify is not None:
         raise InputError("--model, --weight and --verify need a drag-aware planner (pgd, ipopt or exact)")
+    else:
+        extra = {"v_max": args.v_max, "yaw_rate_max": args.yaw_rate_max}
     if args.optimizer is not None:
         if args.planner != "exact":
             raise InputError("--optimizer needs --planner exact")
