@@ -267,7 +267,7 @@ def _figure(rows, path):
     from matplotlib.figure import Figure
 
     sets = sorted({int(r["set"]) for r in rows})
-    fig = Figure(figsize=(12, 4.8))
+    fig = Figure(figsize=(12.5, 4.8))
     left, right = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.25]})
     colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(sets), 1)))
     for s, colour in zip(sets, colours):
@@ -287,8 +287,8 @@ def _figure(rows, path):
     left.legend(fontsize=9, loc="upper left")
     lad = ladder(rows)
     rungs = ["grid", "full", "spline", "exact", "learned converged", "pgd unverified", "pgd", "minsnap"]
-    labels = [f"relaxed grid\nrho={lad['rho']:g}", "full OCP", f"relaxed spline\nrho={lad['rho']:g}", "exact\nplanner",
-              "learned,\nconverged", "PGD 30 it.\nunverified", "PGD\n(default)", "min-snap"]
+    labels = [f"grid\nrho={lad['rho']:.0e}", "full\nOCP", f"spline\nrho={lad['rho']:.0e}", "exact\nplanner",
+              "learned,\nconverged", "PGD,\nunverified", "PGD\n(default)", "min-\nsnap"]
     for k, rung in enumerate(rungs):
         ratio = np.array([p["V"][rung] / p["V"]["full"] for p in lad["per_set"]])
         right.scatter(np.full(len(ratio), k) + np.linspace(-0.15, 0.15, len(ratio)), ratio, s=18, color=colours[:len(ratio)],
@@ -296,7 +296,7 @@ def _figure(rows, path):
         right.hlines(np.median(ratio), k - 0.3, k + 0.3, color="black", lw=2, zorder=4)
     right.axhline(1.0, color="black", lw=1, ls=":", zorder=1)
     right.set_yscale("log")
-    right.set_xticks(range(len(rungs)), labels, fontsize=9)
+    right.set_xticks(range(len(rungs)), labels, fontsize=8.5)
     right.set_ylabel("V / V_F (the full OCP's objective)", fontsize=11)
     right.set_title("the ladder: each method under the full OCP's objective (bar: median)", fontsize=12)
     for ax in (left, right):
