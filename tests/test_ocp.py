@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from dragaware.rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
 
 from dragaware import dynamics, spline
 from dragaware.cli import main
@@ -29,14 +28,10 @@ def sweep():
 
 
 def _worst_defects(solution, every=1):
-    quad = multirotor(CRAZYFLIE_PAPER)
-    X, U, h = solution.X, solution.U, solution.grid.h
-    worst = np.zeros(3)
-    for k in range(0, solution.grid.N, every):
-        nxt = from_rotorpy_state(quad.step(to_rotorpy_state(X[:, k]), {"cmd_motor_speeds": U[:, k]}, h[k]))
-        err = np.abs(nxt - X[:, k + 1])
-        worst = np.maximum(worst, [err[dynamics.P].max(), err[dynamics.V].max(), err[dynamics.ETA].max()])
-    return worst
+    from dragaware.experiments.ground_truth import defects
+
+    d = defects(solution, every)
+    return d["position_m"], d["velocity_m_s"], d["rotor_speed_rad_s"]
 
 
 def test_grid_puts_every_keyframe_on_a_grid_point():

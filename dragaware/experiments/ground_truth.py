@@ -1,0 +1,119 @@
+"""The ground truth's accuracy and speed: the full OCP on the example keyframes and on the OCP
+comparison's sets, each solution's dynamics defects against RotorPy 3.0.0.
+
+Per set: IPOPT's verdict, iterations and wall time of the full OCP (default guess and settings),
+its optimum V_F, and the largest defect over the grid intervals between the OCP's next state and
+RotorPy's ``Multirotor.step`` from the OCP's state with the OCP's command held over the interval
+(RotorPy's aerodynamics on, ``solve_ivp`` RK45 at rtol 1e-9, atol 1e-11): position (m), velocity
+(m/s) and rotor speed (rad/s). Writes ``results.json`` and ``table.md``. Needs the test extra
+(RotorPy).
+
+    .venv/bin/python experiments/ground_truth.py [--n 10] [--seed 3000] [--workers 2] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFECT_BARS = {"position_m": 1e-5, "velocity_m_s": 1e-4}
+TIME_BAR_S = 60.0
+
+
+def defects(solution, every: int = 1) -> dict:
+    """The largest defect of the solution's grid intervals (every ``every``-th) against RotorPy (module doc)."""
+    from dragaware import dynamics
+    from dragaware.rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
+    from dragaware.vehicle import CRAZYFLIE_PAPER
+
+    quad = multirotor(CRAZYFLIE_PAPER)
+    X, U, h = solution.X, solution.U, solution.grid.h
+    worst = np.zeros(3)
+    for k in range(0, solution.grid.N, every):
+        nxt = from_rotorpy_state(quad.step(to_rotorpy_state(X[:, k]), {"cmd_motor_speeds": U[:, k]}, h[k]))
+        err = np.abs(nxt - X[:, k + 1])
+        worst = np.maximum(worst, [err[dynamics.P].max(), err[dynamics.V].max(), err[dynamics.ETA].max()])
+    return {"position_m": float(worst[0]), "velocity_m_s": float(worst[1]), "rotor_speed_rad_s": float(worst[2])}
+
+
+def solve_one(name: str, points, yaw) -> dict:
+    """The full OCP on one keyframe set, timed, with its defects (a pure function of the set)."""
+    from dragaware.ocp.full import solve_full
+
+    t0 = time.perf_counter()
+    s = solve_full(points, yaw)
+    wall = time.perf_counter() - t0
+    return {"set": name, "success": bool(s.status["success"]), "message": s.status["message"],
+            "iterations": int(s.status["iterations"]), "solve_time_s": float(s.status["solve_time_s"]),
+            "wall_time_s": wall, "intervals": int(s.grid.N), "objective": float(s.objective["value"]),
+            "keyframe_miss_m": float(s.keyframe_miss()), "defects": defects(s)}
+
+
+def keyframe_sets(n: int, seed: int):
+    """[(name, points, yaw)]: the example keyframes, then the OCP comparison's first n sets."""
+    from dragaware import io
+    from dragaware.experiments.ocp_comparison import keyframe_sets as comparison_sets
+
+    kf = io.read_keyframes(Path(__file__).resolve().parents[1] / "data" / "example_keyframes.json")
+    return [("example", kf.points, kf.yaw)] + [(str(i), p, y) for i, (p, y) in enumerate(comparison_sets(n, seed))]
+
+
+def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/ground_truth", progress: bool = True):
+    from tqdm.auto import tqdm
+
+    from dragaware.io import write_atomic, write_json
+    from dragaware.processes import pool_results_as_completed, process_pool
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sets = keyframe_sets(n, seed)
+    results = {}
+    with tqdm(total=len(sets), desc="full OCPs", unit="set", disable=not progress) as bar:
+        if workers > 1:
+            with process_pool(min(workers, len(sets))) as pool:
+                for i, r in pool_results_as_completed(pool, solve_one, sets, list(range(len(sets)))):
+                    results[i] = r
+                    bar.update()
+        else:
+            for i, s in enumerate(sets):
+                results[i] = solve_one(*s)
+                bar.update()
+    rows = [results[i] for i in range(len(sets))]
+    summary = {
+        "sets": len(rows), "converged": sum(r["success"] for r in rows),
+        "max_solve_time_s": max(r["solve_time_s"] for r in rows),
+        "max_defect": {k: max(r["defects"][k] for r in rows) for k in rows[0]["defects"]},
+        "within_bars": all(r["defects"][k] <= b for r in rows for k, b in DEFECT_BARS.items()),
+        "within_time": all(r["solve_time_s"] <= TIME_BAR_S for r in rows),
+    }
+    write_json(out / "results.json", {"n": n, "seed": seed, "workers": workers, "bars": {**DEFECT_BARS, "time_s": TIME_BAR_S},
+                                      "summary": summary, "sets": rows})
+    lines = ["| set | converged | iterations | solve time (s) | V_F | keyframe miss (m) | defect p (m) | defect v (m/s) "
+             "| defect rotor speed (rad/s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        d = r["defects"]
+        lines.append(f"| {r['set']} | {r['success']} ({r['message']}) | {r['iterations']} | {r['solve_time_s']:.1f} | "
+                     f"{r['objective']:.6g} | {r['keyframe_miss_m']:.1e} | {d['position_m']:.2e} | {d['velocity_m_s']:.2e} | "
+                     f"{d['rotor_speed_rad_s']:.2e} |")
+    table = "\n".join(lines) + "\n"
+    write_atomic(out / "table.md", table)
+    return rows, summary, table
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10, help="OCP comparison sets besides the example keyframes")
+    ap.add_argument("--seed", type=int, default=3000)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="out/experiments/ground_truth")
+    args = ap.parse_args(argv)
+    _, summary, table = run(args.n, args.seed, args.workers, args.out)
+    print(table)
+    print(summary)
+
+
+if __name__ == "__main__":
+    main()
