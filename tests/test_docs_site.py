@@ -93,3 +93,13 @@ def test_the_roles_hook_shows_code_and_links_documented_objects():
 def test_the_api_page_shows_no_raw_cross_reference_role():
     html = (SITE / "api" / "index.html").read_text(encoding="utf-8")
     assert not re.search(r":(func|mod|class|meth|data|attr|obj):<code>", html)
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+def test_no_page_runs_a_list_into_its_paragraph():
+    """A Markdown list needs a blank line before it; without one the items render inside the paragraph."""
+    for page in SITE.rglob("index.html"):
+        html = page.read_text(encoding="utf-8")
+        paragraphs = re.findall(r"<p>(.*?)</p>", re.sub(r"<(pre|code)\b.*?</\1>", "", html, flags=re.S), re.S)
+        runs = [p[:80] for p in paragraphs if re.search(r"\n(- |\* )\S", p)]
+        assert not runs, (page.relative_to(SITE), runs)
