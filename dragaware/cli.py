@@ -320,9 +320,8 @@ def main(argv=None) -> int:
 
             run_demo(args.out)
         elif args.command == "reproduce":
-            from .experiments.reproduce import reproduce
-
             from .experiments.paper_setup import SIZES
+            from .experiments.reproduce import reproduce
 
             only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
             if args.quick and args.size not in (None, "quick"):

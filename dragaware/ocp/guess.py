@@ -76,7 +76,8 @@ def plain_guess(vehicle: Vehicle, grid: KeyframeGrid, points: np.ndarray, yaw: n
 def guess_reference(kind: str, points, yaw, v_avg: float, durations, minsnap_coefficients, controller="se3") -> np.ndarray:
     """The spline (m, 4, n+1) the guess ``kind`` flies: the exact planner's plan at average speed
     ``v_avg`` (m/s) for ``exact``, else min-snap's (``minsnap_coefficients``; also the ``plain``
-    guess's reference). ``durations`` (m,) s: the OCP's, which the plan must share."""
+    guess's reference). ``durations`` (m,) s: the OCP's, which the plan must share. ``controller``
+    ``se3`` or ``se3-drag`` is the one the exact planner plans for; a Controller object: SE(3)."""
     if kind != "exact":
         return minsnap_coefficients
     import dragaware as da
