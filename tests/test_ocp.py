@@ -237,3 +237,12 @@ def test_the_default_guess_flies_the_exact_planner_s_plan():
     np.testing.assert_array_equal(X, X_ref)
     np.testing.assert_array_equal(U, U_ref)
     assert guess_reference("closed-loop", POINTS, YAW, 2.0, d, C_ms) is C_ms
+
+
+def test_more_sub_steps_start_from_the_simulator_s_and_meet_rotorpy_closer(full):
+    fine = solve_full(POINTS, YAW, substeps=3)
+    assert fine.status["success"] and fine.status["coarse"]["success"], fine.status
+    assert fine.status["iterations"] > fine.status["coarse"]["iterations"]  # both passes counted
+    assert "then the 2-sub-step solution" in fine.status["guess"]
+    assert fine.objective["value"] == pytest.approx(full.objective["value"], rel=1e-2)
+    assert _worst_defects(fine)[1] < 0.5 * _worst_defects(full)[1]  # velocity: RK4's error falls as h^4

@@ -8,7 +8,7 @@ RotorPy's ``Multirotor.step`` from the OCP's state with the OCP's command held o
 (m/s) and rotor speed (rad/s). Writes ``results.json`` and ``table.md``. Needs the test extra
 (RotorPy).
 
-    .venv/bin/python experiments/ground_truth.py [--n 10] [--seed 3000] [--workers 2] [--out DIR]
+    .venv/bin/python experiments/ground_truth.py [--n 10] [--seed 3000] [--workers 2] [--substeps 2] [--out DIR]
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from dragaware.ocp.transcription import SUBSTEPS
 
 DEFECT_BARS = {"position_m": 1e-5, "velocity_m_s": 1e-4}
 TIME_BAR_S = 60.0
@@ -39,17 +41,19 @@ def defects(solution, every: int = 1) -> dict:
     return {"position_m": float(worst[0]), "velocity_m_s": float(worst[1]), "rotor_speed_rad_s": float(worst[2])}
 
 
-def solve_one(name: str, points, yaw) -> dict:
-    """The full OCP on one keyframe set, timed, with its defects (a pure function of the set)."""
+def solve_one(name: str, points, yaw, substeps: int = SUBSTEPS) -> dict:
+    """The full OCP on one keyframe set with ``substeps`` RK4 sub-steps per interval, timed, with its
+    defects (a pure function of the set)."""
     from dragaware.ocp.full import solve_full
 
     t0 = time.perf_counter()
-    s = solve_full(points, yaw)
+    s = solve_full(points, yaw, substeps=substeps)
     wall = time.perf_counter() - t0
     return {"set": name, "success": bool(s.status["success"]), "message": s.status["message"],
             "iterations": int(s.status["iterations"]), "solve_time_s": float(s.status["solve_time_s"]),
             "wall_time_s": wall, "intervals": int(s.grid.N), "objective": float(s.objective["value"]),
-            "keyframe_miss_m": float(s.keyframe_miss()), "defects": defects(s)}
+            "keyframe_miss_m": float(s.keyframe_miss()), "substeps": substeps, "guess": s.status["guess"],
+            "defects": defects(s)}
 
 
 def keyframe_sets(n: int, seed: int):
@@ -61,7 +65,8 @@ def keyframe_sets(n: int, seed: int):
     return [("example", kf.points, kf.yaw)] + [(str(i), p, y) for i, (p, y) in enumerate(comparison_sets(n, seed))]
 
 
-def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/ground_truth", progress: bool = True):
+def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/ground_truth", progress: bool = True,
+        substeps: int = SUBSTEPS):
     from tqdm.auto import tqdm
 
     from dragaware.io import write_atomic, write_json
@@ -69,7 +74,7 @@ def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/gr
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sets = keyframe_sets(n, seed)
+    sets = [(*s, substeps) for s in keyframe_sets(n, seed)]
     results = {}
     with tqdm(total=len(sets), desc="full OCPs", unit="set", disable=not progress) as bar:
         if workers > 1:
@@ -89,9 +94,10 @@ def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/gr
         "within_bars": all(r["defects"][k] <= b for r in rows for k, b in DEFECT_BARS.items()),
         "within_time": all(r["solve_time_s"] <= TIME_BAR_S for r in rows),
     }
-    write_json(out / "results.json", {"n": n, "seed": seed, "workers": workers, "bars": {**DEFECT_BARS, "time_s": TIME_BAR_S},
+    write_json(out / "results.json", {"n": n, "seed": seed, "workers": workers, "substeps": substeps,
+                                      "bars": {**DEFECT_BARS, "time_s": TIME_BAR_S},
                                       "summary": summary, "sets": rows})
-    lines = ["| set | converged | iterations | solve time (s) | V_F | keyframe miss (m) | defect p (m) | defect v (m/s) "
+    lines = [f"{substeps} RK4 sub-steps per grid interval; solve times on {workers} worker(s).", "", "| set | converged | iterations | solve time (s) | V_F | keyframe miss (m) | defect p (m) | defect v (m/s) "
              "| defect rotor speed (rad/s) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         d = r["defects"]
@@ -109,8 +115,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=3000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="out/experiments/ground_truth")
+    ap.add_argument("--substeps", type=int, default=SUBSTEPS, help="RK4 sub-steps per grid interval (the OCPs' default: 2)")
     args = ap.parse_args(argv)
-    _, summary, table = run(args.n, args.seed, args.workers, args.out)
+    _, summary, table = run(args.n, args.seed, args.workers, args.out, substeps=args.substeps)
     print(table)
     print(summary)
 

@@ -58,6 +58,11 @@ from .solution import OCPSolution
 from .transcription import SUBSTEPS, THREADS, multiple_shooting, solve_with_ipopt
 
 DEGREE = 7
+# Asked for more RK4 sub-steps than the simulator's 2 (3 meet RotorPy to 3e-5 m/s, 2 to 1.5e-4) and
+# given no warm start, a solve first runs at 2 and starts from that solution: on the example
+# keyframes 217 iterations (31 s) at 2, then 21 (3.5 s) at 3, where 3 sub-steps from the guess
+# took 329 iterations.
+COARSE_SUBSTEPS = 2
 COMPONENTS = {"p": slice(0, 3), "v": slice(3, 6), "a": slice(6, 9), "yaw": slice(9, 10)}
 GAP_WEIGHT = 1e6  # per m^2, (m/s)^2, (m/s^2)^2, rad^2: the gap in milli-units
 REFERENCES = ("grid", "spline")
@@ -119,7 +124,9 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
 
     warm_start: a solution of the same keyframes to start from (its states, commands and
     reference; a spline reference's coefficients are fitted to it where it has none); else
-    ``guess`` (.guess), its flown spline as the reference. Non-convergence is reported in ``status``,
+    ``guess`` (.guess), its flown spline as the reference (with ``substeps`` above
+    ``COARSE_SUBSTEPS``, through a first solve at ``COARSE_SUBSTEPS``; ``status["coarse"]``, and
+    ``iterations`` and ``solve_time_s`` count both). Non-convergence is reported in ``status``,
     never raised. ``objective``: the paper's objective of the states (``objective``, with its parts),
     ``value`` (the problem's own objective at the solution) and ``parts`` of it; ``extra``:
     ``reference`` (10, N+1) and, for the full OCP, ``multipliers``.
@@ -135,6 +142,12 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
             raise ValueError(f"penalty must be one of {PENALTIES}, got {penalty!r}")
     vehicle = get_vehicle(vehicle)
     kf = validate_keyframes(points, yaw, v_avg)
+    coarse = None
+    if warm_start is None and substeps > COARSE_SUBSTEPS:  # coarse to fine: see COARSE_SUBSTEPS
+        coarse = solve_layered(kf.points, kf.yaw, kind, rho, reference, penalty, vehicle=vehicle, v_avg=kf.v_avg,
+                               guess=guess, controller=controller, substeps=COARSE_SUBSTEPS, max_iter=max_iter,
+                               verbose=verbose, compiled=compiled)
+        warm_start = coarse
     d = spline.time_allocation(kf.points, kf.v_avg)
     grid = keyframe_grid(d)
     N, m = grid.N, grid.m
@@ -208,6 +221,11 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         coefficients = spline.vector_to_coefficients(c_opt, m, DEGREE)
         status["constraint_residual"] = float(np.abs(A[0] @ c_opt - b[0]).max())
     status["guess"] = "warm-start" if warm_start is not None else guess
+    if coarse is not None:
+        status["guess"] = f"{guess}, then the {COARSE_SUBSTEPS}-sub-step solution"
+        status["coarse"] = {k: coarse.status[k] for k in ("success", "message", "iterations", "solve_time_s")}
+        status["iterations"] += coarse.status["iterations"]
+        status["solve_time_s"] += coarse.status["solve_time_s"]
     solution = OCPSolution(kind, None if kind == "full" else float(rho), grid, kf.points, kf.yaw, X, U, objective,
                            status, coefficients, extra)
     status["keyframe_miss_m"] = solution.keyframe_miss()
