@@ -57,12 +57,12 @@ def solve_one(name: str, points, yaw, substeps: int = SUBSTEPS) -> dict:
 
 
 def keyframe_sets(n: int, seed: int):
-    """[(name, points, yaw)]: the example keyframes, then the OCP comparison's first n sets."""
-    from dragaware import io
-    from dragaware.experiments.ocp_comparison import keyframe_sets as comparison_sets
+    """[(name, points, yaw)]: the example keyframes, then the OCP comparison's first n sets (the
+    relaxation limit's sets, :func:`.relaxation_limit.keyframe_sets`)."""
+    from dragaware.experiments.relaxation_limit import keyframe_sets as example_then_comparison
 
-    kf = io.read_keyframes(Path(__file__).resolve().parents[1] / "data" / "example_keyframes.json")
-    return [("example", kf.points, kf.yaw)] + [(str(i), p, y) for i, (p, y) in enumerate(comparison_sets(n, seed))]
+    sets = example_then_comparison(n + 1, seed, example=True)
+    return [("example", *sets[0])] + [(str(i), p, y) for i, (p, y) in enumerate(sets[1:])]
 
 
 def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/ground_truth", progress: bool = True,

@@ -165,6 +165,14 @@ def _tables(rows):
     return "\n".join(lines) + "\n", "\n".join(per_set) + "\n"
 
 
+def _by_set(rows) -> dict:
+    """{set: {method: row}} in set order (rows from memory or read back from CSV alike)."""
+    out = {}
+    for r in sorted(rows, key=lambda r: int(r["set"])):
+        out.setdefault(int(r["set"]), {})[r["method"]] = r
+    return out
+
+
 def _relaxed(by: dict, reference: str) -> dict:
     """{rho: row} of one set's relaxed solves with this reference."""
     prefix = f"relaxed {reference} rho="
@@ -187,10 +195,8 @@ LADDER = (
 def ladder(rows, rho: float | None = None) -> dict:
     """Per set, V at each rung and each step's gap (LADDER) at the relaxed OCPs' ``rho`` (default:
     the largest of the run), absolute and relative to V_F; with medians, minima and maxima."""
-    sets = sorted({int(r["set"]) for r in rows})
     out = {"rho": None, "steps": [{"name": n, "cause": c, "upper": u, "lower": lo} for n, c, u, lo in LADDER], "per_set": []}
-    for s in sets:
-        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+    for s, by in _by_set(rows).items():
         grid, spl = _relaxed(by, "grid"), _relaxed(by, "spline")
         at = rho if rho is not None else max(set(grid) & set(spl))
         out["rho"] = at
@@ -226,10 +232,9 @@ def checks(rows) -> dict:
     """The acceptance figures from the rows: full-OCP convergence, time and keyframe miss; the exact
     relaxation below V_F (P1), monotone in rho with a falling gap (P2); the spline relaxation above
     the grid one (P4); the relaxed objectives over V_F per rho; the full OCP lowest of the flown."""
-    sets = sorted({int(r["set"]) for r in rows})
-    out = {"sets": len(sets), "per_set": []}
-    for s in sets:
-        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+    per = _by_set(rows)
+    out = {"sets": len(per), "per_set": []}
+    for s, by in per.items():
         full = by["full"]
         VF = float(full["value"])
         grid, spl = _relaxed(by, "grid"), _relaxed(by, "spline")
@@ -260,18 +265,17 @@ def checks(rows) -> dict:
     return out
 
 
-def _figure(rows, path):
+def _figure(rows, lad: dict, path):
     """Left: the relaxed optima over rho, each set's V_G / V_F and V_S / V_F; right: the ladder's
-    rungs, V / V_F per set (dots) and their median (bar)."""
+    (``lad``, :func:`ladder` of the rows) rungs, V / V_F per set (dots) and their median (bar)."""
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
 
-    sets = sorted({int(r["set"]) for r in rows})
+    per = _by_set(rows)
     fig = Figure(figsize=(12.5, 4.8))
     left, right = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.25]})
-    colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(sets), 1)))
-    for s, colour in zip(sets, colours):
-        by = {r["method"]: r for r in rows if int(r["set"]) == s}
+    colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(per), 1)))
+    for by, colour in zip(per.values(), colours):
         VF = float(by["full"]["value"])
         for reference, style in (("grid", "o-"), ("spline", "s--")):
             rel = _relaxed(by, reference)
@@ -283,9 +287,8 @@ def _figure(rows, path):
     left.plot([], [], color="black", lw=2.5, label="full OCP (V_F)")
     left.set_xlabel("rho (gap weight, per mm^2 s)", fontsize=11)
     left.set_ylabel("optimal value / full OCP's", fontsize=11)
-    left.set_title(f"relaxed optima over rho ({len(sets)} sets, one colour each)", fontsize=12)
+    left.set_title(f"relaxed optima over rho ({len(per)} sets, one colour each)", fontsize=12)
     left.legend(fontsize=9, loc="upper left")
-    lad = ladder(rows)
     rungs = ["grid", "full", "spline", "exact", "learned converged", "pgd unverified", "pgd", "minsnap"]
     labels = [f"grid\nrho={lad['rho']:.0e}", "full\nOCP", f"spline\nrho={lad['rho']:.0e}", "exact\nplanner",
               "learned,\nconverged", "PGD,\nunverified", "PGD\n(default)", "min-\nsnap"]
@@ -392,9 +395,10 @@ def write_summaries(rows, out: Path):
     table, per_set = _tables(rows)
     write_atomic(out / "table.md", table)
     write_atomic(out / "objective_per_set.md", per_set)
-    write_json(out / "checks.json", {**checks(rows), "ladder": ladder(rows)})
-    write_atomic(out / "ladder.md", ladder_table(ladder(rows)))
-    _figure(rows, out / "objective_vs_rho.png")
+    lad = ladder(rows)
+    write_json(out / "checks.json", {**checks(rows), "ladder": lad})
+    write_atomic(out / "ladder.md", ladder_table(lad))
+    _figure(rows, lad, out / "objective_vs_rho.png")
     return table, per_set
 
 
