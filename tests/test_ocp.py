@@ -74,8 +74,12 @@ def test_relaxed_ocp_sweep(sweep, full):
         assert s.status["success"], s.status
         c = spline.coefficients_to_vector(s.coefficients)
         assert np.abs(A[0] @ c - b[0]).max() <= 1e-9 * (np.abs(b[0]).max() + 1)
-        gaps.append(s.objective["relaxed"]["position_gap"])
-    assert gaps[0] > gaps[1] > gaps[2], gaps
+        gaps.append(s.objective["relaxed"]["gap"])
+    # the whole gap does not grow with rho (a single component, such as position's, may). From
+    # rho = 100 to 1e4 the spline's gap barely moves (it is near the smallest a spline in A c = b
+    # reaches), and at rho = 1e4 the objective is 1e4 gaps: IPOPT's relative tolerance leaves the
+    # gap about 2e-4 relatively (3 sub-steps: 146,960 at rho = 100, 146,988 at 1e4)
+    assert gaps[0] > gaps[1] and gaps[2] <= gaps[1] * (1 + 1e-3), gaps
     pos, vel, eta = _worst_defects(sweep[-1], every=3)
     assert pos <= 1e-5 and vel <= 1e-4 and eta <= 1.0, (pos, vel, eta)
 
@@ -239,10 +243,15 @@ def test_the_default_guess_flies_the_exact_planner_s_plan():
     assert guess_reference("closed-loop", POINTS, YAW, 2.0, d, C_ms) is C_ms
 
 
-def test_more_sub_steps_start_from_the_simulator_s_and_meet_rotorpy_closer(full):
-    fine = solve_full(POINTS, YAW, substeps=3)
-    assert fine.status["success"] and fine.status["coarse"]["success"], fine.status
-    assert fine.status["iterations"] > fine.status["coarse"]["iterations"]  # both passes counted
-    assert "then the 2-sub-step solution" in fine.status["guess"]
-    assert fine.objective["value"] == pytest.approx(full.objective["value"], rel=1e-2)
-    assert _worst_defects(fine)[1] < 0.5 * _worst_defects(full)[1]  # velocity: RK4's error falls as h^4
+def test_the_default_sub_steps_start_from_the_simulator_s_and_meet_rotorpy_closer(full):
+    from dragaware.ocp.layered import COARSE_SUBSTEPS
+    from dragaware.ocp.transcription import SUBSTEPS
+
+    assert SUBSTEPS > COARSE_SUBSTEPS == 2  # the simulator's
+    coarse = solve_full(POINTS, YAW, substeps=COARSE_SUBSTEPS)
+    assert "coarse" not in coarse.status
+    assert full.status["success"] and full.status["coarse"]["success"], full.status
+    assert full.status["iterations"] > full.status["coarse"]["iterations"]  # both passes counted
+    assert "then the 2-sub-step solution" in full.status["guess"]
+    assert full.objective["value"] == pytest.approx(coarse.objective["value"], rel=1e-2)
+    assert _worst_defects(full)[1] < 0.5 * _worst_defects(coarse)[1]  # velocity: RK4's error falls as h^4

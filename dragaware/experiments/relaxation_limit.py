@@ -8,7 +8,8 @@ the bundled example keyframes first), with one trajectory cost and one feasible 
 * the exact relaxation, the reference free on the grid, quadratic gap: V_G(rho) for rho from 1e6
   down to 1 in steps of sqrt(10), the first solve started from the full optimum with r = y(x), each
   next one from the last;
-* the same with the l1 gap at rho = rho*/10, rho*/2, 2 rho*, 10 rho* (each from the full optimum);
+* the same with the l1 gap at rho = rho*/10, rho*/2, 2 rho*, 10 rho* (each from the full optimum,
+  IPOPT started on its barrier path there: ``L1_IPOPT_OPTIONS``);
 * the paper's planning form, the reference a spline with A c = b: V_S(rho) at each whole decade of
   the sweep, upwards, the first started from the grid solution at that rho.
 
@@ -18,7 +19,7 @@ over the last decade (P2); |V_l1 - V_F| / V_F above rho* (exact penalty); V_S >=
 parameterisation gap V_S / V_G per rho. Writes limit.json, table.md and limit.png; each finished
 set goes to ``sets/set_NNNN.json`` at once, and ``--resume`` keeps those of the same settings.
 
-    .venv/bin/python experiments/relaxation_limit.py [--n 10] [--seed 3000] [--workers 2] [--out DIR]
+    .venv/bin/python experiments/relaxation_limit.py [--n 10] [--seed 3000] [--no-example] [--workers 2] [--out DIR]
 """
 
 from __future__ import annotations
@@ -28,9 +29,18 @@ from pathlib import Path
 
 import numpy as np
 
+from dragaware.ocp.transcription import SUBSTEPS
+
 RHOS = tuple(10.0 ** (k / 2) for k in range(12, -1, -1))  # 1e6 down to 1, steps of sqrt(10)
 L1_FACTORS = (0.1, 0.5, 2.0, 10.0)
 TOLERANCE = 1e-6  # relative, for the orderings that hold exactly at the optima
+# The l1 solves start at the full optimum, which solves them above rho*. With IPOPT's defaults (an
+# adaptive barrier from mu = 0.1, slacks pushed 1e-2 into the interior) the first iterations leave
+# it and IPOPT settles in a neighbouring local optimum: on comparison set 0, 5.3e-5 above V_F at
+# 10 rho*. Started on the barrier path at mu = 1e-6 with the slacks where they are, it stays: at
+# 1.2, 2, 10 and 100 rho* within 2.6e-8 of V_F, in 30 to 35 iterations.
+L1_IPOPT_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "acceptable_iter": 0,
+                    "bound_push": 1e-10, "bound_frac": 1e-10, "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
 
 
 def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
@@ -53,7 +63,7 @@ def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
         last = solve_relaxed(points, yaw, rho, reference="spline", warm_start=last or solved[rho], max_iter=max_iter)
         spl.append(_row(rho, last))
     l1 = [_row(f * rho_star, solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full,
-                                             max_iter=max_iter)) for f in L1_FACTORS]
+                                             max_iter=max_iter, ipopt_options=L1_IPOPT_OPTIONS)) for f in L1_FACTORS]
     return {"set": i, "points": np.asarray(points).tolist(), "full": {"value": V_F, **_status(full)}, "rho_star": rho_star,
             "tie_max": full.extra["multipliers"]["tie_max"], "grid": grid[::-1], "spline": spl, "l1": l1}
 
@@ -118,7 +128,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
 
     out = Path(out)
     (out / "sets").mkdir(parents=True, exist_ok=True)
-    settings = {"seed": seed, "example": example, "rhos": [float(r) for r in rhos], "max_iter": max_iter}
+    settings = {"seed": seed, "example": example, "rhos": [float(r) for r in rhos], "max_iter": max_iter,
+                "substeps": SUBSTEPS, "l1_ipopt_options": L1_IPOPT_OPTIONS}
     sets = keyframe_sets(n, seed, example)
     results = {}
     for i in range(len(sets)):
@@ -146,7 +157,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
                 keep(a[0], limit_one(*a))
     results = [results[i] for i in sorted(results)]
     rows = [checks(r) for r in results]
-    write_json(out / "limit.json", {"n": n, "seed": seed, "example": example, "rhos": list(rhos), "l1_factors": list(L1_FACTORS),
+    write_json(out / "limit.json", {"n": n, "seed": seed, "example": example, "substeps": SUBSTEPS, "rhos": list(rhos),
+                                    "l1_factors": list(L1_FACTORS), "l1_ipopt_options": L1_IPOPT_OPTIONS,
                                     "checks": rows, "sets": results})
     table = _table(rows)
     (out / "table.md").write_text(table)
@@ -210,9 +222,11 @@ def main():
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--max-iter", type=int, default=3000)
     ap.add_argument("--out", default="out/experiments/relaxation_limit")
+    ap.add_argument("--no-example", action="store_true", help="the OCP comparison's sets only, without the example")
     ap.add_argument("--resume", action="store_true", help="keep the sets a run with the same settings finished")
     args = ap.parse_args()
-    print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers, resume=args.resume)[1])
+    print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers, example=not args.no_example,
+              resume=args.resume)[1])
 
 
 if __name__ == "__main__":

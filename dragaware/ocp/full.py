@@ -24,7 +24,8 @@ from .transcription import SUBSTEPS
 
 def solve_full(points, yaw=None, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
                guess: str = "exact", controller="se3", substeps: int = SUBSTEPS,
-               max_iter: int = 3000, verbose: bool = False, warm_start: OCPSolution | None = None) -> OCPSolution:
+               max_iter: int = 3000, verbose: bool = False, warm_start: OCPSolution | None = None,
+               ipopt_options: dict | None = None) -> OCPSolution:
     """Solve the full OCP through keyframes ``points`` (n, 3) m, ``yaw`` (n,) rad.
 
     guess: ``exact`` (``controller``, a Controller or ``se3`` / ``se3-drag``, flying the exact
@@ -33,4 +34,5 @@ def solve_full(points, yaw=None, vehicle: Vehicle | str = "crazyflie-paper", v_a
     r = y(x). Non-convergence is reported in ``status`` (success false, IPOPT's message), never raised.
     """
     return solve_layered(points, yaw, "full", vehicle=vehicle, v_avg=v_avg, guess=guess, controller=controller,
-                         substeps=substeps, max_iter=max_iter, verbose=verbose, warm_start=warm_start)
+                         substeps=substeps, max_iter=max_iter, verbose=verbose, warm_start=warm_start,
+                         ipopt_options=ipopt_options)

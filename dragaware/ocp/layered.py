@@ -117,7 +117,8 @@ def tie_mask(N: int) -> np.ndarray:
 def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None, reference: str = "grid",
                   penalty: str = "quadratic", vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
                   guess: str = "exact", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
-                  verbose: bool = False, warm_start: OCPSolution | None = None, compiled="auto") -> OCPSolution:
+                  verbose: bool = False, warm_start: OCPSolution | None = None, compiled="auto",
+                  ipopt_options: dict | None = None) -> OCPSolution:
     """Solve the full OCP (``kind="full"``) or a relaxed one (``kind="relaxed"``, rho > 0,
     ``reference`` grid | spline, ``penalty`` quadratic | l1) through keyframes ``points`` (n, 3) m,
     ``yaw`` (n,) rad (module doc).
@@ -127,7 +128,8 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
     ``guess`` (.guess), its flown spline as the reference (with ``substeps`` above
     ``COARSE_SUBSTEPS``, through a first solve at ``COARSE_SUBSTEPS``; ``status["coarse"]``, and
     ``iterations`` and ``solve_time_s`` count both). Non-convergence is reported in ``status``,
-    never raised. ``objective``: the paper's objective of the states (``objective``, with its parts),
+    never raised. ``ipopt_options`` override :data:`.transcription.IPOPT_OPTIONS` (e.g. a tighter
+    ``tol``), in the coarse solve too. ``objective``: the paper's objective of the states (``objective``, with its parts),
     ``value`` (the problem's own objective at the solution) and ``parts`` of it; ``extra``:
     ``reference`` (10, N+1) and, for the full OCP, ``multipliers``.
     """
@@ -146,7 +148,7 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
     if warm_start is None and substeps > COARSE_SUBSTEPS:  # coarse to fine: see COARSE_SUBSTEPS
         coarse = solve_layered(kf.points, kf.yaw, kind, rho, reference, penalty, vehicle=vehicle, v_avg=kf.v_avg,
                                guess=guess, controller=controller, substeps=COARSE_SUBSTEPS, max_iter=max_iter,
-                               verbose=verbose, compiled=compiled)
+                               verbose=verbose, compiled=compiled, ipopt_options=ipopt_options)
         warm_start = coarse
     d = spline.time_allocation(kf.points, kf.v_avg)
     grid = keyframe_grid(d)
@@ -195,7 +197,7 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         D0 = np.asarray(ca.Function("d0", [tr.Xs, R], [D])(X0 / tr.x_scale[:, None], R0))
         opti.set_initial(S, np.abs(D0) + 1e-6)
     scale = max(float(opti.value(J, opti.initial())), 1.0)
-    sol, status = solve_with_ipopt(tr, J, scale, max_iter, verbose)
+    sol, status = solve_with_ipopt(tr, J, scale, max_iter, verbose, ipopt_options)
     X, U = tr.values(sol)
     R_opt = np.asarray(sol.value(R)).reshape(10, N + 1)
     D_opt = np.asarray(sol.value(D)).reshape(10, N + 1)

@@ -26,7 +26,7 @@ from .transcription import SUBSTEPS
 def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str = "crazyflie-paper", v_avg: float = 2.0,
                   guess: str = "exact", controller="se3", substeps: int = SUBSTEPS, max_iter: int = 3000,
                   verbose: bool = False, warm_start: OCPSolution | None = None, reference: str = "spline",
-                  penalty: str = "quadratic") -> OCPSolution:
+                  penalty: str = "quadratic", ipopt_options: dict | None = None) -> OCPSolution:
     """Solve the relaxed OCP for one rho (> 0) through keyframes ``points`` (n, 3) m, ``yaw`` (n,) rad.
 
     warm_start: a solution of the same keyframes (another rho, the other reference, or the full
@@ -35,7 +35,7 @@ def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str =
     """
     return solve_layered(points, yaw, "relaxed", rho, reference, penalty, vehicle=vehicle, v_avg=v_avg, guess=guess,
                          controller=controller, substeps=substeps, max_iter=max_iter, verbose=verbose,
-                         warm_start=warm_start)
+                         warm_start=warm_start, ipopt_options=ipopt_options)
 
 
 def rho_sweep(points, yaw=None, rhos=(1.0, 10.0, 100.0, 1e3, 1e4), progress: bool = False,

@@ -27,7 +27,10 @@ from ..sim.closed_loop import PAPER_CLOSED_LOOP
 from .grid import KeyframeGrid
 from .compiled import interval_step
 
-SUBSTEPS = 2  # RK4 sub-steps per interval, as the simulator; the defects against RotorPy's tight RK45 are tested
+# RK4 sub-steps per 10 ms interval. The simulator takes 2; the OCPs, the ground truth, take 3: against
+# RotorPy's tight RK45 one interval's velocity differs by 1.5e-4 m/s at 2 sub-steps and 3.2e-5 at 3
+# (.layered solves them coarse to fine, from a 2-sub-step solution). The defects are tested.
+SUBSTEPS = 3
 THREADS = max(1, min(os.cpu_count() or 1, 8))  # the interval maps evaluate in parallel threads
 
 
