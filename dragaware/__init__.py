@@ -31,7 +31,8 @@ def __getattr__(name):  # the learning parts load only when asked for
 
 def bundled_model(rho_bar: float = 0.0, recipe: str = "planner-aware"):
     """Path of a model shipped with the package for rho_bar in (0, 0.1, 0.5, 1), trained by ``make
-    models``: ``recipe`` ``planner-aware`` (ours, the default) or ``paper`` (the paper's recipe); see
+    models``: ``recipe`` ``planner-aware`` (ours, the default), ``paper`` (the paper's recipe) or
+    ``paper-code`` (the paper's recipe as its code has it: ``reproduce --profile code``); see
     :mod:`dragaware.learned.bundle`."""
     from .learned.bundle import RECIPES, bundled_dir, model_dirname
 

@@ -238,7 +238,7 @@ def _closed_loop(controller) -> ClosedLoop:
 
 def load_model(model=None):
     """A TrackingCostModel from a folder, an instance, a bundled model's name (``bundled:RHO``, the
-    default recipe, or ``paper:RHO``, the paper's), or None (the bundled rho_bar = 0 model); cached."""
+    default recipe, ``paper:RHO``, the paper's, or ``paper-code:RHO``, the paper's code's), or None (the bundled rho_bar = 0 model); cached."""
     from . import bundled_model
     from .learned.model import TrackingCostModel
 
@@ -267,13 +267,13 @@ def _stamp(path: Path):
 
 
 def _bundled_name(model):
-    """The path named by ``bundled:RHO`` or ``paper:RHO``; None for anything else."""
+    """The path named by ``bundled:RHO``, ``paper:RHO`` or ``paper-code:RHO``; None for anything else."""
     from . import bundled_model
 
     if not isinstance(model, str) or ":" not in model:
         return None
     prefix, _, rho = model.partition(":")
-    recipes = {"bundled": "planner-aware", "paper": "paper"}
+    recipes = {"bundled": "planner-aware", "paper": "paper", "paper-code": "paper-code"}
     if prefix not in recipes:
         return None
     try:

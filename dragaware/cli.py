@@ -139,6 +139,9 @@ def _build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--size", choices=("tiny", "quick", "full"), default=None,
                     help="tiny: 3 test sets, the exact planner on 1, no OCPs, a check of an install in about a "
                          "minute; quick: as --quick; full: the paper's size (the default)")
+    rp.add_argument("--profile", choices=("text", "code"), default="text",
+                    help="text: the paper's text (the default); code: the paper's code where it differs (its test sets, "
+                         "min-snap with RotorPy's speed bounds, the paper-code models, accelerated PGD at w = 1; no OCPs)")
     rp.add_argument("--retrain", action="store_true", help="rebuild the dataset and the four networks from scratch first")
     rp.add_argument("--workers", type=_workers, default=2, help="local processes for --retrain and the OCP comparison's sets")
     rp.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -328,7 +331,7 @@ def main(argv=None) -> int:
                 raise InputError(f"--quick and --size {args.size} contradict each other")
             size = SIZES[args.size or ("quick" if args.quick else "full")]
             reproduce(args.out, retrain=args.retrain, size=size, workers=args.workers, only=only,
-                      scheduler=args.scheduler, resume=args.resume)
+                      scheduler=args.scheduler, resume=args.resume, profile=args.profile)
     except InputError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

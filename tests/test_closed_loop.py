@@ -142,3 +142,42 @@ def test_no_compiler_falls_back_to_the_evaluator(flight_pool, monkeypatch, tmp_p
     fast = rollout(C[:3], dur[:3], ClosedLoop(substeps=3), options=RolloutOptions(backend="compiled"))
     np.testing.assert_allclose(slow.labels, fast.labels, rtol=1e-9)
     assert list(tmp_path.glob("rollout_*.so"))  # compiled into the cache folder, once CC works
+
+
+def test_the_paper_code_s_start_yaw_and_unwrapped_yaw_error():
+    """Yaw keyframes past pi: the commanded and the flown heading both lie in (-pi, pi], and while
+    the vehicle lags behind a command that has wrapped, their plain difference is about 2 pi where
+    the wrapped one is small. The labels differ by exactly that, the flights not at all; starting
+    at yaw 0 changes the flight."""
+    import json
+    from importlib import resources
+
+    from dragaware.planners.minsnap import minsnap_coefficients
+    from dragaware.sim.closed_loop import PAPER_CLOSED_LOOP, closed_loop_from_dict
+
+    pts = np.array([[0, 0, 0], [1.0, 0, 0], [1.5, 1.0, 0], [2.0, 1.0, 0.5]])
+    yaw = np.array([0.5, 3.3, 3.3, 3.3])
+    d = spline.time_allocation(pts, 2.0)
+    C = minsnap_coefficients(pts, yaw, d)
+    ours = rollout(C, d, ClosedLoop(), options=RolloutOptions(record=True))
+    unwrapped = rollout(C, d, ClosedLoop(yaw_error="unwrapped"), options=RolloutOptions(record=True))
+    np.testing.assert_array_equal(ours.states, unwrapped.states)
+    np.testing.assert_array_equal(ours.position_error, unwrapped.position_error)
+    e = ours.samples[0, :, SAMPLE["yaw"]] - ours.samples[0, :, SAMPLE["yaw_cmd"]]
+    crossing = np.abs(e) > np.pi
+    assert crossing.sum() >= 3
+    extra = np.sum(e**2 - np.angle(np.exp(1j * e)) ** 2)
+    assert unwrapped.labels[0, 0] - ours.labels[0, 0] == pytest.approx(extra, rel=1e-9)
+    zero = ClosedLoop(start_yaw="zero")
+    assert zero.start_state(C)[dynamics.Q] == pytest.approx(dynamics.hover_state(CRAZYFLIE_PAPER, pts[0], 0.0)[dynamics.Q])
+    assert ClosedLoop().start_state(C)[dynamics.Q] == pytest.approx(dynamics.hover_state(CRAZYFLIE_PAPER, pts[0], 0.5)[dynamics.Q])
+    assert not np.array_equal(rollout(C, d, zero).position_error, ours.position_error)
+    # identities: ours is the one recorded before the options existed; the paper code's round-trips
+    bundled = json.loads(resources.files("dragaware.data").joinpath("models/rho_0/model.json").read_text())
+    assert bundled["closed_loop_digest"] == PAPER_CLOSED_LOOP.digest()
+    code = ClosedLoop(start_yaw="zero", yaw_error="unwrapped")
+    assert code.digest() != PAPER_CLOSED_LOOP.digest()
+    assert closed_loop_from_dict(code.to_dict()) == code
+    assert closed_loop_from_dict(PAPER_CLOSED_LOOP.to_dict()) == PAPER_CLOSED_LOOP
+    with pytest.raises(ValueError, match="unwrapped"):
+        ClosedLoop(yaw_error="modulo")

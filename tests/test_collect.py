@@ -43,6 +43,20 @@ def test_sampler_follows_the_paper_distribution():
     assert not np.array_equal(a[0], sample_keyframes(cfg, 4, 17)[0])
 
 
+def test_the_paper_code_s_sampler_keeps_every_pair_of_keyframes_apart():
+    code = SamplerConfig.paper_code()
+    pts = np.stack([sample_keyframes(code, 0, i)[0] for i in range(1000)])
+    pair = np.linalg.norm(pts[:, :, None] - pts[:, None, :], axis=3)[:, ~np.eye(4, dtype=bool)]
+    assert pair.min() >= 1.0 and pair.max() <= 4.0 and np.abs(pts).max() <= 3.0
+    assert not np.stack([sample_keyframes(code, 0, i)[1] for i in range(20)]).any()
+    # the text's rule spaces consecutive keyframes only: in the same box some others come closer
+    text = np.stack([sample_keyframes(SamplerConfig(box_m=3.0, spacing_m=(1.0, 4.0)), 0, i)[0] for i in range(1000)])
+    text_pair = np.linalg.norm(text[:, :, None] - text[:, None, :], axis=3)[:, ~np.eye(4, dtype=bool)]
+    assert text_pair.min() < 1.0
+    with pytest.raises(ValueError, match="every"):
+        SamplerConfig(steps="nearest")
+
+
 def test_same_bytes_for_any_workers_and_shard_size(tmp_path):
     cfg = CollectConfig(n=300, seed=5, shard_size=100)
     one = collect(cfg, tmp_path / "w1", workers=1, progress=False)

@@ -9,7 +9,7 @@ marked; see :mod:`.showcase` for how the test set is chosen. Writes fig1a.png, f
 from __future__ import annotations
 
 from .cli_common import figure_main
-from .paper_setup import FULL, RunSize
+from .paper_setup import FULL, TEXT, Profile, RunSize
 from .showcase import write_path_figure
 
 
@@ -17,8 +17,8 @@ def _title(sc) -> str:
     return f"Figure 1a: min-snap and ours, both flown by SE(3), on test set {sc.index}"
 
 
-def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None) -> dict:
-    return write_path_figure("fig1a", "minsnap", _title, out, size, models)
+def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, profile: Profile = TEXT) -> dict:
+    return write_path_figure("fig1a", "minsnap", _title, out, size, models, profile)
 
 
 def main(argv=None):

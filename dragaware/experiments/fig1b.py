@@ -9,7 +9,7 @@ Same layout as figure 1a. Writes fig1b.png, fig1b.pdf, fig1b.json.
 from __future__ import annotations
 
 from .cli_common import figure_main
-from .paper_setup import FULL, RunSize
+from .paper_setup import FULL, TEXT, Profile, RunSize
 from .showcase import write_path_figure
 
 
@@ -17,8 +17,8 @@ def _title(sc) -> str:
     return f"Figure 1b: min-snap flown by the drag-compensated SE(3), ours by SE(3), on test set {sc.index}"
 
 
-def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None) -> dict:
-    return write_path_figure("fig1b", "minsnap+drag", _title, out, size, models)
+def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, profile: Profile = TEXT) -> dict:
+    return write_path_figure("fig1b", "minsnap+drag", _title, out, size, models, profile)
 
 
 def main(argv=None):

@@ -17,22 +17,21 @@ import numpy as np
 
 from ..io import write_json
 from .cli_common import figure_main
-from .paper_setup import FULL, OURS, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled, save_figure, use_agg
+from .paper_setup import FULL, TEXT, Profile, RunSize, fly, minsnap_baseline, ours, save_figure, use_agg
 from .showcase import STYLE, pick_extreme, showcase, summary
 
 
-def _saturating_sets(size: RunSize, models) -> dict:
+def _saturating_sets(size: RunSize, models, profile: Profile = TEXT) -> dict:
     """1 - ours / min-snap position error over the test sets on which min-snap saturates."""
-    b = minsnap_baseline(size.test_sets)
+    b = minsnap_baseline(size.test_sets, profile)
     d, base = b.durations, b.flights
-    C, _, _ = learned_plans(size.test_sets, OURS["planner"], str(models_or_bundled(models)[OURS["rho_bar"]]),
-                            OURS["weight"])
+    C, _, _ = ours(size.test_sets, models, profile)
     sat = base.saturated_fraction > 0
     if not sat.any():
         return {"sets": 0, "median": float("nan"), "q25": float("nan"), "q75": float("nan"), "best": float("nan"),
                 "worst": float("nan")}
-    ours = fly(C, d)
-    red_all = 1.0 - ours.position_error / base.position_error
+    flown = fly(C, d, profile=profile)
+    red_all = 1.0 - flown.position_error / base.position_error
     red = red_all[sat]
     q25, q50, q75 = np.quantile(red, [0.25, 0.5, 0.75])
     j = pick_extreme(base.saturated_fraction)
@@ -40,18 +39,19 @@ def _saturating_sets(size: RunSize, models) -> dict:
             "best": float(red.max()), "worst": float(red.min()),
             "largest_saturation_set": {"test_set": j, "minsnap_saturated_fraction": float(base.saturated_fraction[j]),
                                        "reduction_vs_minsnap": float(red_all[j]),
-                                       "crashed": {"minsnap": bool(base.crashed[j]), "ours": bool(ours.crashed[j])}}}
+                                       "crashed": {"minsnap": bool(base.crashed[j]), "ours": bool(flown.crashed[j])}}}
 
 
-def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, verbose: bool = True) -> dict:
+def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, verbose: bool = True,
+        profile: Profile = TEXT) -> dict:
     use_agg()
     import matplotlib.pyplot as plt
 
     out = Path(out)
-    sc = showcase(size, models)
-    ours = sc.flights["ours"].position_error
-    reduction = {b: 1.0 - ours / sc.flights[b].position_error for b in ("minsnap", "minsnap+drag")}
-    spread = _saturating_sets(size, models)
+    sc = showcase(size, models, profile)
+    err = sc.flights["ours"].position_error
+    reduction = {b: 1.0 - err / sc.flights[b].position_error for b in ("minsnap", "minsnap+drag")}
+    spread = _saturating_sets(size, models, profile)
     # left: all three on a log axis (minsnap+drag can be orders of magnitude off); right: min-snap and
     # ours on a linear axis, where the difference the figure is about can be read
     fig, (ax, lin) = plt.subplots(1, 2, figsize=(12, 4.2))

@@ -7,6 +7,11 @@ the full run does the same. Flights: the paper's Crazyflie with the SE(3) contro
 ``se3-drag``), the preset's motor noise (100 rad/s), one noise stream per test set shared by every
 method (a paired comparison). "Ours" is the paper's method: PGD (30 iterations) on the learned
 penalty, bundled rho_bar = 0 model unless given, default weight.
+
+A :class:`Profile` says which paper a run follows where the paper's text and its code differ:
+``text`` (the default, everything above) or ``code`` (the test sets, the min-snap baseline and
+start, the models, the planner and its weight as the paper's code has them; see the results
+README for each difference and its effect).
 """
 
 from __future__ import annotations
@@ -23,12 +28,39 @@ from ..api import load_model
 from ..errors import InputError
 from ..learned.sampling import SamplerConfig, sample_keyframes
 from ..planners import LEARNED_DEFAULT_WEIGHT, PlanningProblem, planning_problem
+from ..planners.bounded_minsnap import V_MAX, YAW_RATE_MAX
+from ..sim.closed_loop import PAPER_CLOSED_LOOP, PAPER_CODE_CLOSED_LOOP, ClosedLoop
 from ..sim.rollout import RHO_BARS, FlightBatch
 from . import toolkit
 from .toolkit import VEHICLE, solve_configuration
 
 SEED = 2000
 OURS = {"planner": "pgd", "rho_bar": 0.0, "weight": LEARNED_DEFAULT_WEIGHT}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Which paper a run reproduces where its text and its code differ (module doc)."""
+
+    name: str
+    sampler: SamplerConfig  # the test sets' keyframes
+    minsnap_bounds: tuple[float, float] | None  # (v_max m/s, yaw_rate_max rad/s) of the baseline and the start
+    recipe: str  # the bundled models (:func:`dragaware.bundled_model`)
+    planner: str  # "pgd" (30 iterations) or "accelerated-pgd" (100, the lowest-residual iterate)
+    weight: float  # w of c'Hc + w g(c)
+    closed_loop: ClosedLoop  # what flies, and how its labels are defined (start yaw, yaw error)
+
+    def minsnap_kwargs(self) -> dict:
+        """``da.plan``'s arguments for this profile's min-snap."""
+        if self.minsnap_bounds is None:
+            return {}
+        return {"v_max": self.minsnap_bounds[0], "yaw_rate_max": self.minsnap_bounds[1]}
+
+
+TEXT = Profile("text", SamplerConfig.test_set(), None, "paper", OURS["planner"], OURS["weight"], PAPER_CLOSED_LOOP)
+CODE = Profile("code", SamplerConfig.paper_code(), (V_MAX, YAW_RATE_MAX), "paper-code", "accelerated-pgd", 1.0,
+               PAPER_CODE_CLOSED_LOOP)
+PROFILES = {p.name: p for p in (TEXT, CODE)}
 
 
 @dataclass(frozen=True)
@@ -48,9 +80,9 @@ TINY = RunSize("tiny", test_sets=3, exact_sets=1, ocp_sets=0)  # the tests' size
 SIZES = {s.name: s for s in (FULL, QUICK, TINY)}
 
 
-def models_or_bundled(models: dict | None = None) -> dict:
-    """{rho_bar: model folder}: the given ones, else the bundled models."""
-    models = dict(models) if models else {r: da.bundled_model(r, "paper") for r in RHO_BARS}
+def models_or_bundled(models: dict | None = None, profile: Profile = TEXT) -> dict:
+    """{rho_bar: model folder}: the given ones, else the profile's bundled models."""
+    models = dict(models) if models else {r: da.bundled_model(r, profile.recipe) for r in RHO_BARS}
     missing = [r for r in RHO_BARS if r not in models]
     if missing:
         raise InputError(f"models for rho_bar {missing} missing")
@@ -80,25 +112,40 @@ class Baseline:
 
 
 @functools.lru_cache(maxsize=4)
-def minsnap_baseline(n: int) -> Baseline:
-    """:class:`Baseline` of the first n test sets, computed once per n and shared (read-only) by the
-    experiments of a run."""
-    pts, yaw, d = evaluation_sets(n)
-    problem = planning_problem(pts, yaw, d)
-    return Baseline(pts, yaw, d, problem, fly(problem.c0, d))
+def minsnap_baseline(n: int, profile: Profile = TEXT) -> Baseline:
+    """:class:`Baseline` of the first n test sets of the profile, computed once per (n, profile) and
+    shared (read-only) by the experiments of a run; min-snap with the profile's bounds."""
+    pts, yaw, d = evaluation_sets(n, sampler=profile.sampler)
+    problem = planning_problem(pts, yaw, d, bounds=profile.minsnap_bounds)
+    return Baseline(pts, yaw, d, problem, fly(problem.c0, d, profile=profile))
 
 
-def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", index=None, record: bool = False) -> FlightBatch:
+def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", index=None, record: bool = False,
+        profile: Profile = TEXT, seed: int = SEED) -> FlightBatch:
     """Fly plans C (B, 96) or (B, m, 4, 8) on durations d (B, m) with the preset's motor noise, test
-    set i on noise stream i of ``SEED`` (every method shares the streams: a paired comparison)."""
-    return toolkit.fly(C, d, controller, VEHICLE.motor_noise_std, SEED, index, record)
+    set i on noise stream i of ``seed`` (by default ``SEED``, which every method shares: a paired
+    comparison), in the profile's closed loop."""
+    loop = profile.closed_loop
+    return toolkit.fly(C, d, controller, VEHICLE.motor_noise_std, seed, index, record,
+                       start_yaw=loop.start_yaw, yaw_error=loop.yaw_error)
 
 
 @functools.lru_cache(maxsize=16)
-def learned_plans(n: int, planner: str, model: str, weight: float):
-    """(C, statuses, info) of ``planner`` with the model in folder ``model`` on the first n test sets,
-    after the safety rules; computed once per arguments and shared (read-only)."""
-    return solve_configuration(planner, load_model(model), minsnap_baseline(n).problem, weight)
+def learned_plans(n: int, planner: str, model: str, weight: float, profile: Profile = TEXT):
+    """(C, statuses, info) of ``planner`` with the model in folder ``model`` on the first n test sets
+    of the profile; computed once per arguments and shared (read-only). ``pgd`` and ``ipopt`` after
+    the safety rules; ``accelerated-pgd`` as the paper's code hands it out (min-snap only where the
+    iterates are not finite)."""
+    problem = minsnap_baseline(n, profile).problem
+    if planner == "accelerated-pgd":
+        return toolkit.solve_as_the_paper_code(load_model(model), problem, weight)
+    return solve_configuration(planner, load_model(model), problem, weight)
+
+
+def ours(n: int, models: dict | None, profile: Profile = TEXT, rho_bar: float = 0.0):
+    """(C, statuses, info) of the profile's planner with its rho_bar model on the first n test sets."""
+    model = str(models_or_bundled(models, profile)[rho_bar])
+    return learned_plans(n, profile.planner, model, profile.weight, profile)
 
 
 def save_figure(fig, out: Path, stem: str) -> list[str]:

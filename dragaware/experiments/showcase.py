@@ -21,7 +21,8 @@ import numpy as np
 import dragaware as da
 from ..sim.closed_loop import SAMPLE
 from ..io import write_json
-from .paper_setup import OURS, RunSize, fly, minsnap_baseline, models_or_bundled, save_figure, use_agg
+from .. import spline
+from .paper_setup import OURS, TEXT, Profile, RunSize, fly, minsnap_baseline, models_or_bundled, ours, save_figure, use_agg
 
 # the paper's colours: references dotted in light colours, flights solid
 STYLE = {"minsnap": ("lightcoral", "red"), "minsnap+drag": ("plum", "purple"), "ours": ("lightskyblue", "blue")}
@@ -74,23 +75,30 @@ def pick_extreme(saturated_fraction: np.ndarray) -> int:
 
 
 @functools.lru_cache(maxsize=4)
-def _showcase(size: RunSize, model) -> Showcase:
-    b = minsnap_baseline(size.test_sets)
+def _showcase(size: RunSize, model, profile: Profile = TEXT, models: tuple | None = None) -> Showcase:
+    b = minsnap_baseline(size.test_sets, profile)
     pts, yaw, base = b.points, b.yaw, b.flights
     i = pick_typical(base.saturated_fraction)
-    minsnap = da.plan(pts[i], yaw[i])
-    # the paper's planner as fig2a's and fig2b's sets fly it: no verification (ours, not the paper's)
-    ours = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"], verify=False)
+    minsnap = da.plan(pts[i], yaw[i], **profile.minsnap_kwargs())
+    plans = {"minsnap": minsnap.coefficients}
+    if profile is TEXT:  # the paper's planner as fig2a's and fig2b's sets fly it: no verification (ours, not the paper's)
+        plans["ours"] = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"],
+                                verify=False).coefficients
+    else:  # the set's plan from the batch figures 2a and 2b fly
+        plans["ours"] = spline.vector_to_coefficients(ours(size.test_sets, dict(models) if models else None, profile)[0][i],
+                                                      b.durations.shape[1])
     flights = {}
-    for name, plan, controller in (("minsnap", minsnap, "se3"), ("minsnap+drag", minsnap, "se3-drag"), ("ours", ours, "se3")):
-        flights[name] = _flight(fly(plan.coefficients[None], plan.durations[None], controller, index=[i], record=True))
+    for name, key, controller in (("minsnap", "minsnap", "se3"), ("minsnap+drag", "minsnap", "se3-drag"), ("ours", "ours", "se3")):
+        flights[name] = _flight(fly(plans[key][None], minsnap.durations[None], controller, index=[i], record=True,
+                                    profile=profile))
     return Showcase(i, pts[i], minsnap.t_keyframes, size.test_sets, float(base.saturated_fraction[i]), flights,
                     int((base.saturated_fraction > 0).sum()))
 
 
-def showcase(size: RunSize, models: dict | None = None) -> Showcase:
-    """The showcase set planned and flown (cached per size and model: figures 1a, 1b and 2a share it)."""
-    return _showcase(size, str(models_or_bundled(models)[OURS["rho_bar"]]))
+def showcase(size: RunSize, models: dict | None = None, profile: Profile = TEXT) -> Showcase:
+    """The showcase set planned and flown (cached per size, model and profile: figures 1a, 1b and 2a share it)."""
+    frozen = tuple(sorted(models.items())) if models else None
+    return _showcase(size, str(models_or_bundled(models, profile)[OURS["rho_bar"]]), profile, frozen)
 
 
 def path_figure(sc: Showcase, baseline: str, title: str):
@@ -131,12 +139,13 @@ def path_figure(sc: Showcase, baseline: str, title: str):
     return fig
 
 
-def write_path_figure(stem: str, baseline: str, title_of, out, size: RunSize, models: dict | None) -> dict:
+def write_path_figure(stem: str, baseline: str, title_of, out, size: RunSize, models: dict | None,
+                      profile: Profile = TEXT) -> dict:
     """:func:`path_figure` of ``baseline`` against ours, titled ``title_of(showcase)``, into
     out/stem.png, .pdf and .json; returns the JSON's content."""
     use_agg()
     out = Path(out)
-    sc = showcase(size, models)
+    sc = showcase(size, models, profile)
     files = save_figure(path_figure(sc, baseline, title_of(sc)), out, stem)
     res = dict(summary(sc), files=files)
     write_json(out / f"{stem}.json", res)

@@ -25,10 +25,9 @@ import numpy as np
 
 import dragaware as da
 from ..io import write_atomic, write_json
-from ..planners.minsnap import minsnap_coefficients
 from .cli_common import figure_main
 from .toolkit import csv_table, markdown_table
-from .paper_setup import FULL, OURS, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled
+from .paper_setup import FULL, OURS, TEXT, Profile, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled
 
 COLUMNS = ("method", "sets", "position_error_median_m2", "position_error_q25_m2", "position_error_q75_m2",
            "median_ratio_to_minsnap", "fraction_improved", "crashes", "saturated_fraction", "median_plan_time_s")
@@ -44,32 +43,35 @@ def _row(name, flown, base_err, times):
             "saturated_fraction": float(np.mean(flown.saturated_fraction)), "median_plan_time_s": float(np.median(times))}
 
 
-def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = True) -> list[dict]:
+def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = True, profile: Profile = TEXT) -> list[dict]:
     from tqdm.auto import tqdm
 
-    model = str(models_or_bundled(models)[OURS["rho_bar"]])
-    b = minsnap_baseline(size.test_sets)
+    from ..planners.problem import starting_coefficients
+
+    model = str(models_or_bundled(models, profile)[OURS["rho_bar"]])
+    b = minsnap_baseline(size.test_sets, profile)
     pts, yaw, d, problem, base = b.points, b.yaw, b.durations, b.problem, b.flights
     t0 = time.perf_counter()
-    minsnap_coefficients(pts, yaw, d)  # timed here: the baseline's plans are shared with the other experiments
+    # timed here: the baseline's plans are shared with the other experiments
+    starting_coefficients(pts, yaw, d, bounds=profile.minsnap_bounds)
     t_minsnap = np.full(len(d), (time.perf_counter() - t0) / len(d))
     rows = [_row("minsnap", base, base.position_error, t_minsnap),
-            _row("minsnap+drag", fly(problem.c0, d, "se3-drag"), base.position_error, t_minsnap)]
-    for planner in ("pgd", "ipopt"):
-        C, _, info = learned_plans(size.test_sets, planner, model, OURS["weight"])
-        rows.append(_row(planner, fly(C, d), base.position_error, info["solve_time_s"]))
+            _row("minsnap+drag", fly(problem.c0, d, "se3-drag", profile=profile), base.position_error, t_minsnap)]
+    for planner in (("pgd", "ipopt") if profile is TEXT else (profile.planner,)):
+        C, _, info = learned_plans(size.test_sets, planner, model, profile.weight, profile)
+        rows.append(_row(planner, fly(C, d, profile=profile), base.position_error, info["solve_time_s"]))
     n = min(size.exact_sets, len(d))
     C, times = [], []
     for i in tqdm(range(n), desc="tables: exact planner", unit="set", disable=not progress):
         t0 = time.perf_counter()
         C.append(da.plan(pts[i], yaw[i], planner="exact").vector())
         times.append(time.perf_counter() - t0)
-    rows.append(_row("exact", fly(np.stack(C), d[:n], index=np.arange(n)), base.position_error[:n], times))
+    rows.append(_row("exact", fly(np.stack(C), d[:n], index=np.arange(n), profile=profile), base.position_error[:n], times))
     return rows
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, progress: bool = True,
-        scheduler: str | None = None, resume: bool = False, workers: int = 1) -> dict:
+        scheduler: str | None = None, resume: bool = False, workers: int = 1, profile: Profile = TEXT) -> dict:
     """The tables into ``out``; ``scheduler``: a Dask scheduler on whose workers the OCP sets are solved;
     ``resume``: keep the OCP sets an interrupted run finished, ``workers``: local processes solving
     them (see :func:`.ocp_comparison.run`). The OCP comparison's learned planners use the default
@@ -77,15 +79,21 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
     rows: the paper recipe's, w as the paper's planner); with ``--retrain``, the retrained one."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = test_set_rows(size, models, progress)
+    rows = test_set_rows(size, models, progress, profile)
     exact_note = "" if size.exact_sets >= size.test_sets else (
         f" The exact row covers the first {min(size.exact_sets, size.test_sets)} test sets (its ratio is to min-snap on those).")
-    md = [f"# Comparison tables ({size.name} run)", "",
-          f"## Test sets ({size.test_sets}, the paper's evaluation distribution; motor noise, paired streams)", "",
-          "Learned planners: bundled rho_bar = 0 model, w = "
-          f"{OURS['weight']:g}; exact planner: its default weight." + exact_note, "", markdown_table(rows, COLUMNS)]
-    res = {"size": size.name, "rows": rows}
-    if size.ocp_sets:
+    if profile is TEXT:
+        setting = (f"## Test sets ({size.test_sets}, the paper's evaluation distribution; motor noise, paired streams)",
+                   f"Learned planners: bundled rho_bar = 0 model, w = {OURS['weight']:g}; exact planner: its default weight.")
+    else:
+        setting = (f"## Test sets ({size.test_sets}, the paper's code's distribution; motor noise, paired streams)",
+                   "Min-snap with RotorPy's speed bounds (the baseline and the start); accelerated PGD, 100 iterations, "
+                   f"the lowest-residual iterate, bundled paper-code rho_bar = 0 model, w = {profile.weight:g}; "
+                   "exact planner: its default weight, from min-snap without bounds.")
+    md = [f"# Comparison tables ({size.name} run, {profile.name} profile)", "", setting[0], "", setting[1] + exact_note, "",
+          markdown_table(rows, COLUMNS)]
+    res = {"size": size.name, "profile": profile.name, "rows": rows}
+    if size.ocp_sets and profile is TEXT:
         from . import ocp_comparison
 
         ocp_model = None if models is None else models_or_bundled(models)[OURS["rho_bar"]]  # --retrain: the new one
@@ -95,6 +103,9 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
         md += [f"## OCP comparison sets ({size.ocp_sets}, keyframes 1 to 2 m apart; see ocp_comparison/)", "", table, "",
                per_set, ""] + ([ocp_comparison.ladder_table(ocp_comparison.ladder(ocp_rows))] if ocp_rows else [])
         res["ocp_checks"] = "ocp_comparison/checks.json"
+    elif profile is not TEXT:
+        md += ["## OCP comparison", "", "Not part of the code profile: the OCPs are ours, the same in both profiles "
+               "(the text profile's run solves them).", ""]
     else:
         md += ["## OCP comparison", "", f"Not part of the {size.name} run (the full run solves the OCPs on 10 sets).", ""]
     write_atomic(out / "tables.md", "\n".join(md))

@@ -23,14 +23,15 @@ VEHICLE = CRAZYFLIE_PAPER
 
 
 def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", noise_std: float = 0.0, seed: int = 0, index=None,
-        record: bool = False) -> FlightBatch:
+        record: bool = False, **loop) -> FlightBatch:
     """Fly plans C (B, n_c) or (B, m, 4, n+1) on durations d (B, m) with the paper's vehicle; with
-    noise, set i draws noise stream ``index[i]`` (default i) of ``seed``."""
+    noise, set i draws noise stream ``index[i]`` (default i) of ``seed``; ``loop``: further
+    :class:`~dragaware.sim.closed_loop.ClosedLoop` fields (``start_yaw``, ``yaw_error``)."""
     C = np.asarray(C, float)
     if C.ndim == 2:
         C = spline.vector_to_coefficients(C, d.shape[1])
     index = np.arange(len(d)) if index is None else np.asarray(index)
-    return rollout(C, d, ClosedLoop(VEHICLE, controller), MotorNoise(float(noise_std), seed, index),
+    return rollout(C, d, ClosedLoop(VEHICLE, controller, **loop), MotorNoise(float(noise_std), seed, index),
                    options=RolloutOptions(record=record))
 
 
@@ -39,6 +40,21 @@ def solve_configuration(planner: str, model, problem, weight: float):
     rules: (C, statuses, info); PGD's time is the batch's, shared evenly."""
     options = PGDOptions() if planner == "pgd" else IpoptOptions()
     return plan_problem(planner, problem, model, weight, options)
+
+
+def solve_as_the_paper_code(model, problem, weight: float):
+    """(C, statuses, info): accelerated PGD (100 iterations, the lowest-residual iterate) on
+    c'Hc + w g(c), as the paper's code plans, with its one safety rule: min-snap where the result
+    is not finite. No verification and no check that the objective fell."""
+    from ..planners.accelerated_pgd import solve_accelerated_pgd
+
+    C, info = solve_accelerated_pgd(problem, model, weight)
+    bad = ~np.isfinite(C).all(axis=1)
+    C[bad] = problem.c0[bad]
+    statuses = [{"success": bool(info["success"][i]), "fallback": bool(bad[i]), "iterations": int(info["iterations"][i]),
+                 "picked": int(info["picked"][i]), "solve_time_s": float(info["solve_time_s"][i]),
+                 "message": "non-finite: min-snap" if bad[i] else ""} for i in range(problem.B)]
+    return C, statuses, info
 
 
 def ratio_summary(name: str, err, crashed, base_err, base_crashed=None, **extra) -> dict:

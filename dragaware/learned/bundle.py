@@ -3,6 +3,11 @@
 * ``paper``: the paper's 200,000-flight training set (seed 0, the paper's distribution, min-snap
   references, the crazyflie-paper preset's motor noise) and the paper's training (SGD, 1000
   epochs), into ``dragaware/data/models/paper/rho_<r>/``;
+* ``paper-code``: the same as ``paper`` where the paper's code differs from its text: its sampler
+  (:meth:`~dragaware.learned.sampling.SamplerConfig.paper_code`), RotorPy's bounded min-snap
+  references (v_max 3 m/s, yaw rate 2 pi rad/s) and its labels (start heading yaw 0, the yaw error
+  unwrapped: :data:`~dragaware.sim.closed_loop.PAPER_CODE_CLOSED_LOOP`), into
+  ``dragaware/data/models/paper-code/rho_<r>/``; ``dragaware reproduce --profile code`` uses them;
 * ``planner-aware`` (ours, the default models): 120,000 noiseless flights (seed 1) of references
   where the planners look (:data:`~dragaware.learned.references.PLANNER_AWARE_REFERENCES`) with
   their labels' null-space gradients, inputs relative to the first keyframe, a 256-256-64 network
@@ -13,7 +18,7 @@
 One network per rho_bar in {0, 0.1, 0.5, 1}, two trained at a time; ``build.json`` beside the
 models records the settings and the wall times.
 
-    python -m dragaware.learned.bundle [--recipe both|paper|planner-aware] [--workers 2] [--work out/models]
+    python -m dragaware.learned.bundle [--recipe all|both|paper|paper-code|planner-aware] [--workers 2] [--work out/models]
         [--n FLIGHTS] [--epochs EPOCHS] [--target DIR]
 """
 
@@ -37,7 +42,8 @@ from .dataset import Dataset
 from .references import PLANNER_AWARE_REFERENCES
 from .training import PLANNER_AWARE_TRAINING, TrainConfig, train
 
-RECIPES = ("planner-aware", "paper")
+RECIPES = ("planner-aware", "paper", "paper-code")
+CHOICES = {"all": RECIPES, "both": ("planner-aware", "paper"), **{r: (r,) for r in RECIPES}}
 WEIGHTS = (1e3, 3e3, 1e4, 3e4, 1e5)  # candidates for a planner-aware model's default weight
 WEIGHT_SETS, WEIGHT_SEED = 200, 11  # training-distribution keyframe sets that choose it (not a test seed)
 
@@ -54,12 +60,19 @@ def model_dirname(rho_bar: float) -> str:
 def collect_config(recipe: str, n: int | None = None) -> CollectConfig:
     if recipe == "paper":
         return CollectConfig(n=n or 200_000, seed=0)
+    if recipe == "paper-code":
+        from ..planners.bounded_minsnap import V_MAX, YAW_RATE_MAX
+        from ..sim.closed_loop import PAPER_CODE_CLOSED_LOOP
+        from .sampling import SamplerConfig
+
+        return CollectConfig(n=n or 200_000, seed=0, closed_loop=PAPER_CODE_CLOSED_LOOP, sampler=SamplerConfig.paper_code(),
+                             minsnap_bounds=(V_MAX, YAW_RATE_MAX))
     return CollectConfig(n=n or 120_000, seed=1, shard_size=2000, motor_noise=0.0, references=PLANNER_AWARE_REFERENCES,
                          gradients=True)
 
 
 def train_config(recipe: str, epochs: int | None = None) -> TrainConfig:
-    given = {} if recipe == "paper" else dict(PLANNER_AWARE_TRAINING)
+    given = {} if recipe in ("paper", "paper-code") else dict(PLANNER_AWARE_TRAINING)
     if epochs is not None:
         given["epochs"] = epochs
     return TrainConfig(**given)
@@ -97,7 +110,7 @@ def _train_one(dataset_dir: str, rho_bar: float, recipe: str, epochs: int | None
     Path(out).mkdir(parents=True, exist_ok=True)
     model = train(Dataset(dataset_dir), rho_bar, train_config(recipe, epochs), progress=False,
                   loss_plot=str(Path(out) / "loss.png"))
-    if recipe != "paper":
+    if recipe == "planner-aware":
         model.meta["default_weight"] = choose_weight(model)
     model.meta["recipe"] = recipe
     model.save(out)
@@ -121,7 +134,7 @@ def build_models(n: int | None, epochs: int | None, workers: int, work: Path, re
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--recipe", choices=("both", *RECIPES), default="both")
+    ap.add_argument("--recipe", choices=tuple(CHOICES), default="all", help="both: planner-aware and paper")
     ap.add_argument("--n", type=int, default=None, help="flights (default: the recipe's)")
     ap.add_argument("--epochs", type=int, default=None, help="epochs (default: the recipe's)")
     ap.add_argument("--workers", type=int, default=2)
@@ -130,7 +143,7 @@ def main(argv=None) -> None:
                     help="install the models here (DIR/rho_<r>/ for planner-aware, DIR/paper/rho_<r>/) instead of "
                          "into the package's bundled folder")
     args = ap.parse_args(argv)
-    for recipe in (RECIPES if args.recipe == "both" else (args.recipe,)):
+    for recipe in CHOICES[args.recipe]:
         work = Path(args.work) / recipe
         data, t_collect, seconds, t_train = build_models(args.n, args.epochs, args.workers, work, recipe)
         target = bundled_dir(recipe) if args.target is None else Path(args.target) / ("" if recipe == "planner-aware" else recipe)

@@ -50,6 +50,9 @@ class CollectConfig:
         degree: polynomial degree of the min-snap references.
         references: which reference each flight flies (:mod:`dragaware.learned.references`;
             default the paper's, min-snap only).
+        minsnap_bounds: (v_max m/s, yaw_rate_max rad/s): the min-snap references are RotorPy's
+            bounded min-snap (:mod:`dragaware.planners.bounded_minsnap`), as the paper's code
+            collects them; default None, equality-constrained min-snap.
         gradients: also record each label's gradient with respect to the decision vector,
             projected onto the null space of A c = b (the directions the planners move in), from
             the compiled adjoint of the noiseless flight (:mod:`dragaware.sim.adjoint`), so
@@ -66,6 +69,7 @@ class CollectConfig:
     degree: int = 7
     references: ReferenceRecipe = PAPER_REFERENCES
     gradients: bool = False
+    minsnap_bounds: tuple[float, float] | None = None
 
     def __post_init__(self):
         if self.n < 1 or self.shard_size < 1:
@@ -81,6 +85,11 @@ class CollectConfig:
         if not (math.isfinite(self.motor_noise) and self.motor_noise >= 0):
             raise ValueError("motor noise must be finite and non-negative")
         object.__setattr__(self, "rho_bars", tuple(float(r) for r in self.rho_bars))
+        if self.minsnap_bounds is not None:
+            bounds = tuple(float(v) for v in self.minsnap_bounds)
+            if len(bounds) != 2 or not all(math.isfinite(v) and v > 0 for v in bounds):
+                raise ValueError("minsnap_bounds must be (v_max, yaw_rate_max), both finite and positive")
+            object.__setattr__(self, "minsnap_bounds", bounds)
         if self.gradients and self.motor_noise != 0:
             raise ValueError("gradients are those of the noiseless flight: collect them with motor noise 0")
 
@@ -106,6 +115,8 @@ class CollectConfig:
             out["references"] = self.references.to_dict()
         if self.gradients:  # datasets without them keep the manifest they always had
             out["gradients"] = GRADIENTS
+        if self.minsnap_bounds is not None:  # likewise
+            out["minsnap_bounds"] = {"v_max_m_s": self.minsnap_bounds[0], "yaw_rate_max_rad_s": self.minsnap_bounds[1]}
         return out
 
 
@@ -123,12 +134,12 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     flights = config.shard_range(index)
     if len(flights) == 0:
         raise ValueError(f"shard {index} is out of range (n_shards = {config.n_shards})")
-    points, yaw, durations, C = sample_plans(config.sampler, config.seed, flights, config.degree)
+    points, yaw, durations, C = sample_plans(config.sampler, config.seed, flights, config.degree, config.minsnap_bounds)
     kind = problem = None
     if not config.references.is_paper or config.gradients:
         from ..planners.problem import planning_problem
 
-        problem = planning_problem(points, yaw, durations, config.degree)
+        problem = planning_problem(points, yaw, durations, config.degree, config.minsnap_bounds)
     if not config.references.is_paper:
         vectors, kind = references(config.references, problem, config.seed, flights, config.closed_loop, threads)
         C = spline.vector_to_coefficients(vectors, config.n_segments, config.degree)

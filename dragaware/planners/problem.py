@@ -52,10 +52,15 @@ class PlanningProblem:
         return np.einsum("bi,bij,bj->b", c, self.H, c)
 
 
-def planning_problem(points, yaw, durations, degree: int = 7) -> PlanningProblem:
-    """Build the problem data for B keyframe sets (arrays with a leading batch axis)."""
+def planning_problem(points, yaw, durations, degree: int = 7, bounds: tuple[float, float] | None = None) -> PlanningProblem:
+    """Build the problem data for B keyframe sets (arrays with a leading batch axis).
+
+    ``bounds`` = (v_max m/s, yaw_rate_max rad/s): start from RotorPy's bounded min-snap
+    (:mod:`.bounded_minsnap`) instead of min-snap; c0 is then the baseline every planner starts
+    from and is compared against, though no longer the minimiser of c'Hc on A c = b.
+    """
     points, yaw, durations = (np.asarray(a, float) for a in (points, yaw, durations))
-    C0 = minsnap_coefficients(points, yaw, durations, degree)
+    C0 = starting_coefficients(points, yaw, durations, degree, bounds)
     c0 = spline.coefficients_to_vector(C0)
     A, b = spline.constraint_system(points, yaw, durations, degree)
     H = spline.snap_cost_matrix(durations, degree)
@@ -72,3 +77,13 @@ def planning_problem(points, yaw, durations, degree: int = 7) -> PlanningProblem
     pinv_axis = np.swapaxes(vt[:, :n_eq], 1, 2) @ (np.swapaxes(u, 1, 2) / sv[:, :, None])
     A_pinv = spline.block_diag_vars(pinv_axis)
     return PlanningProblem(points, yaw, durations, degree, H, A, b, c0, N, P, A_pinv)
+
+
+def starting_coefficients(points, yaw, durations, degree: int = 7, bounds: tuple[float, float] | None = None):
+    """(B, m, 4, n+1): min-snap's coefficients, or with ``bounds`` (v_max, yaw_rate_max) the bounded min-snap's."""
+    if bounds is None:
+        return minsnap_coefficients(points, yaw, durations, degree)
+    from .bounded_minsnap import bounded_minsnap_coefficients
+
+    v_max, yaw_rate_max = bounds
+    return bounded_minsnap_coefficients(points, yaw, durations, v_max, yaw_rate_max, degree)[0]

@@ -9,7 +9,7 @@ that flies a spline or reasons about its flight takes its facts from here:
   final value); sample k lies in segment seg_k (the last one whose start is <= t_k) at local time
   tau_k = t_k - t_seg_k;
 * the **start state** (:meth:`ClosedLoop.start_state`): hovering at the first keyframe, heading
-  its yaw, rotors at hover speed;
+  its yaw (``start_yaw="zero"``: yaw 0, as the paper's code), rotors at hover speed;
 * the **step** (:meth:`ClosedLoop.step_function`): one sample as one CasADi function
   ``step(x[17], coef[4(n+1)], tau, noise[4]) -> (x_next[17], sample[N_SAMPLE])``. ``coef`` holds
   the current segment's coefficients of (x, y, z, yaw), ascending powers, and ``tau`` the local
@@ -25,7 +25,8 @@ that flies a spline or reasons about its flight takes its facts from here:
 
 Per-sample cost pieces (the labels of the project's interfaces page): ``tracking = |p - p_ref|^2 +
 |v - v_ref|^2 + wrap(yaw - yaw_cmd)^2`` with yaw read from the attitude by the Hopf decomposition
-and yaw_cmd the controller's (the difference wrapped to (-pi, pi]); ``effort = u1^2 + |u2|^2``;
+and yaw_cmd the controller's (the difference wrapped to (-pi, pi]; ``yaw_error="unwrapped"``: as it
+is, as the paper's code); ``effort = u1^2 + |u2|^2``;
 cost(rho_bar) = sum over samples of tracking + rho_bar * effort. ``saturated`` is 1 where a raw
 rotor command left [min, max].
 """
@@ -63,6 +64,11 @@ N_TRACKING_RESIDUAL = 7
 SAMPLE_PERIOD_S = 0.01  # the controller period and the sample spacing (100 Hz, as the paper)
 INTEGRATORS = ("rk4-exact-motor", "rk4")
 START_RULE = "hover at the first keyframe, heading its yaw"
+# The paper's code starts every flight heading yaw 0 and squares the yaw error as it is, unwrapped
+# (a whole turn of heading error counts 4 pi^2); ours heads the first yaw keyframe and wraps the
+# error to (-pi, pi]. Both are ClosedLoop options; the defaults are ours.
+START_YAWS = {"keyframe": START_RULE, "zero": "hover at the first keyframe, heading yaw 0"}
+YAW_ERRORS = ("wrapped", "unwrapped")
 
 
 @dataclass(frozen=True)
@@ -95,6 +101,8 @@ class ClosedLoop:
     dt: float = SAMPLE_PERIOD_S
     speed_limit: float = 20.0  # m/s per world axis (RotorPy's OVER_SPEED)
     rate_limit: float = 100.0  # rad/s per body axis (RotorPy's OVER_SPIN)
+    start_yaw: str = "keyframe"  # or "zero", the paper's code (START_YAWS)
+    yaw_error: str = "wrapped"  # or "unwrapped", the paper's code (YAW_ERRORS)
 
     def __post_init__(self):
         object.__setattr__(self, "vehicle", get_vehicle(self.vehicle))
@@ -103,6 +111,10 @@ class ClosedLoop:
             raise ValueError(f"unknown integrator {self.integrator!r}; use one of {', '.join(INTEGRATORS)}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise ValueError("substeps must be a positive integer")
+        if self.start_yaw not in START_YAWS:
+            raise ValueError(f"unknown start_yaw {self.start_yaw!r}; use one of {', '.join(START_YAWS)}")
+        if self.yaw_error not in YAW_ERRORS:
+            raise ValueError(f"unknown yaw_error {self.yaw_error!r}; use one of {', '.join(YAW_ERRORS)}")
         for name in ("dt", "speed_limit", "rate_limit"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be finite and positive")
@@ -140,13 +152,15 @@ class ClosedLoop:
         (``plan.vector()`` order, m segments) use :meth:`start_state_of_vector`."""
         C = np.asarray(coefficients, float)
         flat = C.reshape((-1,) + C.shape[-3:])
-        x0 = np.stack([dynamics.hover_state(self.vehicle, c[0, 0:3, 0], c[0, 3, 0]) for c in flat])
+        zero = self.start_yaw == "zero"
+        x0 = np.stack([dynamics.hover_state(self.vehicle, c[0, 0:3, 0], 0.0 if zero else c[0, 3, 0]) for c in flat])
         return x0.reshape(C.shape[:-3] + (dynamics.N_STATE,))
 
     def start_state_of_vector(self, c, m: int, degree: int = 7):
         """The start state as a CasADi expression of the decision vector c (4 m (n+1))."""
         nc = m * (degree + 1)
-        return dynamics.hover_state(self.vehicle, ca.vertcat(c[0], c[nc], c[2 * nc]), c[3 * nc])
+        return dynamics.hover_state(self.vehicle, ca.vertcat(c[0], c[nc], c[2 * nc]),
+                                    0.0 if self.start_yaw == "zero" else c[3 * nc])
 
     # -- the step --------------------------------------------------------------------------------
 
@@ -173,7 +187,9 @@ class ClosedLoop:
             "substeps": self.substeps,
             "dt": self.dt,
             "crash": {"speed_limit_m_s": self.speed_limit, "rate_limit_rad_s": self.rate_limit},
-            "start": START_RULE,
+            "start": START_YAWS[self.start_yaw],
+            # only where it is not ours, so the identities recorded before the option stay valid
+            **({"yaw_error": self.yaw_error} if self.yaw_error != "wrapped" else {}),
         }
 
     def digest(self) -> str:
@@ -182,6 +198,7 @@ class ClosedLoop:
 
 
 PAPER_CLOSED_LOOP = ClosedLoop()
+PAPER_CODE_CLOSED_LOOP = ClosedLoop(start_yaw="zero", yaw_error="unwrapped")  # its labels as the paper's code defines them
 
 
 def closed_loop_from_dict(d: dict) -> ClosedLoop:
@@ -195,8 +212,10 @@ def closed_loop_from_dict(d: dict) -> ClosedLoop:
     if name not in SHORTHANDS:
         raise ValueError(f"controller {name!r} is not built in")
     controller = SHORTHANDS[name](gains=SE3Gains(**params["gains"]))
+    start_yaw = {rule: name for name, rule in START_YAWS.items()}.get(d.get("start"), "keyframe")
     loop = ClosedLoop(Vehicle(**v), controller, d["integrator"], int(d["substeps"]), float(d["dt"]),
-                      float(d["crash"]["speed_limit_m_s"]), float(d["crash"]["rate_limit_rad_s"]))
+                      float(d["crash"]["speed_limit_m_s"]), float(d["crash"]["rate_limit_rad_s"]), start_yaw,
+                      d.get("yaw_error", "wrapped"))
     if json.loads(json.dumps(loop.to_dict())) != json.loads(json.dumps(d)):
         raise ValueError("the recorded closed loop does not round-trip")
     return loop
@@ -235,7 +254,7 @@ def core_expressions(loop: ClosedLoop, x, ref, noise, dt: float):
 
     yaw = hopf_yaw(quat_to_rotmat(x[6:10]))
     e_pos, e_vel = x[P] - ref[0:3], x[V] - ref[3:6]
-    e_yaw = wrap_angle(yaw - cmd["yaw_cmd"])
+    e_yaw = yaw - cmd["yaw_cmd"] if loop.yaw_error == "unwrapped" else wrap_angle(yaw - cmd["yaw_cmd"])
     position_error = ca.sumsqr(e_pos)
     tracking = position_error + ca.sumsqr(e_vel) + e_yaw**2
     effort = cmd["thrust"] ** 2 + ca.sumsqr(cmd["moment"])
