@@ -141,10 +141,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the
     result is judged by the network as trained. ``optimizer``: the exact planner's, ``bfgs`` (the
     default: compiled flight gradients, about 70 ms a plan) or ``ipopt`` (CasADi's virtual machine,
-    the first path, about 0.9 s). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s), min-snap only:
-    bound each axis's velocity and the yaw rate from above at every segment's midpoint, as RotorPy
-    3.0.0's ``MinSnap`` does (:mod:`dragaware.planners.bounded_minsnap`); either one given, the
-    other takes RotorPy's default (3 m/s, 2 pi rad/s); ``status["bounds"]`` says which are active.
+    the first path, about 0.9 s). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s): min-snap with each
+    axis's velocity and the yaw rate bounded from above at every segment's midpoint, as RotorPy
+    3.0.0's ``MinSnap`` does (:mod:`dragaware.planners.bounded_minsnap`), is the plan (min-snap)
+    or the start and the baseline the plan must beat (the drag-aware planners, as in the paper's
+    code); either one given, the other takes RotorPy's default (3 m/s, 2 pi rad/s);
+    ``status["bounds"]`` says which are active in that min-snap.
     """
     try:
         spec = get_planner(planner)
@@ -154,7 +156,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     d = spline.time_allocation(kf.points, kf.v_avg)
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
-    bounds = _bounds(v_max, yaw_rate_max, planner)
+    bounds = _bounds(v_max, yaw_rate_max)
     if verify is not None and not isinstance(verify, (bool, np.bool_)):
         raise InputError(f"verify must be True, False or None, got {verify!r}")
     if verify is None:
@@ -171,7 +173,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     except ValueError as exc:
         raise InputError(str(exc)) from None
     t0 = time.perf_counter()
-    problem = planning_problem(kf.points[None], kf.yaw[None], d[None])
+    problem = planning_problem(kf.points[None], kf.yaw[None], d[None],
+                               bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
     loop, penalty, model_info = _penalty(spec, model, controller, len(d))
     default = spec.default_weight
     if spec.penalty == "learned" and isinstance(penalty.meta.get("default_weight"), dict):
@@ -182,13 +185,15 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     except ValueError as exc:
         raise InputError(str(exc)) from None
     status, chosen = statuses[0], C[0]
+    bounds_status = None
+    if bounds is not None:
+        active = bounded_minsnap_coefficients(kf.points[None], kf.yaw[None], d[None], **bounds)[1]
+        bounds_status = {**bounds, "active": {name: [int(i) for i in np.flatnonzero(active[0, v])]
+                                              for v, name in enumerate(("x", "y", "z", "yaw"))}}
     if spec.penalty == "none":
         status = {k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")}
-        if bounds is not None:
-            C_b, active = bounded_minsnap_coefficients(kf.points[None], kf.yaw[None], d[None], **bounds)
-            chosen = spline.coefficients_to_vector(C_b[0])
-            status["bounds"] = {**bounds, "active": {name: [int(i) for i in np.flatnonzero(active[0, v])]
-                                                     for v, name in enumerate(("x", "y", "z", "yaw"))}}
+        if bounds_status is not None:
+            status["bounds"] = bounds_status
         status["solve_time_s"] = time.perf_counter() - t0
         objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
     elif spec.penalty == "exact":
@@ -206,6 +211,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         snap, predicted = float(problem.snap(chosen[None])[0]), float(penalty.predict(chosen[None])[0])
         status.update(snap=snap, tracking_cost_predicted=predicted, objective=snap + w * predicted)  # of the plan kept
         objective = {"snap": snap, "tracking_cost_predicted": predicted, "weight": w}
+    if bounds_status is not None:
+        status["bounds"] = bounds_status
     return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
 
 
@@ -283,12 +290,10 @@ def _bundled_name(model):
     return bundled_model(rho_bar, recipes[prefix])
 
 
-def _bounds(v_max, yaw_rate_max, planner: str) -> dict | None:
+def _bounds(v_max, yaw_rate_max) -> dict | None:
     """RotorPy's midpoint bounds for min-snap (None: none), checked."""
     if v_max is None and yaw_rate_max is None:
         return None
-    if planner != "minsnap":
-        raise InputError("v_max and yaw_rate_max bound the min-snap planner only")
     out = {"v_max": V_MAX if v_max is None else v_max, "yaw_rate_max": YAW_RATE_MAX if yaw_rate_max is None else yaw_rate_max}
     for name, value in out.items():
         if not is_number(value) or not math.isfinite(value) or value <= 0:

@@ -64,9 +64,10 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
     pl.add_argument("--v-max", type=_finite_float, default=None,
-                    help="minsnap only: bound each axis's velocity at every segment's midpoint, m/s (RotorPy's MinSnap: 3)")
+                    help="min-snap with each axis's velocity bounded at every segment's midpoint, m/s (RotorPy's MinSnap: 3): "
+                         "the plan, or the drag-aware planners' start and baseline")
     pl.add_argument("--yaw-rate-max", type=_finite_float, default=None,
-                    help="minsnap only: bound the yaw rate at every segment's midpoint, rad/s (RotorPy's MinSnap: 6.2832)")
+                    help="the same for the yaw rate, rad/s (RotorPy's MinSnap: 6.2832)")
     pl.add_argument("--out", required=True, help="PLAN.json to write")
     pl.add_argument("--crazyflie-csv", default=None, help="also write the Crazyflie polynomial CSV")
 
@@ -162,15 +163,11 @@ def _plan(args) -> None:
             io.check_output(target, [args.keyframes])
     kf = io.read_keyframes(args.keyframes)
     v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
-    extra = {}
+    extra = {"v_max": args.v_max, "yaw_rate_max": args.yaw_rate_max}
     if args.planner != "minsnap":
-        extra = {"model": args.model, "weight": args.weight, "verify": args.verify}
-        if args.v_max is not None or args.yaw_rate_max is not None:
-            raise InputError("--v-max and --yaw-rate-max bound --planner minsnap only")
+        extra.update(model=args.model, weight=args.weight, verify=args.verify)
     elif args.model or args.weight is not None or args.verify is not None:
         raise InputError("--model, --weight and --verify need a drag-aware planner (pgd, ipopt or exact)")
-    else:
-        extra = {"v_max": args.v_max, "yaw_rate_max": args.yaw_rate_max}
     if args.optimizer is not None:
         if args.planner != "exact":
             raise InputError("--optimizer needs --planner exact")

@@ -74,3 +74,38 @@ def test_options_are_checked():
         AcceleratedPGDOptions(pick="best")
     with pytest.raises(ValueError, match="positive integer"):
         AcceleratedPGDOptions(iterations=0)
+
+
+def test_the_code_order_matrix_reads_the_code_s_training_arrays_in_our_order():
+    """The paper's data collection saves RotorPy's x_poly (m, 3, 8) and yaw_poly (m, 1, 8), highest
+    power first, flattened; the matrix turns that vector into ours."""
+    from dragaware.experiments.weight_one import code_order_matrix
+
+    rng = np.random.default_rng(3)
+    C = rng.normal(size=(3, 4, 8))  # ours: segment, variable, power from the constant up
+    x_poly, yaw_poly = np.flip(C[:, :3, :], axis=2), np.flip(C[:, 3:, :], axis=2)
+    saved = np.concatenate([x_poly.ravel(), yaw_poly.ravel()])
+    M = code_order_matrix(3)
+    np.testing.assert_array_equal(M @ saved, spline.coefficients_to_vector(C))
+    np.testing.assert_array_equal(M.T @ M, np.eye(96))  # a permutation
+
+
+def test_iterates_that_leave_the_finite_numbers_are_never_picked(problem):
+    """A penalty that overflows a step away from its start (as a network far outside its data):
+    no set hands out a non-finite plan; one with no finite iterate gets min-snap back, unsuccessful."""
+    a = 300.0 / (problem.c0**2).sum(axis=1).max()  # exp(a |c0|^2) <= e^300: finite at the start only
+
+    class Steep:
+        def value(self, C, durations=None):
+            return np.exp(a * (C**2).sum(axis=1))
+
+        def value_and_grad(self, C, durations=None):
+            v = self.value(C)
+            return v, 2 * a * v[:, None] * C
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        C, info = solve_accelerated_pgd(problem, Steep(), 1.0, AcceleratedPGDOptions(iterations=10))
+    assert np.isfinite(C).all()
+    np.testing.assert_array_equal(info["success"], np.isfinite(info["residual"]).any(axis=0))
+    np.testing.assert_array_equal(C[~info["success"]], problem.c0[~info["success"]])
+    assert not np.isfinite(info["path"]).all()  # the iterates did overflow

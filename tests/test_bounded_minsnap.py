@@ -55,7 +55,7 @@ def test_bounded_minsnap_meets_its_bounds_and_is_min_snap_where_none_binds():
         assert snap(C[b], d[b]) > snap(C0[b], d[b])
 
 
-def test_plan_takes_the_bounds_for_minsnap_only(tmp_path, capsys):
+def test_plan_takes_the_bounds_as_min_snap_and_as_the_planners_start(tmp_path, capsys):
     pts, yaw, d = _sets(400, 777)
     C, active = bounded_minsnap_coefficients(pts, yaw, d)
     b = int(np.flatnonzero(active.any(axis=(1, 2)))[0])
@@ -66,7 +66,15 @@ def test_plan_takes_the_bounds_for_minsnap_only(tmp_path, capsys):
     kf = tmp_path / "kf.json"
     kf.write_text(json.dumps({"points": pts[b].tolist(), "yaw": yaw[b].tolist()}))
     assert main(["plan", str(kf), "--v-max", "3", "--yaw-rate-max", "6.2832", "--out", str(tmp_path / "p.json")]) == 0
-    assert main(["plan", str(kf), "--planner", "pgd", "--v-max", "3", "--out", str(tmp_path / "q.json")]) == 2
-    assert "--v-max and --yaw-rate-max bound --planner minsnap only" in capsys.readouterr().err
+    # a drag-aware planner starts from the bounded min-snap and is judged against it
+    assert main(["plan", str(kf), "--planner", "pgd", "--v-max", "3", "--no-verify", "--out", str(tmp_path / "q.json")]) == 0
+    pgd = json.loads((tmp_path / "q.json").read_text())
+    assert pgd["status"]["bounds"]["active"] == plan.status["bounds"]["active"]
+    unbounded = da.plan(pts[b], yaw[b], planner="pgd", verify=False)
+    assert pgd["status"]["minsnap_objective"] != pytest.approx(unbounded.status["minsnap_objective"])
+    from dragaware.planners import planning_problem
+
+    start = planning_problem(pts[b:b + 1], yaw[b:b + 1], d[b:b + 1], bounds=(3.0, 2 * np.pi)).c0[0]
+    np.testing.assert_allclose(start, spline.coefficients_to_vector(C[b]), rtol=1e-12, atol=1e-12)
     with pytest.raises(da.InputError, match="positive"):
         da.plan(pts[b], yaw[b], v_max=-1.0)

@@ -48,18 +48,28 @@ def solve_accelerated_pgd(problem: PlanningProblem, penalty, weight: float = 1.0
                           options: AcceleratedPGDOptions = AcceleratedPGDOptions()):
     """Accelerated projected gradient (module doc). Returns (C (B, n_c), info); ``info["path"]``
     (iterations + 1, B, n_c) holds c0 and every x_k, ``info["residual"]`` (iterations, B) their
-    residuals (nan where the objective was not finite) and ``info["picked"]`` (B,) the iterate handed out."""
+    residuals (nan where the objective was not finite) and ``info["picked"]`` (B,) the iterate handed out;
+    a set with no finite iterate gets c0 back, ``success`` false."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _solve(problem, penalty, weight, options)
 
 
 def _objective(problem, penalty, weight, C):
-    return problem.snap(C) + weight * penalty.value(C, problem.durations)
+    """J (B,), inf where C is not finite (the penalty sees the finite rows only)."""
+    ok = np.isfinite(C).all(axis=1)
+    g = np.full(len(C), np.inf)
+    if ok.any():
+        g[ok] = penalty.value(C[ok], problem.durations[ok])
+    return np.where(ok, problem.snap(np.where(ok[:, None], C, 0.0)) + weight * g, np.inf)
 
 
 def _gradient(problem, penalty, weight, C):
-    gv, gg = penalty.value_and_grad(C, problem.durations)
-    J = problem.snap(C) + weight * gv
+    """(J (B,), P grad J (B, n_c)); inf and nan where C is not finite."""
+    ok = np.isfinite(C).all(axis=1)
+    gv, gg = np.full(len(C), np.inf), np.full(C.shape, np.nan)
+    if ok.any():
+        gv[ok], gg[ok] = penalty.value_and_grad(C[ok], problem.durations[ok])
+    J = np.where(ok, problem.snap(np.where(ok[:, None], C, 0.0)) + weight * gv, np.inf)
     grad = 2.0 * np.einsum("bij,bj->bi", problem.H, C) + weight * gg
     return J, np.einsum("bij,bj->bi", problem.P, grad)
 
@@ -108,11 +118,13 @@ def _solve(problem: PlanningProblem, penalty, weight: float, options: Accelerate
         ranked = np.where(np.isnan(residuals), np.inf, residuals)
         picked = 1 + np.argmin(ranked, axis=0)
     C = path[picked, np.arange(B)]
+    success = np.isfinite(C).all(axis=1) & np.isfinite(residuals).any(axis=0)
+    C[~success] = problem.c0[~success]  # no finite iterate: the start, as the paper's code returns it
     info = new_info(B)
     info["path"] = path
     info["residual"] = residuals
     info["picked"] = picked
-    info["success"] = np.isfinite(C).all(axis=1) & np.isfinite(residuals).any(axis=0)
+    info["success"] = success
     info["iterations"][:] = options.iterations
     info["solve_time_s"][:] = (time.perf_counter() - t0) / B
     return C, info
