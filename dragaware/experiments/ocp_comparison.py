@@ -52,6 +52,7 @@ import numpy as np
 
 import dragaware as da
 from dragaware import dynamics, spline
+from dragaware.ocp.transcription import SUBSTEPS
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import read_json, save_figure, write_atomic, write_json
@@ -325,7 +326,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
 
     out = Path(out)
     config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
-              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": "the model's default"}
+              "model": "bundled rho_bar = 0" if model is None else str(model), "weight": "the model's default",
+              "substeps": SUBSTEPS}
     with contextlib.ExitStack() as stack:
         client = stack.enter_context(scheduler_client(scheduler))  # before anything is written
         per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")

@@ -8,8 +8,10 @@ reads each coefficient as another one. Here a network trained in our order (the 
 code's planning order) is fed both ways, ``as trained`` and ``paper code's order`` (each vector
 re-read as the code's training order would read it, :func:`code_order_matrix`), on the first n
 test sets of a profile, with PGD (30 iterations) and the code's accelerated PGD (100, the
-lowest-residual iterate), at w = 1 and at our weight; no safety rules (min-snap only where a plan
-is not finite).
+lowest-residual iterate), at w = 0 (from a bounded min-snap start the snap term alone moves the
+plan: the planners keep A c = b, not the bounds), at w = 1 and at our weight; no safety rules
+(min-snap only where a plan is not finite). The scale: the median snap c0'Hc0 and penalty g(c0)
+at the start.
 
 Per configuration: how far the plan moved from min-snap (the largest distance between the two
 references over the flight, m; median and 90th percentile), the predicted penalty g(c) / g(c0)
@@ -35,7 +37,7 @@ from ..sim.closed_loop import SAMPLE
 from .paper_setup import LEARNED_DEFAULT_WEIGHT, PROFILES, TEXT, Profile, fly, minsnap_baseline, models_or_bundled
 from .toolkit import markdown_table
 
-WEIGHTS = (1.0, LEARNED_DEFAULT_WEIGHT)
+WEIGHTS = (0.0, 1.0, LEARNED_DEFAULT_WEIGHT)  # w = 0: what the snap term alone does from the start
 
 
 def code_order_matrix(m: int, degree: int = 7) -> np.ndarray:
@@ -96,7 +98,7 @@ def run(n: int = 100, profile: Profile = TEXT, out="out/experiments/weight_one",
     for order, penalty in (("as trained", model), ("paper code's order", Reordered(model, M))):
         g0 = _finite_value(penalty, problem.c0, d)
         for planner in ("pgd", "accelerated-pgd"):
-            for w in WEIGHTS:
+            for w in WEIGHTS if order == "as trained" else WEIGHTS[1:]:
                 with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                     if planner == "pgd":
                         C, _ = solve_pgd(problem, penalty, w, PGDOptions())
@@ -113,10 +115,13 @@ def run(n: int = 100, profile: Profile = TEXT, out="out/experiments/weight_one",
                              "moved_median_m": float(np.median(moved)), "moved_p90_m": float(np.quantile(moved, 0.9)),
                              "g_over_g0_median": float(np.median(g / g0)), "position_error_ratio_median": float(np.median(ratio)),
                              "fraction_improved": float(np.mean(ratio < 1)), "non_finite_plans": int(bad.sum())})
-    res = {"profile": profile.name, "sets": n, "model": str(model.meta.get("path", "")), "rows": rows}
+    scale = {"snap_c0_median": float(np.median(problem.snap(problem.c0))),
+             "g_c0_median": float(np.median(_finite_value(model, problem.c0, d)))}
+    res = {"profile": profile.name, "sets": n, "model": str(model.meta.get("path", "")), "scale": scale, "rows": rows}
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "weight_one.json", res)
     write_atomic(out / "weight_one.md", f"# w = 1 and the coefficient order ({profile.name} profile, {n} test sets)\n\n"
+                 f"At the start: median c0'Hc0 {scale['snap_c0_median']:.4g}, median g(c0) {scale['g_c0_median']:.4g}.\n\n"
                  + markdown_table(rows))
     return rows
 

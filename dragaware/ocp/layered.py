@@ -222,6 +222,7 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         c_opt = np.asarray(sol.value(c)).ravel()
         coefficients = spline.vector_to_coefficients(c_opt, m, DEGREE)
         status["constraint_residual"] = float(np.abs(A[0] @ c_opt - b[0]).max())
+    status["substeps"] = int(substeps)
     status["guess"] = "warm-start" if warm_start is not None else guess
     if coarse is not None:
         status["guess"] = f"{guess}, then the {COARSE_SUBSTEPS}-sub-step solution"
