@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo reproduce docs notebooks models clean bench
+.PHONY: venv test demo reproduce reproduce-code docs notebooks models clean bench
 
 venv: $(STAMP)
 
@@ -41,6 +41,7 @@ docs: $(DOCS_STAMP)
 	rm -rf docs/results && mkdir -p docs/results/paper/ocp_comparison docs/results/experiments
 	cp results/README.md docs/results/paper/index.md && cp results/*.png docs/results/paper/
 	cp results/ocp_comparison/*.png docs/results/paper/ocp_comparison/
+	mkdir -p docs/results/paper/code && cp results/code/*.png docs/results/paper/code/
 	cp experiments/results/README.md docs/results/experiments/index.md && cp experiments/results/*.png docs/results/experiments/
 	env -u MPLBACKEND $(BIN)/mkdocs build --site-dir out/site
 	$(BIN)/python -m pytest -q tests/test_docs_site.py
@@ -55,6 +56,11 @@ demo: venv
 # comparison are most of it: 546 s measured with the default 2 worker processes, 837 s with one).
 reproduce: venv
 	$(BIN)/dragaware reproduce --out results
+
+# The same figures and tables as the paper's code has them (its sampler, bounded min-snap, the
+# paper-code models, accelerated PGD at w = 1), into results/code/; no OCPs, a few minutes.
+reproduce-code: venv
+	$(BIN)/dragaware reproduce --profile code --out results/code
 
 # The long job: both recipes' datasets and four networks each, into dragaware/data/models/ (planner-aware,
 # the default) and dragaware/data/models/paper/ (the paper's: 200,000 flights, 1000 epochs); the wall

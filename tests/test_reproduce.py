@@ -56,6 +56,43 @@ def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
     assert json.loads((tmp_path / "summary.json").read_text())["size"] == "tiny"
 
 
+def test_reproduce_the_paper_s_code_profile(tmp_path, capsys):
+    """--profile code: the paper code's test sets, bounded min-snap as the baseline, the bundled
+    paper-code models, accelerated PGD at w = 1, and figure 2b by the code's metric beside ours."""
+    from dragaware.experiments.paper_setup import CODE, SEED, RHO_BARS, learned_plans, models_or_bundled
+    from dragaware.learned.sampling import SamplerConfig
+    from dragaware.planners.accelerated_pgd import solve_accelerated_pgd
+    from dragaware.api import load_model
+
+    assert main(["reproduce", "--size", "tiny", "--profile", "code", "--out", str(tmp_path)]) == 0
+    assert "(code profile)" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["profile"] == "code" and summary["ocp_sets"] == 0
+    with open(tmp_path / "tables.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "accelerated-pgd", "exact"]
+    pts, yaw, d = evaluation_sets(TINY.test_sets, sampler=SamplerConfig.paper_code())
+    problem = planning_problem(pts, yaw, d, bounds=(3.0, 2 * np.pi))
+    base = fly(problem.c0, d, profile=CODE)
+    assert float(rows[0]["position_error_median_m2"]) == pytest.approx(float(np.median(base.position_error)), rel=1e-12)
+    model = load_model(str(models_or_bundled(None, CODE)[0.0]))
+    C, _ = solve_accelerated_pgd(problem, model, 1.0)
+    np.testing.assert_array_equal(C, learned_plans(TINY.test_sets, "accelerated-pgd", str(models_or_bundled(None, CODE)[0.0]),
+                                                   1.0, CODE)[0])
+    ours = fly(C, d, profile=CODE)
+    assert float(rows[2]["median_ratio_to_minsnap"]) == pytest.approx(float(np.median(ours.position_error / base.position_error)),
+                                                                      rel=1e-12)
+    fig2b = json.loads((tmp_path / "fig2b.json").read_text())
+    assert fig2b["profile"] == "code" and fig2b["weight"] == 1.0
+    code = fig2b["per_rho_bar"]["0"]["paper_code_metric"]
+    own = fly(C, d, profile=CODE, seed=SEED + 1).position_error / base.position_error  # noise of its own
+    assert code["kept"] + code["removed"] == TINY.test_sets and code["median_ratio_all"] == pytest.approx(float(np.median(own)))
+    assert len(fig2b["per_rho_bar"]) == len(RHO_BARS)
+    # one folder, one profile
+    assert main(["reproduce", "--size", "tiny", "--only", "fig2a", "--out", str(tmp_path)]) == 2
+    assert "(code profile)" in capsys.readouterr().err
+
+
 def test_reproduce_only_reruns_named_experiments_into_the_summary(tmp_path, capsys):
     reproduce(tmp_path, size=TINY, progress=False, only=["fig2a"])
     first = json.loads((tmp_path / "summary.json").read_text())

@@ -117,7 +117,8 @@ def run(n: int = 100, profile: Profile = TEXT, out="out/experiments/weight_one",
                              "fraction_improved": float(np.mean(ratio < 1)), "non_finite_plans": int(bad.sum())})
     scale = {"snap_c0_median": float(np.median(problem.snap(problem.c0))),
              "g_c0_median": float(np.median(_finite_value(model, problem.c0, d)))}
-    res = {"profile": profile.name, "sets": n, "model": str(model.meta.get("path", "")), "scale": scale, "rows": rows}
+    named = f"{profile.recipe}:0 (bundled)" if models is None else str(models[0.0])
+    res = {"profile": profile.name, "sets": n, "model": named, "scale": scale, "rows": rows}
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "weight_one.json", res)
     write_atomic(out / "weight_one.md", f"# w = 1 and the coefficient order ({profile.name} profile, {n} test sets)\n\n"
