@@ -46,6 +46,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import dragaware as da
+from dragaware.experiments.relaxation_limit import L1_IPOPT_OPTIONS
 from dragaware.ocp.full import solve_full
 from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
@@ -53,9 +54,10 @@ from dragaware.ocp.relaxed import solve_relaxed
 
 points = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.3], [1.5, 0.8, 1.3], [2.3, 1.0, 1.0]])  # three short, brisk segments
 yaw = np.zeros(4)
+SUBSTEPS = 2  # RK4 sub-steps per interval: the simulator's, to keep this page quick (the OCPs' default, 3, is closer to RotorPy)
 
 t0 = time.perf_counter()
-full = solve_full(points, yaw)
+full = solve_full(points, yaw, substeps=SUBSTEPS)
 V_F = full.objective["value"]
 rho_star = max(full.extra["multipliers"]["tie_max"].values())
 print(f"full OCP: {full.status['message']} in {full.status['iterations']} iterations, {time.perf_counter() - t0:.1f} s; "
@@ -71,7 +73,7 @@ print("largest multipliers of r = y(x) per unit l1 weight:",
 rhos = (1e6, 1e5, 1e4)
 grid, last = {}, full
 for rho in rhos:
-    grid[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last)
+    grid[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, substeps=SUBSTEPS)
 for rho in sorted(grid):
     s = grid[rho]
     print(f"rho {rho:7.0e}: V_G / V_F = {s.objective['value'] / V_F:.6f}   (V_F - V_G) / V_F = {1 - s.objective['value'] / V_F:.2e}   "
@@ -80,10 +82,13 @@ for rho in sorted(grid):
 # %% [markdown]
 # V_G stays below V_F and climbs to it, its error falling about tenfold per decade of rho: the
 # 1/rho rate of a quadratic penalty. The l1 gap needs no limit: below rho* it is still a
-# relaxation, above it the full OCP's solution itself.
+# relaxation, above it the full OCP's solution itself. (Each l1 solve starts at the full optimum,
+# with IPOPT started on its barrier path there, `L1_IPOPT_OPTIONS`: with IPOPT's defaults it leaves
+# that start and can settle in a neighbouring local optimum.)
 
 # %%
-l1 = {f: solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full) for f in (0.5, 2.0)}
+l1 = {f: solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full, substeps=SUBSTEPS,
+                       ipopt_options=L1_IPOPT_OPTIONS) for f in (0.5, 2.0)}
 for f, s in l1.items():
     print(f"l1, rho = {f:3.1f} rho*: V / V_F = {s.objective['value'] / V_F:.9f}   {s.status['message']}")
 
@@ -93,8 +98,8 @@ for f, s in l1.items():
 # grid solution at rho = 1e4, then from its own solution there.
 
 # %%
-spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", warm_start=grid[1e4])}
-spline_form[1e6] = solve_relaxed(points, yaw, 1e6, reference="spline", warm_start=spline_form[1e4])
+spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", warm_start=grid[1e4], substeps=SUBSTEPS)}
+spline_form[1e6] = solve_relaxed(points, yaw, 1e6, reference="spline", warm_start=spline_form[1e4], substeps=SUBSTEPS)
 v = da.CRAZYFLIE_PAPER
 for rho, s in spline_form.items():
     at_limit = np.mean((s.U <= v.rotor_speed_min + 1e-3) | (s.U >= v.rotor_speed_max - 1e-3))
