@@ -94,11 +94,14 @@ for f, s in l1.items():
 
 # %% [markdown]
 # The paper's planning form: the reference is a spline through the keyframes (min-snap's
-# constraints A c = b, its time allocation), scored by the same C_h and gap, started from the
-# grid solution at rho = 1e4, then from its own solution there.
+# constraints A c = b, its time allocation), scored by the same C_h and gap, at rho = 1e4 from the
+# default guess (the SE(3) loop flying the exact planner's spline), then at 1e6 from that solution.
+# (From the grid solution at 1e4 IPOPT took 520 iterations, against 157 from the guess, and
+# stopped in a poorer local optimum, V_S / V_F = 2,810 against 2,550; from the full optimum it
+# reached 8,880: a spline cannot follow a grid trajectory.)
 
 # %%
-spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", warm_start=grid[1e4], substeps=SUBSTEPS)}
+spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", substeps=SUBSTEPS)}
 spline_form[1e6] = solve_relaxed(points, yaw, 1e6, reference="spline", warm_start=spline_form[1e4], substeps=SUBSTEPS)
 v = da.CRAZYFLIE_PAPER
 for rho, s in spline_form.items():
