@@ -192,8 +192,6 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
                                               for v, name in enumerate(("x", "y", "z", "yaw"))}}
     if spec.penalty == "none":
         status = {k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")}
-        if bounds_status is not None:
-            status["bounds"] = bounds_status
         status["solve_time_s"] = time.perf_counter() - t0
         objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
     elif spec.penalty == "exact":

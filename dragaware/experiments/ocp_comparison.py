@@ -52,7 +52,6 @@ import numpy as np
 
 import dragaware as da
 from dragaware import dynamics, spline
-from dragaware.ocp.transcription import SUBSTEPS
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import read_json, save_figure, write_atomic, write_json
@@ -63,6 +62,7 @@ from dragaware.ocp.grid import keyframe_grid
 from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
 from dragaware.ocp.relaxed import rho_sweep
+from dragaware.ocp.transcription import SUBSTEPS
 from dragaware.processes import pool_results_as_completed, process_pool
 from dragaware.vehicle import CRAZYFLIE_PAPER
 from dragaware.experiments.toolkit import csv_table

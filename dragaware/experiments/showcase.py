@@ -22,7 +22,8 @@ import dragaware as da
 from ..sim.closed_loop import SAMPLE
 from ..io import write_json
 from .. import spline
-from .paper_setup import OURS, TEXT, Profile, RunSize, fly, minsnap_baseline, models_or_bundled, ours, save_figure, use_agg
+from .paper_setup import (OURS, TEXT, Profile, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled, save_figure,
+                          use_agg)
 
 # the paper's colours: references dotted in light colours, flights solid
 STYLE = {"minsnap": ("lightcoral", "red"), "minsnap+drag": ("plum", "purple"), "ours": ("lightskyblue", "blue")}
@@ -75,7 +76,7 @@ def pick_extreme(saturated_fraction: np.ndarray) -> int:
 
 
 @functools.lru_cache(maxsize=4)
-def _showcase(size: RunSize, model, profile: Profile = TEXT, models: tuple | None = None) -> Showcase:
+def _showcase(size: RunSize, model, profile: Profile = TEXT) -> Showcase:
     b = minsnap_baseline(size.test_sets, profile)
     pts, yaw, base = b.points, b.yaw, b.flights
     i = pick_typical(base.saturated_fraction)
@@ -85,8 +86,8 @@ def _showcase(size: RunSize, model, profile: Profile = TEXT, models: tuple | Non
         plans["ours"] = da.plan(pts[i], yaw[i], planner=OURS["planner"], model=model, weight=OURS["weight"],
                                 verify=False).coefficients
     else:  # the set's plan from the batch figures 2a and 2b fly
-        plans["ours"] = spline.vector_to_coefficients(ours(size.test_sets, dict(models) if models else None, profile)[0][i],
-                                                      b.durations.shape[1])
+        C = learned_plans(size.test_sets, profile.planner, model, profile.weight, profile)[0]
+        plans["ours"] = spline.vector_to_coefficients(C[i], b.durations.shape[1])
     flights = {}
     for name, key, controller in (("minsnap", "minsnap", "se3"), ("minsnap+drag", "minsnap", "se3-drag"), ("ours", "ours", "se3")):
         flights[name] = _flight(fly(plans[key][None], minsnap.durations[None], controller, index=[i], record=True,
@@ -97,8 +98,7 @@ def _showcase(size: RunSize, model, profile: Profile = TEXT, models: tuple | Non
 
 def showcase(size: RunSize, models: dict | None = None, profile: Profile = TEXT) -> Showcase:
     """The showcase set planned and flown (cached per size, model and profile: figures 1a, 1b and 2a share it)."""
-    frozen = tuple(sorted(models.items())) if models else None
-    return _showcase(size, str(models_or_bundled(models, profile)[OURS["rho_bar"]]), profile, frozen)
+    return _showcase(size, str(models_or_bundled(models, profile)[OURS["rho_bar"]]), profile)
 
 
 def path_figure(sc: Showcase, baseline: str, title: str):

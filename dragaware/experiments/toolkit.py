@@ -44,16 +44,15 @@ def solve_configuration(planner: str, model, problem, weight: float):
 
 def solve_as_the_paper_code(model, problem, weight: float):
     """(C, statuses, info): accelerated PGD (100 iterations, the lowest-residual iterate) on
-    c'Hc + w g(c), as the paper's code plans, with its one safety rule: min-snap where the result
-    is not finite. No verification and no check that the objective fell."""
+    c'Hc + w g(c), as the paper's code plans, with its one safety rule: min-snap where no iterate is
+    finite (the solver hands out its start there). No verification and no check that the objective fell."""
     from ..planners.accelerated_pgd import solve_accelerated_pgd
 
     C, info = solve_accelerated_pgd(problem, model, weight)
-    bad = ~np.isfinite(C).all(axis=1)
-    C[bad] = problem.c0[bad]
-    statuses = [{"success": bool(info["success"][i]), "fallback": bool(bad[i]), "iterations": int(info["iterations"][i]),
+    fallback = ~info["success"]
+    statuses = [{"success": bool(info["success"][i]), "fallback": bool(fallback[i]), "iterations": int(info["iterations"][i]),
                  "picked": int(info["picked"][i]), "solve_time_s": float(info["solve_time_s"][i]),
-                 "message": "non-finite: min-snap" if bad[i] else ""} for i in range(problem.B)]
+                 "message": "non-finite: min-snap" if fallback[i] else ""} for i in range(problem.B)]
     return C, statuses, info
 
 

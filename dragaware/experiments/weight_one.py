@@ -69,11 +69,11 @@ class Reordered:
         return self.value_and_grad(C, durations)[0]
 
     def value_and_grad(self, C, durations=None):
+        """inf (gradient nan) for non-finite rows, which the network refuses; where its cost
+        overflows the network itself gives inf."""
         U = np.asarray(C, float) @ self.M.T
-        v, g = np.full(len(U), np.inf), np.full(U.shape, np.nan)  # inf where the network overflows
-        with np.errstate(over="ignore", invalid="ignore"):
-            log = self.penalty.predict_log(np.where(np.isfinite(U), U, 0.0))
-            ok = np.isfinite(U).all(axis=1) & (log < np.log(np.finfo(float).max))
+        v, g = np.full(len(U), np.inf), np.full(U.shape, np.nan)
+        ok = np.isfinite(U).all(axis=1)
         if ok.any():
             v[ok], g[ok] = self.penalty.value_and_grad(U[ok], None if durations is None else np.asarray(durations)[ok])
         return v, g @ self.M
@@ -81,10 +81,7 @@ class Reordered:
 
 def _finite_value(penalty, C, d):
     with np.errstate(over="ignore", invalid="ignore"):
-        try:
-            return np.asarray(penalty.value(C, d), float)
-        except Exception:  # noqa: BLE001 - a network far outside its data may refuse; measured as inf
-            return np.full(len(C), np.inf)
+        return np.asarray(penalty.value(C, d), float)
 
 
 def run(n: int = 100, profile: Profile = TEXT, out="out/experiments/weight_one", models: dict | None = None) -> list[dict]:

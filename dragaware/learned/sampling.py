@@ -86,9 +86,9 @@ def sample_keyframes(config: SamplerConfig, seed: int, index: int) -> tuple[np.n
             points[k] = _sphere_step(rng, points[k - 1], lo, hi, b, index, k)
             continue
         low, high = np.maximum(points[k - 1] - hi, -b), np.minimum(points[k - 1] + hi, b)
+        earlier = points[:k] if config.steps == "every" else points[k - 1:k]
         for _ in range(MAX_REJECTIONS // CANDIDATES):
             candidates = rng.uniform(low, high, size=(CANDIDATES, 3))
-            earlier = points[:k] if config.steps == "every" else points[k - 1:k]
             dist = np.sqrt(((candidates[:, None, :] - earlier[None]) ** 2).sum(axis=2))  # (CANDIDATES, earlier)
             ok = np.flatnonzero(np.all((dist >= lo) & (dist <= hi), axis=1))
             if ok.size:
