@@ -7,6 +7,7 @@ import pytest
 
 from dragaware import dynamics, spline
 from dragaware.cli import main
+from dragaware.errors import InputError
 from dragaware.ocp.full import solve_full
 from dragaware.ocp.grid import keyframe_grid
 from dragaware.ocp.objective import paper_objective
@@ -223,6 +224,14 @@ def test_relaxation_limit_experiment_runs(tmp_path):
     assert (tmp_path / "sets" / "set_0000.json").is_file()
     again, _ = exp.run(n=1, seed=5, out=tmp_path, rhos=(1e6, 1e5), max_iter=3, progress=False, example=False, resume=True)
     assert again == rows  # read back, not solved again
+    assert data["finished_sets"] == 1 and data["sets"][0]["full"]["polish"]["iterations"] >= 0
+    # another run's limit.json (a committed one, say) seeds a new folder; of other settings it is refused
+    moved, _ = exp.run(n=1, seed=5, out=tmp_path / "moved", rhos=(1e6, 1e5), max_iter=3, progress=False, example=False,
+                       resume_from=tmp_path / "limit.json")
+    assert moved == rows and not (tmp_path / "moved" / "sets" / "set_0000.json").exists()
+    with pytest.raises(InputError, match="other settings"):
+        exp.run(n=1, seed=5, out=tmp_path / "other", rhos=(1e6,), max_iter=3, progress=False, example=False,
+                resume_from=tmp_path / "limit.json")
 
 
 def test_the_default_guess_flies_the_exact_planner_s_plan():

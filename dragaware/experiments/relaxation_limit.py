@@ -4,7 +4,9 @@ Per keyframe set (by default the OCP comparison's sets, :func:`.ocp_comparison.k
 the bundled example keyframes first), with one trajectory cost and one feasible set for all
 (:mod:`dragaware.ocp.layered`):
 
-* the full OCP, V_F, and its largest multiplier of r = y(x) per unit weight, rho*;
+* the full OCP, V_F, and its largest multiplier of r = y(x) per unit weight, rho*; V_F is polished:
+  solved once more from its solution to IPOPT's tolerance 1e-9 (``L1_IPOPT_OPTIONS``), the accuracy
+  of the l1 solves it is compared with;
 * the exact relaxation, the reference free on the grid, quadratic gap: V_G(rho) for rho from 1e6
   down to 1 in steps of sqrt(10), the first solve started from the full optimum with r = y(x), each
   next one from the last;
@@ -17,7 +19,8 @@ Checked per set: V_G <= V_F (1 + 1e-6) (P1); V_G nondecreasing and the gap nonin
 to solver tolerance, (V_F - V_G) / V_F at rho = 1e6 and the log-log slope of V_F - V_G against rho
 over the last decade (P2); |V_l1 - V_F| / V_F above rho* (exact penalty); V_S >= V_G (P4), the
 parameterisation gap V_S / V_G per rho. Writes limit.json, table.md and limit.png; each finished
-set goes to ``sets/set_NNNN.json`` at once, and ``--resume`` keeps those of the same settings.
+set goes to ``sets/set_NNNN.json`` and into limit.json at once, and ``--resume`` keeps those of the
+same settings (``--resume-from``: those of another run's limit.json, e.g. a committed one).
 
     .venv/bin/python experiments/relaxation_limit.py [--n 10] [--seed 3000] [--no-example] [--workers 2] [--out DIR]
 """
@@ -29,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dragaware.errors import InputError
 from dragaware.ocp.transcription import SUBSTEPS
 
 RHOS = tuple(10.0 ** (k / 2) for k in range(12, -1, -1))  # 1e6 down to 1, steps of sqrt(10)
@@ -38,7 +42,9 @@ TOLERANCE = 1e-6  # relative, for the orderings that hold exactly at the optima
 # adaptive barrier from mu = 0.1, slacks pushed 1e-2 into the interior) the first iterations leave
 # it and IPOPT settles in a neighbouring local optimum: on comparison set 0, 5.3e-5 above V_F at
 # 10 rho*. Started on the barrier path at mu = 1e-6 with the slacks where they are, it stays: at
-# 1.2, 2, 10 and 100 rho* within 2.6e-8 of V_F, in 30 to 35 iterations.
+# 1.2, 2, 10 and 100 rho* within 2.6e-8 of V_F, in 30 to 35 iterations. The full OCP's own solve
+# stops at tol 1e-6, which resolves V_F to about 1e-6 only where the multipliers are large (set 5,
+# rho* = 2.1e5: 8.0e-7 below its value at tol 1e-9), so V_F is polished with the same options.
 L1_IPOPT_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "acceptable_iter": 0,
                     "bound_push": 1e-10, "bound_frac": 1e-10, "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
 
@@ -48,7 +54,8 @@ def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
     from dragaware.ocp.full import solve_full
     from dragaware.ocp.relaxed import solve_relaxed
 
-    full = solve_full(points, yaw, max_iter=max_iter)
+    first = solve_full(points, yaw, max_iter=max_iter)
+    full = solve_full(points, yaw, max_iter=max_iter, warm_start=first, ipopt_options=L1_IPOPT_OPTIONS)
     V_F = full.objective["value"]
     rho_star = float(max(full.extra["multipliers"]["tie_max"].values()))
     grid, spl, last, solved = [], [], full, {}
@@ -64,7 +71,11 @@ def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
         spl.append(_row(rho, last))
     l1 = [_row(f * rho_star, solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full,
                                              max_iter=max_iter, ipopt_options=L1_IPOPT_OPTIONS)) for f in L1_FACTORS]
-    return {"set": i, "points": np.asarray(points).tolist(), "full": {"value": V_F, **_status(full)}, "rho_star": rho_star,
+    polish = {"value_before": first.objective["value"], "iterations": int(full.status["iterations"]),
+              "time_s": float(full.status["solve_time_s"])}
+    full_row = {"value": V_F, **_status(first), "success": bool(first.status["success"] and full.status["success"]),
+                "polish": polish}
+    return {"set": i, "points": np.asarray(points).tolist(), "full": full_row, "rho_star": rho_star,
             "tie_max": full.extra["multipliers"]["tie_max"], "grid": grid[::-1], "spline": spl, "l1": l1}
 
 
@@ -120,7 +131,7 @@ def keyframe_sets(n: int, seed: int, example: bool = True):
 
 
 def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", rhos=RHOS, max_iter: int = 3000,
-        workers: int = 1, progress: bool = True, example: bool = True, resume: bool = False):
+        workers: int = 1, progress: bool = True, example: bool = True, resume: bool = False, resume_from=None):
     from tqdm.auto import tqdm
 
     from dragaware.io import read_json, write_json
@@ -129,22 +140,36 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
     out = Path(out)
     (out / "sets").mkdir(parents=True, exist_ok=True)
     settings = {"seed": seed, "example": example, "rhos": [float(r) for r in rhos], "max_iter": max_iter,
-                "substeps": SUBSTEPS, "l1_ipopt_options": L1_IPOPT_OPTIONS}
+                "substeps": SUBSTEPS, "l1_ipopt_options": L1_IPOPT_OPTIONS, "full_polished": True}
     sets = keyframe_sets(n, seed, example)
     results = {}
+    if resume_from is not None:
+        earlier = read_json(resume_from, "relaxation limit")
+        if earlier.get("settings") != settings:
+            raise InputError(f"{resume_from} was run with other settings; nothing to resume from it")
+        results = {r["set"]: r for r in earlier["sets"] if r["set"] < len(sets)}
     for i in range(len(sets)):
         path = out / "sets" / f"set_{i:04d}.json"
         if path.exists():
             saved = read_json(path, "set")
             if resume and saved.get("settings") == settings:
-                results[i] = saved["result"]
+                results.setdefault(i, saved["result"])
             else:
                 path.unlink()
     args = [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets) if i not in results]
 
+    def write_summary():
+        done = [results[i] for i in sorted(results)]
+        write_json(out / "limit.json", {"n": n, "finished_sets": len(done), "seed": seed, "example": example,
+                                        "substeps": SUBSTEPS, "rhos": list(rhos), "l1_factors": list(L1_FACTORS),
+                                        "l1_ipopt_options": L1_IPOPT_OPTIONS, "settings": settings,
+                                        "checks": [checks(r) for r in done], "sets": done})
+        return done
+
     def keep(i, r):
         results[i] = r
         write_json(out / "sets" / f"set_{i:04d}.json", {"settings": settings, "result": r})
+        write_summary()
         bar.update()
 
     with tqdm(total=len(sets), initial=len(results), desc="keyframe sets", unit="set", disable=not progress) as bar:
@@ -155,11 +180,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
         else:
             for a in args:
                 keep(a[0], limit_one(*a))
-    results = [results[i] for i in sorted(results)]
+    results = write_summary()
     rows = [checks(r) for r in results]
-    write_json(out / "limit.json", {"n": n, "seed": seed, "example": example, "substeps": SUBSTEPS, "rhos": list(rhos),
-                                    "l1_factors": list(L1_FACTORS), "l1_ipopt_options": L1_IPOPT_OPTIONS,
-                                    "checks": rows, "sets": results})
     table = _table(rows)
     (out / "table.md").write_text(table)
     _figure(results, out / "limit.png", example)
@@ -224,9 +246,13 @@ def main():
     ap.add_argument("--out", default="out/experiments/relaxation_limit")
     ap.add_argument("--no-example", action="store_true", help="the OCP comparison's sets only, without the example")
     ap.add_argument("--resume", action="store_true", help="keep the sets a run with the same settings finished")
+    ap.add_argument("--resume-from", metavar="LIMIT_JSON", help="keep the sets of another run's limit.json (same settings)")
     args = ap.parse_args()
-    print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers, example=not args.no_example,
-              resume=args.resume)[1])
+    try:
+        print(run(args.n, args.seed, args.out, max_iter=args.max_iter, workers=args.workers, example=not args.no_example,
+                  resume=args.resume, resume_from=args.resume_from)[1])
+    except InputError as exc:
+        raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":

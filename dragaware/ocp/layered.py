@@ -195,7 +195,10 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         opti.set_initial(c, c0)
     if S is not None:
         D0 = np.asarray(ca.Function("d0", [tr.Xs, R], [D])(X0 / tr.x_scale[:, None], R0))
-        opti.set_initial(S, np.abs(D0) + 1e-6)
+        # the slacks start on their bounds, |D|; IPOPT moves its own slacks of S -/+ D >= 0 into the
+        # interior by slack_bound_push. (A start 1e-6 inside made the l1 solves from the full optimum,
+        # started on the barrier path at mu = 1e-6, leave it: comparison set 5, 4.8e-6 above V_F.)
+        opti.set_initial(S, np.abs(D0))
     scale = max(float(opti.value(J, opti.initial())), 1.0)
     sol, status = solve_with_ipopt(tr, J, scale, max_iter, verbose, ipopt_options)
     X, U = tr.values(sol)
