@@ -2,7 +2,8 @@
 
 Every write goes to a uniquely named temporary file in the target folder, is flushed to disk and
 renamed into place, so a failed command never leaves a partial file; a command with several outputs
-writes them through one :func:`write_files` call, which writes all of them or none. A target that
+writes them through one :func:`write_files` call, which checks and writes all of them before it
+renames any (a failure there writes none). A target that
 exists and is not a regular file (a folder, a device, a FIFO) is refused and left untouched, and so
 is a target that is one of the command's inputs. Files get the usual mode (0666 less the umask).
 Reads validate and raise :class:`~dragaware.errors.InputError`.
@@ -15,12 +16,15 @@ import json
 import os
 import stat
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError
 from .keyframes import Keyframes, validate_keyframes
+
+_UMASK_LOCK = threading.Lock()
 
 PLAN_FORMAT = "dragaware.plan/1"
 OCP_FORMAT = "dragaware.ocp/1"
@@ -82,19 +86,30 @@ def make_folder(folder: Path) -> None:
 
 
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
+    """The process's umask. Linux reports it in /proc (read, not set: threads writing files at the same
+    moment never see a umask of 0); elsewhere it is set and restored under a lock."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    with _UMASK_LOCK:
+        mask = os.umask(0)
+        os.umask(mask)
     return mask
 
 
 def write_files(outputs, inputs=()) -> list[Path]:
-    """Write every (path, content) of ``outputs`` (content: text, written as UTF-8, or bytes) or
-    none: all targets are checked (:func:`check_output`), all written to temporaries and flushed to
-    disk, then renamed into place."""
+    """Write every (path, content) of ``outputs`` (content: text, written as UTF-8, or bytes): all
+    targets are checked (:func:`check_output`), all written to temporaries beside them and flushed to
+    disk, then renamed into place one by one. A failure before the renames writes none; a rename
+    that fails (rare: each is within one folder) leaves those before it done, and the error says so."""
     targets = [check_output(path, inputs) for path, _ in outputs]
     if len({os.path.abspath(t) for t in targets}) < len(targets):
         raise InputError("two outputs of this command name the same file")
-    temps, current = [], targets[0]
+    temps, replaced, current = [], [], targets[0]
     mode = 0o666 & ~_umask()
     for target in targets:
         make_folder(target.parent)
@@ -111,8 +126,10 @@ def write_files(outputs, inputs=()) -> list[Path]:
         for target, tmp in zip(targets, temps):
             current = target
             os.replace(tmp, target)
+            replaced.append(target)
     except OSError as exc:
-        raise InputError(f"cannot write {str(current)!r}: {exc.strerror or exc}") from None
+        done = f" ({', '.join(repr(str(t)) for t in replaced)} already written)" if replaced else ""
+        raise InputError(f"cannot write {str(current)!r}: {exc.strerror or exc}{done}") from None
     finally:
         for tmp in temps:
             if os.path.exists(tmp):

@@ -100,3 +100,15 @@ def test_a_command_does_not_overwrite_its_input(here, capsys):
 
 def test_an_unwritable_place_is_one_error_line(here, capsys):
     _refused(capsys, ["plan", "kf.json", "--out", "/proc/plan.json"])  # procfs takes no new files
+
+
+def test_files_get_the_umask_of_the_moment_without_it_being_changed(tmp_path):
+    from dragaware.io import _umask, write_files
+
+    old = os.umask(0o027)
+    try:
+        assert _umask() == 0o027 and _umask() == 0o027  # read, and left as it was
+        write_files([(tmp_path / "a.txt", "a"), (tmp_path / "b.bin", b"b")])
+        assert [stat.S_IMODE(os.stat(tmp_path / n).st_mode) for n in ("a.txt", "b.bin")] == [0o640, 0o640]
+    finally:
+        os.umask(old)
