@@ -74,7 +74,11 @@ def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: 
     C = path[-1]
     info = new_info(problem.B)
     info["path"] = path
-    info["success"] = np.isfinite(C).all(axis=1)
+    # a penalty that is not finite at min-snap leaves every step rejected: C is then min-snap up to
+    # the projection's rounding, which must not pass for a solve that lowered the objective
+    finite_J = np.isfinite(J)
+    info["success"] = np.isfinite(C).all(axis=1) & finite_J
+    info["message"][~finite_J] = "the objective is not finite at min-snap"
     info["iterations"][:] = options.iterations
     info["solve_time_s"][:] = (time.perf_counter() - t0) / problem.B
     return C, info
