@@ -160,11 +160,12 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
 
     def write_summary():
         done = [results[i] for i in sorted(results)]
+        rows = [checks(r) for r in done]
         write_json(out / "limit.json", {"n": n, "finished_sets": len(done), "seed": seed, "example": example,
                                         "substeps": SUBSTEPS, "rhos": list(rhos), "l1_factors": list(L1_FACTORS),
                                         "l1_ipopt_options": L1_IPOPT_OPTIONS, "settings": settings,
-                                        "checks": [checks(r) for r in done], "sets": done})
-        return done
+                                        "checks": rows, "sets": done})
+        return done, rows
 
     def keep(i, r):
         results[i] = r
@@ -180,8 +181,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
         else:
             for a in args:
                 keep(a[0], limit_one(*a))
-    results = write_summary()
-    rows = [checks(r) for r in results]
+    results, rows = write_summary()
     table = _table(rows)
     (out / "table.md").write_text(table)
     _figure(results, out / "limit.png", example)
