@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test demo reproduce reproduce-code docs notebooks models clean bench
+.PHONY: venv test test-slow demo reproduce reproduce-code docs notebooks models clean bench
 
 venv: $(STAMP)
 
@@ -48,6 +48,10 @@ docs: $(DOCS_STAMP)
 
 test: venv
 	$(BIN)/python -m pytest -q
+
+# The long checks `make test` leaves out (marked slow in tests/): a few minutes more.
+test-slow: venv
+	DRAGAWARE_SLOW=1 $(BIN)/python -m pytest -q -m slow
 
 demo: venv
 	$(BIN)/dragaware demo --out out/demo

@@ -18,6 +18,44 @@ settings.register_profile("default", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("explore" if EXPLORE else "default")
 
+# Checks marked ``slow`` (minutes each) run only with DRAGAWARE_SLOW=1 (`make test-slow`), so that
+# `make test` stays within its time budget; what they check is named where they are marked.
+SLOW = os.environ.get("DRAGAWARE_SLOW") == "1"
+
+
+def pytest_collection_modifyitems(config, items):
+    if SLOW:
+        return
+    skip = pytest.mark.skip(reason="a long check: DRAGAWARE_SLOW=1 runs it (make test-slow)")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+# The OCP comparison on two sets at 3 IPOPT iterations, solved once a session in this process: the
+# rows that the resumed, two-process and cluster runs of the same comparison must reproduce.
+OCP_COMPARISON_KW = {"seed": 5, "rhos": (1.0,), "max_iter": 3, "progress": False}
+
+
+@pytest.fixture(scope="session")
+def ocp_comparison_two_sets(tmp_path_factory):
+    """(rows, table, per_set, out) of ``ocp_comparison.run(n=2, **OCP_COMPARISON_KW)``."""
+    from dragaware.experiments import ocp_comparison
+
+    out = tmp_path_factory.mktemp("ocp_comparison_two_sets")
+    rows, table, per_set = ocp_comparison.run(n=2, out=out, **OCP_COMPARISON_KW)
+    return rows, table, per_set, out
+
+
+def copy_finished_sets(src: Path, dst: Path, sets) -> None:
+    """Copy an OCP comparison's finished set files (sets/set_NNNN.json) of ``sets`` from folder src to
+    dst: dst then holds what a run stopped after those sets left behind."""
+    import shutil
+
+    (dst / "sets").mkdir(parents=True, exist_ok=True)
+    for i in sets:
+        shutil.copy(src / "sets" / f"set_{i:04d}.json", dst / "sets")
+
 
 def examples(n: int) -> int:
     """A property test's example count: n, or 20 n when exploring."""

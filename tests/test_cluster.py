@@ -63,13 +63,13 @@ def test_cli_collect_through_cluster_and_unreachable_scheduler(cluster, tmp_path
     assert not (tmp_path / "x").exists()
 
 
-def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_path):
+def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_path, ocp_comparison_two_sets):
+    from conftest import OCP_COMPARISON_KW, copy_finished_sets
     from dragaware.experiments import ocp_comparison
 
     address, _ = cluster
-    kw = {"n": 2, "seed": 5, "rhos": (1.0,), "max_iter": 3, "progress": False}
-    local, _, _ = ocp_comparison.run(out=tmp_path / "local", **kw)
-    remote, _, _ = ocp_comparison.run(out=tmp_path / "remote", scheduler=address, **kw)
+    local = ocp_comparison_two_sets[0]  # the same comparison solved in this process
+    remote, _, _ = ocp_comparison.run(n=2, out=tmp_path / "remote", scheduler=address, **OCP_COMPARISON_KW)
 
     def strip(rows):
         return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
@@ -77,9 +77,9 @@ def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_
     assert strip(remote) == strip(local) and len(local) == 2 * 10
     # a client restarted after one set: the cluster solves only the other, as a local resume would
     partial = tmp_path / "partial"
-    first, _, _ = ocp_comparison.run(out=partial, **{**kw, "n": 1})
-    resumed, _, _ = ocp_comparison.run(out=partial, scheduler=address, resume=True, **kw)
-    assert resumed[:10] == first and strip(resumed) == strip(local)  # set 0 kept, times included
+    copy_finished_sets(ocp_comparison_two_sets[3], partial, [0])
+    resumed, _, _ = ocp_comparison.run(n=2, out=partial, scheduler=address, resume=True, **OCP_COMPARISON_KW)
+    assert resumed[:10] == local[:10] and strip(resumed) == strip(local)  # set 0 kept, times included
 
 
 def test_learned_vs_exact_through_cluster_equals_local_but_for_times(cluster, tmp_path):

@@ -119,13 +119,14 @@ def test_l1_relaxation_is_exact_above_the_largest_multiplier(full):
 
 
 def test_spline_relaxation_is_above_the_grid_one(grid_relaxations):
-    for rho in (1e4,):  # each started from the other's solution
-        grid = grid_relaxations[rho]
-        spl = solve_relaxed(POINTS, YAW, rho, reference="spline", warm_start=grid)
-        assert spl.status["success"], spl.status
-        assert spl.objective["value"] >= grid.objective["value"] * (1 - 1e-6)  # P4
-        back = solve_relaxed(POINTS, YAW, rho, reference="grid", warm_start=spl)
-        assert back.objective["value"] <= spl.objective["value"] * (1 + 1e-6)
+    # each started from the other's solution, at rho = 1e2: there the solve back to the grid takes
+    # 332 iterations (31 s on 2 cores), at 1e4 815 (70 s)
+    grid = grid_relaxations[1e2]
+    spl = solve_relaxed(POINTS, YAW, 1e2, reference="spline", warm_start=grid)
+    assert spl.status["success"], spl.status
+    assert spl.objective["value"] >= grid.objective["value"] * (1 - 1e-6)  # P4
+    back = solve_relaxed(POINTS, YAW, 1e2, reference="grid", warm_start=spl)
+    assert back.objective["value"] <= spl.objective["value"] * (1 + 1e-6)
 
 
 def test_full_ocp_reference_is_its_state_trajectory(full):
@@ -162,52 +163,55 @@ def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsy
     assert "error: --reference needs --relaxed" in capsys.readouterr().err
 
 
-def test_ocp_comparison_experiment_runs(tmp_path):
-    from dragaware.experiments import ocp_comparison as exp
-    rows, table, per_set = exp.run(n=1, seed=5, out=tmp_path, rhos=(1.0,), max_iter=3, progress=False)
-    assert [r["method"] for r in rows] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "pgd unverified", "learned converged",
-                                           "exact", "relaxed spline rho=1", "full", "relaxed grid rho=1"]
-    assert all(np.isfinite(float(r["paper_objective"])) for r in rows)
+def test_ocp_comparison_experiment_runs(ocp_comparison_two_sets):
+    rows, table, per_set, out = ocp_comparison_two_sets
+    first = [r for r in rows if r["set"] == 0]
+    assert [r["method"] for r in first] == ["minsnap", "minsnap+drag", "pgd", "ipopt", "pgd unverified", "learned converged",
+                                            "exact", "relaxed spline rho=1", "full", "relaxed grid rho=1"]
+    assert len(rows) == 20 and all(np.isfinite(float(r["paper_objective"])) for r in rows)
     assert "not converged" in per_set  # 3 IPOPT iterations: reported, not hidden
     for name in ("rows.csv", "table.md", "objective_per_set.md", "ladder.md", "objective_vs_rho.png", "config.json",
                  "checks.json"):
-        assert (tmp_path / name).stat().st_size > 0
-    by = {r["method"]: r for r in rows}
-    lad = json.loads((tmp_path / "checks.json").read_text())["ladder"]
+        assert (out / name).stat().st_size > 0
+    by = {r["method"]: r for r in first}
+    lad = json.loads((out / "checks.json").read_text())["ladder"]
     gaps = lad["per_set"][0]["gap"]  # each step's gap from the rows themselves
     assert gaps["relaxation"] == pytest.approx(float(by["full"]["value"]) - float(by["relaxed grid rho=1"]["value"]))
     assert gaps["parameterisation"] == pytest.approx(float(by["relaxed spline rho=1"]["value"]) - float(by["relaxed grid rho=1"]["value"]))
     assert gaps["min-snap"] == pytest.approx(by["minsnap"]["paper_objective"] - by["pgd"]["paper_objective"])
 
 
-def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch):
+def _but_times(rows):
+    return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
+
+
+def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch, ocp_comparison_two_sets):
+    from conftest import OCP_COMPARISON_KW, copy_finished_sets
     from dragaware.errors import InputError
     from dragaware.experiments import ocp_comparison as exp
 
-    kw = {"seed": 5, "out": tmp_path, "rhos": (1.0,), "max_iter": 3, "progress": False}
-    first, _, _ = exp.run(n=1, **kw)
+    rows, _, _, done = ocp_comparison_two_sets
+    kw = {**OCP_COMPARISON_KW, "out": tmp_path}
+    copy_finished_sets(done, tmp_path, [0])  # a run stopped after set 0
     solved = []
     real = exp.compare_one
     monkeypatch.setattr(exp, "compare_one", lambda i, *a: solved.append(i) or real(i, *a))
     resumed, _, _ = exp.run(n=2, resume=True, **kw)
     assert solved == [1]
-    assert resumed[:10] == first  # set 0 read back as it was written, times included
-    fresh, _, _ = exp.run(n=2, **kw)
-    assert solved == [1, 0, 1] and len(fresh) == 20
-    strip = [{k: v for k, v in r.items() if k != "time_s"} for r in fresh]
-    assert strip == [{k: v for k, v in r.items() if k != "time_s"} for r in resumed]
+    assert resumed[:10] == rows[:10]  # set 0 read back as it was written, times included
+    assert _but_times(resumed) == _but_times(rows)  # set 1 as in a run in one go
+    again, _, _ = exp.run(n=1, **kw)  # without resume, the finished sets are solved again
+    assert solved == [1, 0] and _but_times(again) == _but_times(rows[:10])
     with pytest.raises(InputError, match="different comparison"):
         exp.run(n=2, resume=True, **{**kw, "max_iter": 4})
 
 
-def test_ocp_comparison_in_two_processes_equals_one_but_for_times(tmp_path):
+def test_ocp_comparison_in_two_processes_equals_one_but_for_times(tmp_path, ocp_comparison_two_sets):
+    from conftest import OCP_COMPARISON_KW
     from dragaware.experiments import ocp_comparison as exp
 
-    kw = {"n": 2, "seed": 5, "rhos": (1.0,), "max_iter": 3, "progress": False}
-    one, _, _ = exp.run(out=tmp_path / "one", **kw)
-    two, _, _ = exp.run(out=tmp_path / "two", workers=2, **kw)
-    strip = [{k: v for k, v in r.items() if k != "time_s"} for r in one]
-    assert [{k: v for k, v in r.items() if k != "time_s"} for r in two] == strip and len(two) == 20
+    two, _, _ = exp.run(n=2, out=tmp_path / "two", workers=2, **OCP_COMPARISON_KW)
+    assert _but_times(two) == _but_times(ocp_comparison_two_sets[0]) and len(two) == 20
 
 
 def test_relaxation_limit_experiment_runs(tmp_path):

@@ -17,7 +17,14 @@ def test_there_are_six_tutorials_in_order():
     assert [p.name[:3] for p in TUTORIALS] == ["01_", "02_", "03_", "04_", "05_", "06_"]
 
 
-@pytest.mark.parametrize("path", TUTORIALS, ids=[p.stem for p in TUTORIALS])
+# Tutorial 6 solves the full OCP and a dozen relaxations (about 2 minutes on 2 cores): it runs with
+# DRAGAWARE_SLOW=1 (`make test-slow`) and in every `make docs`, which executes all the tutorials; the
+# properties it shows are tested on a smaller problem in test_ocp.py.
+SLOW = {"06_relaxations"}
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW else p for p in TUTORIALS],
+                         ids=[p.stem for p in TUTORIALS])
 def test_tutorial_runs(path, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
     t0 = time.perf_counter()
