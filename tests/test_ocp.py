@@ -87,8 +87,13 @@ def test_relaxed_ocp_sweep(sweep, full):
 
 @pytest.fixture(scope="module")
 def grid_relaxations(full):
-    """The exact relaxation at three rho, each started from the full optimum with r = y(x)."""
-    return {rho: solve_relaxed(POINTS, YAW, rho, reference="grid", warm_start=full) for rho in (1e2, 1e4, 1e6)}
+    """The exact relaxation at rho = 1e6, 1e4, 1e2, the first started from the full optimum with
+    r = y(x), each next from the last (as experiments/relaxation_limit.py sweeps: 28.5 s on 2
+    cores, against 39.7 s with each started from the full optimum, to the same values within 3.4e-5)."""
+    out, last = {}, full
+    for rho in (1e6, 1e4, 1e2):
+        out[rho] = last = solve_relaxed(POINTS, YAW, rho, reference="grid", warm_start=last)
+    return out
 
 
 def test_grid_relaxation_is_below_the_full_ocp_and_tends_to_it(full, grid_relaxations):
