@@ -124,8 +124,9 @@ def test_l1_relaxation_is_exact_above_the_largest_multiplier(full):
 
 
 def test_spline_relaxation_is_above_the_grid_one(grid_relaxations):
-    # each started from the other's solution, at rho = 1e2: there the solve back to the grid takes
-    # 332 iterations (31 s on 2 cores), at 1e4 815 (70 s)
+    # each started from the other's solution, at rho = 1e2: measured side by side from the grid
+    # solutions started at the full optimum, the solve back to the grid took 332 iterations there
+    # (31 s on 2 cores, loaded) and 815 at 1e4 (70 s)
     grid = grid_relaxations[1e2]
     spl = solve_relaxed(POINTS, YAW, 1e2, reference="spline", warm_start=grid)
     assert spl.status["success"], spl.status
