@@ -47,6 +47,11 @@ def ocp_comparison_two_sets(tmp_path_factory):
     return rows, table, per_set, out
 
 
+def but_times(rows) -> list[dict]:
+    """OCP comparison rows without their ``time_s``, the one field that differs from run to run."""
+    return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
+
+
 def copy_finished_sets(src: Path, dst: Path, sets) -> None:
     """Copy an OCP comparison's finished set files (sets/set_NNNN.json) of ``sets`` from folder src to
     dst: dst then holds what a run stopped after those sets left behind."""

@@ -64,22 +64,19 @@ def test_cli_collect_through_cluster_and_unreachable_scheduler(cluster, tmp_path
 
 
 def test_ocp_comparison_through_cluster_equals_local_but_for_times(cluster, tmp_path, ocp_comparison_two_sets):
-    from conftest import OCP_COMPARISON_KW, copy_finished_sets
+    from conftest import OCP_COMPARISON_KW, but_times, copy_finished_sets
     from dragaware.experiments import ocp_comparison
 
     address, _ = cluster
     local = ocp_comparison_two_sets[0]  # the same comparison solved in this process
     remote, _, _ = ocp_comparison.run(n=2, out=tmp_path / "remote", scheduler=address, **OCP_COMPARISON_KW)
 
-    def strip(rows):
-        return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
-
-    assert strip(remote) == strip(local) and len(local) == 2 * 10
+    assert but_times(remote) == but_times(local) and len(local) == 2 * 10
     # a client restarted after one set: the cluster solves only the other, as a local resume would
     partial = tmp_path / "partial"
     copy_finished_sets(ocp_comparison_two_sets[3], partial, [0])
     resumed, _, _ = ocp_comparison.run(n=2, out=partial, scheduler=address, resume=True, **OCP_COMPARISON_KW)
-    assert resumed[:10] == local[:10] and strip(resumed) == strip(local)  # set 0 kept, times included
+    assert resumed[:10] == local[:10] and but_times(resumed) == but_times(local)  # set 0 kept, times included
 
 
 def test_learned_vs_exact_through_cluster_equals_local_but_for_times(cluster, tmp_path):

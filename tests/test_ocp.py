@@ -187,12 +187,8 @@ def test_ocp_comparison_experiment_runs(ocp_comparison_two_sets):
     assert gaps["min-snap"] == pytest.approx(by["minsnap"]["paper_objective"] - by["pgd"]["paper_objective"])
 
 
-def _but_times(rows):
-    return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
-
-
 def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch, ocp_comparison_two_sets):
-    from conftest import OCP_COMPARISON_KW, copy_finished_sets
+    from conftest import OCP_COMPARISON_KW, but_times, copy_finished_sets
     from dragaware.errors import InputError
     from dragaware.experiments import ocp_comparison as exp
 
@@ -205,19 +201,19 @@ def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch, 
     resumed, _, _ = exp.run(n=2, resume=True, **kw)
     assert solved == [1]
     assert resumed[:10] == rows[:10]  # set 0 read back as it was written, times included
-    assert _but_times(resumed) == _but_times(rows)  # set 1 as in a run in one go
+    assert but_times(resumed) == but_times(rows)  # set 1 as in a run in one go
     again, _, _ = exp.run(n=1, **kw)  # without resume, the finished sets are solved again
-    assert solved == [1, 0] and _but_times(again) == _but_times(rows[:10])
+    assert solved == [1, 0] and but_times(again) == but_times(rows[:10])
     with pytest.raises(InputError, match="different comparison"):
         exp.run(n=2, resume=True, **{**kw, "max_iter": 4})
 
 
 def test_ocp_comparison_in_two_processes_equals_one_but_for_times(tmp_path, ocp_comparison_two_sets):
-    from conftest import OCP_COMPARISON_KW
+    from conftest import OCP_COMPARISON_KW, but_times
     from dragaware.experiments import ocp_comparison as exp
 
     two, _, _ = exp.run(n=2, out=tmp_path / "two", workers=2, **OCP_COMPARISON_KW)
-    assert _but_times(two) == _but_times(ocp_comparison_two_sets[0]) and len(two) == 20
+    assert but_times(two) == but_times(ocp_comparison_two_sets[0]) and len(two) == 20
 
 
 def test_relaxation_limit_experiment_runs(tmp_path):
