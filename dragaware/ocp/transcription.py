@@ -105,10 +105,14 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
 # scaling the same sets took 112 to 283 iterations and 18 to 43 s, each at a lower objective, but set
 # 0 stopped with Error_In_Step_Computation, which the stricter pivoting removes (167 iterations).
 # A solve that still ends in a numerical error is run once more with MUMPS's defaults (MUMPS_DEFAULTS).
+# MUMPS's workspace is its estimate plus 100% rather than IPOPT's 1000%: allocated afresh at every
+# factorisation, the larger block is mmapped and its pages faulted in each time (comparison set 5's
+# coarse solve on 2 cores: 14.1 s, 1.9 s of it in the kernel, against 12.4 s; the same iterates, as
+# the workspace's size does not enter the arithmetic: benchmarks/ocp_memory.py).
 IPOPT_OPTIONS = {"tol": 1e-6, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-7,
                  "acceptable_dual_inf_tol": 1e-2, "acceptable_obj_change_tol": 1e-6, "acceptable_iter": 10,
                  "mu_strategy": "adaptive", "bound_relax_factor": 0.0,  # commands never leave their bounds
-                 "mumps_scaling": 0, "mumps_permuting_scaling": 0, "mumps_pivtol": 1e-4}
+                 "mumps_scaling": 0, "mumps_permuting_scaling": 0, "mumps_pivtol": 1e-4, "mumps_mem_percent": 100}
 MUMPS_DEFAULTS = {"mumps_scaling": 77, "mumps_permuting_scaling": 7, "mumps_pivtol": 1e-6}
 NUMERICAL_ERRORS = ("Error_In_Step_Computation", "Restoration_Failed", "Invalid_Number_Detected")
 
