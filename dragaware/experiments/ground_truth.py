@@ -115,7 +115,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=3000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="out/experiments/ground_truth")
-    ap.add_argument("--substeps", type=int, default=SUBSTEPS, help="RK4 sub-steps per grid interval (the OCPs' default: 2)")
+    ap.add_argument("--substeps", type=int, default=SUBSTEPS, help="RK4 sub-steps per grid interval (the OCPs' default: %(default)s)")
     args = ap.parse_args(argv)
     _, summary, table = run(args.n, args.seed, args.workers, args.out, substeps=args.substeps)
     print(table)
