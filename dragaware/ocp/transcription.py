@@ -107,8 +107,8 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
 # A solve that still ends in a numerical error is run once more with MUMPS's defaults (MUMPS_DEFAULTS).
 # MUMPS's workspace is its estimate plus 100% rather than IPOPT's 1000%: allocated afresh at every
 # factorisation, the larger block is mmapped and its pages faulted in each time (comparison set 5's
-# coarse solve on 2 cores: 14.1 s, 1.9 s of it in the kernel, against 12.4 s; the same iterates, as
-# the workspace's size does not enter the arithmetic: benchmarks/ocp_memory.py).
+# coarse solve on 2 cores: 14.1 s, 1.9 s of it in the kernel, against 12.9 s and 0.5 s; the same
+# iterates, as the workspace's size does not enter the arithmetic: benchmarks/ocp_memory.py).
 IPOPT_OPTIONS = {"tol": 1e-6, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-7,
                  "acceptable_dual_inf_tol": 1e-2, "acceptable_obj_change_tol": 1e-6, "acceptable_iter": 10,
                  "mu_strategy": "adaptive", "bound_relax_factor": 0.0,  # commands never leave their bounds
