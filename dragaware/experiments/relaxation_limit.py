@@ -13,7 +13,11 @@ the bundled example keyframes first), with one trajectory cost and one feasible 
 * the same with the l1 gap at rho = rho*/10, rho*/2, 2 rho*, 10 rho* (each from the full optimum,
   IPOPT started on its barrier path there: ``L1_IPOPT_OPTIONS``);
 * the paper's planning form, the reference a spline with A c = b: V_S(rho) at each whole decade of
-  the sweep, upwards, the first started from the grid solution at that rho.
+  the sweep, upwards, the first started from the grid solution at that rho; a solve that stops
+  unconverged (IPOPT's iteration limit) is solved once more from the grid solution at its rho, into
+  its row's ``retry``, and V_S there is the retry's where that converged (the chain is not changed:
+  the later solves started from the unconverged iterate). Kept sets without them get their retries
+  when resumed.
 
 Checked per set: V_G <= V_F (1 + 1e-6) (P1); V_G nondecreasing and the gap nonincreasing in rho,
 to solver tolerance, (V_F - V_G) / V_F at rho = 1e6 and the log-log slope of V_F - V_G against rho
@@ -51,32 +55,82 @@ L1_IPOPT_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "ac
 
 def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:
     """Every solve of one keyframe set (module doc); a pure function of its arguments."""
-    from dragaware.ocp.full import solve_full
     from dragaware.ocp.relaxed import solve_relaxed
 
-    first = solve_full(points, yaw, max_iter=max_iter)
-    full = solve_full(points, yaw, max_iter=max_iter, warm_start=first, ipopt_options=L1_IPOPT_OPTIONS)
+    first, full, solved = _grid_chain(points, yaw, rhos, max_iter)
     V_F = full.objective["value"]
     rho_star = float(max(full.extra["multipliers"]["tie_max"].values()))
-    grid, spl, last, solved = [], [], full, {}
-    for rho in sorted(rhos, reverse=True):
-        solved[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, max_iter=max_iter)
-        grid.append(_row(rho, last))
+    grid = [_row(rho, solved[rho]) for rho in sorted(rhos, reverse=True)]
     # the spline form from the smallest whole decade up, the first from the grid solution there, each
     # next from the last spline solution (from the grid solution at a large rho IPOPT settles in a
     # poorer local minimum: the spline cannot follow it)
-    last = None
+    spl, last = [], None
     for rho in sorted(r for r in rhos if float(np.log10(r)).is_integer()):
         last = solve_relaxed(points, yaw, rho, reference="spline", warm_start=last or solved[rho], max_iter=max_iter)
         spl.append(_row(rho, last))
     l1 = [_row(f * rho_star, solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full,
                                              max_iter=max_iter, ipopt_options=L1_IPOPT_OPTIONS)) for f in L1_FACTORS]
+    _retry_splines(points, yaw, spl, solved, max_iter)
     polish = {"value_before": first.objective["value"], "iterations": int(full.status["iterations"]),
               "time_s": float(full.status["solve_time_s"])}
     full_row = {"value": V_F, **_status(first), "success": bool(first.status["success"] and full.status["success"]),
                 "polish": polish}
     return {"set": i, "points": np.asarray(points).tolist(), "full": full_row, "rho_star": rho_star,
             "tie_max": full.extra["multipliers"]["tie_max"], "grid": grid[::-1], "spline": spl, "l1": l1}
+
+
+def _grid_chain(points, yaw, rhos, max_iter: int, down_to: float = 0.0):
+    """(first, full, {rho: solution}): the full OCP, polished (module doc), and the exact relaxation
+    from the largest rho down to ``down_to``, the first started from the full optimum, each next from
+    the last."""
+    from dragaware.ocp.full import solve_full
+    from dragaware.ocp.relaxed import solve_relaxed
+
+    first = solve_full(points, yaw, max_iter=max_iter)
+    full = solve_full(points, yaw, max_iter=max_iter, warm_start=first, ipopt_options=L1_IPOPT_OPTIONS)
+    solved, last = {}, full
+    for rho in sorted(rhos, reverse=True):
+        if rho < down_to:
+            break
+        solved[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, max_iter=max_iter)
+    return first, full, solved
+
+
+def _retry_splines(points, yaw, spline_rows: list, grid_solutions: dict, max_iter: int) -> None:
+    """Solve every spline row that stopped unconverged once more, from the grid solution at its rho
+    (the other start the two forms have), into the row's ``retry``. The chain is left as it was: the
+    later rows started from the unconverged iterate."""
+    from dragaware.ocp.relaxed import solve_relaxed
+
+    for row in spline_rows:
+        if not row["success"] and "retry" not in row:
+            s = solve_relaxed(points, yaw, row["rho"], reference="spline", warm_start=grid_solutions[row["rho"]],
+                              max_iter=max_iter)
+            row["retry"] = {**_row(row["rho"], s), "start": "the grid solution at this rho"}
+
+
+def needs_retry(result: dict) -> bool:
+    """Whether a set's result has an unconverged spline row without its retry (e.g. a result of a
+    version before the retries)."""
+    return any(not r["success"] and "retry" not in r for r in result["spline"])
+
+
+def retry_unconverged(i: int, points, yaw, result: dict, rhos=RHOS, max_iter: int = 3000) -> dict:
+    """``result`` with the retries of :func:`_retry_splines` added; the grid solutions they start
+    from are solved again (the same solves as :func:`limit_one`'s, down to the smallest such rho)."""
+    import copy
+
+    result = copy.deepcopy(result)
+    failed = [r["rho"] for r in result["spline"] if not r["success"] and "retry" not in r]
+    if failed:
+        _, _, solved = _grid_chain(points, yaw, rhos, max_iter, down_to=min(failed))
+        _retry_splines(points, yaw, result["spline"], solved, max_iter)
+    return result
+
+
+def spline_optima(result: dict) -> list:
+    """The spline rows with an unconverged one replaced by its retry where the retry converged."""
+    return [r["retry"] if not r["success"] and r.get("retry", {}).get("success") else r for r in result["spline"]]
 
 
 def _status(s) -> dict:
@@ -102,17 +156,20 @@ def checks(result: dict) -> dict:
     last = rhos >= rhos.max() / 10
     slope = float(np.polyfit(np.log10(rhos[last]), np.log10(np.maximum(V_F - vals[last], 1e-300)), 1)[0]) if last.sum() > 1 else None
     above = [r for r in result["l1"] if r["rho"] > result["rho_star"]]
+    spline = spline_optima(result)
     return {
         "set": result["set"], "V_F": V_F, "full_iterations": result["full"]["iterations"], "full_time_s": result["full"]["time_s"],
-        "all_converged": bool(result["full"]["success"] and all(r["success"] for k in ("grid", "spline", "l1") for r in result[k])),
+        "all_converged": bool(result["full"]["success"] and all(r["success"] for k in ("grid", "l1") for r in result[k])
+                              and all(r["success"] for r in spline)),
         "P1_max_VG_over_VF": float((vals / V_F).max()),
         "P2_VG_nondecreasing": bool(np.all(np.diff(vals) >= -TOLERANCE * V_F)),
         "P2_gap_nonincreasing": bool(np.all(np.diff(gaps) <= TOLERANCE * np.maximum(gaps[:-1], 1e-12) + 1e-9)),
         "P2_rel_gap_at_max_rho": float(rel[-1]), "P2_slope_last_decade": slope,
         "rho_star": result["rho_star"],
         "l1_rel_error_above_rho_star": float(max(abs(r["value"] - V_F) / V_F for r in above)) if above else None,
-        "P4_min_VS_over_VG": float(min(s["value"] / by_rho[s["rho"]] for s in result["spline"])) if result["spline"] else None,
-        "VS_over_VF_at_max_rho": float(result["spline"][-1]["value"] / V_F) if result["spline"] else None,
+        "P4_min_VS_over_VG": float(min(s["value"] / by_rho[s["rho"]] for s in spline)) if spline else None,
+        "VS_over_VF_at_max_rho": float(spline[-1]["value"] / V_F) if spline else None,
+        "spline_retries": sum("retry" in r for r in result["spline"]),
     }
 
 
@@ -157,6 +214,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
             else:
                 path.unlink()
     args = [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets) if i not in results]
+    retries = [(i, p, y, results[i], rhos, max_iter) for i, (p, y) in enumerate(sets) if i in results and needs_retry(results[i])]
 
     def write_summary():
         done = [results[i] for i in sorted(results)]
@@ -167,20 +225,23 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
                                         "checks": rows, "sets": done})
         return done, rows
 
-    def keep(i, r):
+    def keep(i, r, bar):
         results[i] = r
         write_json(out / "sets" / f"set_{i:04d}.json", {"settings": settings, "result": r})
         write_summary()
         bar.update()
 
-    with tqdm(total=len(sets), initial=len(results), desc="keyframe sets", unit="set", disable=not progress) as bar:
-        if workers > 1 and len(args) > 1:
-            with process_pool(min(workers, len(args))) as pool:
-                for i, r in pool_results_as_completed(pool, limit_one, args, [a[0] for a in args]):
-                    keep(i, r)
-        else:
-            for a in args:
-                keep(a[0], limit_one(*a))
+    # the kept sets' unconverged spline solves first (their retries, see _retry_splines), then the new sets
+    for fn, jobs, desc in ((retry_unconverged, retries, "spline retries"), (limit_one, args, "keyframe sets")):
+        initial = 0 if fn is retry_unconverged else len(results)
+        with tqdm(total=len(jobs) + initial, initial=initial, desc=desc, unit="set", disable=not progress or not jobs) as bar:
+            if workers > 1 and len(jobs) > 1:
+                with process_pool(min(workers, len(jobs))) as pool:
+                    for i, r in pool_results_as_completed(pool, fn, jobs, [a[0] for a in jobs]):
+                        keep(i, r, bar)
+            else:
+                for a in jobs:
+                    keep(a[0], fn(*a), bar)
     results, rows = write_summary()
     table = _table(rows)
     (out / "table.md").write_text(table)
@@ -216,15 +277,20 @@ def _figure(results, path, example: bool = True) -> None:
         rho = [g["rho"] for g in r["grid"]]
         label = "example keyframes" if example and r["set"] == 0 else f"set {r['set']}"
         ax0.loglog(rho, [g["value"] / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
-        ax0.loglog([s["rho"] for s in r["spline"]], [s["value"] / V_F for s in r["spline"]], "s--", color=col, ms=3, lw=0.8)
+        spline = spline_optima(r)
+        ax0.loglog([s["rho"] for s in spline], [s["value"] / V_F for s in spline], "s--", color=col, ms=3, lw=0.8)
         ax0.loglog([x["rho"] for x in r["l1"]], [x["value"] / V_F for x in r["l1"]], "^", color=col, ms=7, mfc="none")
         ax0.axvline(r["rho_star"], color=col, lw=0.6, ls=":")
         ax1.loglog(rho, [max(V_F - g["value"], 1e-12 * V_F) / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
+        failed = [x for k in ("grid", "spline", "l1") for x in r[k] if not x["success"]]
+        ax0.loglog([x["rho"] for x in failed], [x["value"] / V_F for x in failed], "x", color="red", ms=9, mew=1.5)
     ax0.axhline(1.0, color="k", lw=1.5, label="full OCP, V_F")
     ax0.plot([], [], "ko-", ms=3, label="grid reference, quadratic gap: V_G")
     ax0.plot([], [], "ks--", ms=3, lw=0.8, label="spline reference (A c = b): V_S")
     ax0.plot([], [], "k^", ms=7, mfc="none", label="grid reference, l1 gap")
     ax0.plot([], [], "k:", lw=0.6, label="rho*: the full OCP's largest multiplier")
+    if any(not x["success"] for r in results for k in ("grid", "spline", "l1") for x in r[k]):
+        ax0.plot([], [], "x", color="red", ms=9, mew=1.5, label="not converged: IPOPT's last iterate\n(V_S: its retry where that converged)")
     ax0.set(xlabel="rho (gap weight, per mm^2 s)", ylabel="optimal value / V_F", title="relaxed optima against the full OCP's")
     ax0.legend(fontsize=8, loc="upper left")
     rr = np.array([1e4, 1e6])
