@@ -102,17 +102,21 @@ def _retry_splines(points, yaw, spline_rows: list, grid_solutions: dict, max_ite
     later rows started from the unconverged iterate."""
     from dragaware.ocp.relaxed import solve_relaxed
 
-    for row in spline_rows:
-        if not row["success"] and "retry" not in row:
-            s = solve_relaxed(points, yaw, row["rho"], reference="spline", warm_start=grid_solutions[row["rho"]],
-                              max_iter=max_iter)
-            row["retry"] = {**_row(row["rho"], s), "start": "the grid solution at this rho"}
+    for row in _unretried(spline_rows):
+        s = solve_relaxed(points, yaw, row["rho"], reference="spline", warm_start=grid_solutions[row["rho"]],
+                          max_iter=max_iter)
+        row["retry"] = {**_row(row["rho"], s), "start": "the grid solution at this rho"}
+
+
+def _unretried(spline_rows: list) -> list:
+    """The unconverged spline rows without their retry."""
+    return [r for r in spline_rows if not r["success"] and "retry" not in r]
 
 
 def needs_retry(result: dict) -> bool:
     """Whether a set's result has an unconverged spline row without its retry (e.g. a result of a
     version before the retries)."""
-    return any(not r["success"] and "retry" not in r for r in result["spline"])
+    return bool(_unretried(result["spline"]))
 
 
 def retry_unconverged(i: int, points, yaw, result: dict, rhos=RHOS, max_iter: int = 3000) -> dict:
@@ -121,9 +125,9 @@ def retry_unconverged(i: int, points, yaw, result: dict, rhos=RHOS, max_iter: in
     import copy
 
     result = copy.deepcopy(result)
-    failed = [r["rho"] for r in result["spline"] if not r["success"] and "retry" not in r]
+    failed = _unretried(result["spline"])
     if failed:
-        _, _, solved = _grid_chain(points, yaw, rhos, max_iter, down_to=min(failed))
+        _, _, solved = _grid_chain(points, yaw, rhos, max_iter, down_to=min(r["rho"] for r in failed))
         _retry_splines(points, yaw, result["spline"], solved, max_iter)
     return result
 
@@ -232,8 +236,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
         bar.update()
 
     # the kept sets' unconverged spline solves first (their retries, see _retry_splines), then the new sets
-    for fn, jobs, desc in ((retry_unconverged, retries, "spline retries"), (limit_one, args, "keyframe sets")):
-        initial = 0 if fn is retry_unconverged else len(results)
+    for fn, jobs, desc, initial in ((retry_unconverged, retries, "spline retries", 0),
+                                    (limit_one, args, "keyframe sets", len(results))):
         with tqdm(total=len(jobs) + initial, initial=initial, desc=desc, unit="set", disable=not progress or not jobs) as bar:
             if workers > 1 and len(jobs) > 1:
                 with process_pool(min(workers, len(jobs))) as pool:
@@ -272,6 +276,7 @@ def _figure(results, path, example: bool = True) -> None:
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8))
     colors = plt.cm.viridis(np.linspace(0, 0.9, len(results)))
+    any_failed = False
     for r, col in zip(results, colors):
         V_F = r["full"]["value"]
         rho = [g["rho"] for g in r["grid"]]
@@ -284,12 +289,13 @@ def _figure(results, path, example: bool = True) -> None:
         ax1.loglog(rho, [max(V_F - g["value"], 1e-12 * V_F) / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
         failed = [x for k in ("grid", "spline", "l1") for x in r[k] if not x["success"]]
         ax0.loglog([x["rho"] for x in failed], [x["value"] / V_F for x in failed], "x", color="red", ms=9, mew=1.5)
+        any_failed = any_failed or bool(failed)
     ax0.axhline(1.0, color="k", lw=1.5, label="full OCP, V_F")
     ax0.plot([], [], "ko-", ms=3, label="grid reference, quadratic gap: V_G")
     ax0.plot([], [], "ks--", ms=3, lw=0.8, label="spline reference (A c = b): V_S")
     ax0.plot([], [], "k^", ms=7, mfc="none", label="grid reference, l1 gap")
     ax0.plot([], [], "k:", lw=0.6, label="rho*: the full OCP's largest multiplier")
-    if any(not x["success"] for r in results for k in ("grid", "spline", "l1") for x in r[k]):
+    if any_failed:
         ax0.plot([], [], "x", color="red", ms=9, mew=1.5, label="not converged: IPOPT's last iterate\n(V_S: its retry where that converged)")
     ax0.set(xlabel="rho (gap weight, per mm^2 s)", ylabel="optimal value / V_F", title="relaxed optima against the full OCP's")
     ax0.legend(fontsize=8, loc="upper left")
