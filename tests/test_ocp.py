@@ -18,6 +18,11 @@ POINTS = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.3], [1.5, 0.8, 0.3]])  # 1 m ap
 YAW = np.zeros(3)
 
 
+# from an optimum: start on the barrier path near its end, the iterate where it is, and solve to 1e-9
+POLISH = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "bound_push": 1e-10, "bound_frac": 1e-10,
+          "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
+
+
 @pytest.fixture(scope="module")
 def full():
     return solve_full(POINTS, YAW)
@@ -108,6 +113,22 @@ def test_grid_relaxation_is_below_the_full_ocp_and_tends_to_it(full, grid_relaxa
     assert values == sorted(values) and gaps == sorted(gaps, reverse=True), (values, gaps)  # P2
     assert (V_F - values[-1]) / V_F <= 1e-3  # rho = 1e6
     assert values[0] < 0.5 * V_F  # and the relaxation is not trivially tight
+
+
+def test_tie_multipliers_are_per_unscaled_row(full, monkeypatch):
+    # the tie's acceleration rows are weighted (layered.TIE_SCALE); solved again from the optimum
+    # with every row at weight 1, the reported multipliers must be the same numbers
+    from dragaware.ocp import layered
+
+    assert layered.TIE_SCALE["a"] != 1
+    scaled = solve_full(POINTS, YAW, warm_start=full, ipopt_options=POLISH)
+    monkeypatch.setattr(layered, "TIE_SCALE", {})
+    unscaled = solve_full(POINTS, YAW, warm_start=scaled, ipopt_options=POLISH)
+    assert scaled.status["success"] and unscaled.status["success"], (scaled.status, unscaled.status)
+    assert abs(unscaled.objective["value"] - scaled.objective["value"]) <= 1e-8 * scaled.objective["value"]
+    for name, sl in layered.COMPONENTS.items():
+        a, b = scaled.extra["multipliers"]["tie"][sl], unscaled.extra["multipliers"]["tie"][sl]
+        assert np.abs(a - b).max() <= 1e-3 * np.abs(b).max(), name
 
 
 def test_l1_relaxation_is_exact_above_the_largest_multiplier(full):

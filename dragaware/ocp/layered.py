@@ -60,14 +60,28 @@ from .transcription import SUBSTEPS, THREADS, multiple_shooting, solve_with_ipop
 DEGREE = 7
 # Asked for more RK4 sub-steps than the simulator's 2 (3 meet RotorPy to 3e-5 m/s, 2 to 1.5e-4) and
 # given no warm start, a solve first runs at 2 and starts from that solution: on the example
-# keyframes 217 iterations (31 s) at 2, then 21 (3.5 s) at 3, where 3 sub-steps from the guess
-# took 329 iterations.
+# keyframes 241 iterations at 2, then 16 at 3 (FINE_STAGE_OPTIONS).
 COARSE_SUBSTEPS = 2
+# The fine solve starts at the coarse optimum, so it starts IPOPT's barrier parameter at the end of
+# its path (mu = 1e-10, the iterate on its bounds) instead of at the default mu = 0.1, which moved the
+# iterate back into the interior and re-solved the problem: comparison set 1, 226 iterations at 3
+# sub-steps after 73 at 2; so started, 12, and the example keyframes 16 against 55, each within
+# 7.9e-7 of its optimum polished to tol 1e-9. (At mu = 1e-6 the solve stopped 7.7e-6 to 2.3e-5 above
+# it: the barrier's own bias.)
+FINE_STAGE_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-10, "bound_push": 1e-10, "bound_frac": 1e-10,
+                      "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
 COMPONENTS = {"p": slice(0, 3), "v": slice(3, 6), "a": slice(6, 9), "yaw": slice(9, 10)}
 GAP_WEIGHT = 1e6  # per m^2, (m/s)^2, (m/s^2)^2, rad^2: the gap in milli-units
 REFERENCES = ("grid", "spline")
 PENALTIES = ("quadratic", "l1")
 YAW_ROW = 9
+# The tie r = y(x) of the lifted full OCP weighs its acceleration rows by 0.1: y's acceleration moves
+# 27.4 m/s^2 per unit of the scaled rotor speeds, its position and velocity rows by O(1) per unit of
+# their variables, and rows that much steeper stalled IPOPT (comparison set 4: 347 of its 364
+# iterations in the 2-sub-step stage; so weighted, with the other settings here, 168; over the
+# example keyframes and sets 0 to 9 at most 257 and 1,616 in all against 364 and 1,852). The
+# constraint's zero set is the same; its multipliers are reported per unscaled row.
+TIE_SCALE = {"a": 0.1}
 
 
 def time_weights(grid: KeyframeGrid) -> np.ndarray:
@@ -107,6 +121,14 @@ def constrain_to_feasible_set(opti, grid: KeyframeGrid, R, points) -> dict:
     return cons
 
 
+def tie_scale(N: int) -> np.ndarray:
+    """The rows' weights (10, N+1) of the lifted full OCP's tie, ``TIE_SCALE`` per component."""
+    scale = np.ones((10, N + 1))
+    for name, weight in TIE_SCALE.items():
+        scale[COMPONENTS[name]] = weight
+    return scale
+
+
 def tie_mask(N: int) -> np.ndarray:
     """Entries of r = y(x) that the lifted full OCP constrains (10, N+1): all but p, v, a at t_0."""
     mask = np.ones((10, N + 1), bool)
@@ -126,7 +148,8 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
     warm_start: a solution of the same keyframes to start from (its states, commands and
     reference; a spline reference's coefficients are fitted to it where it has none); else
     ``guess`` (.guess), its flown spline as the reference (with ``substeps`` above
-    ``COARSE_SUBSTEPS``, through a first solve at ``COARSE_SUBSTEPS``; ``status["coarse"]``, and
+    ``COARSE_SUBSTEPS``, through a first solve at ``COARSE_SUBSTEPS``, the second started at the end of
+    IPOPT's barrier path, ``FINE_STAGE_OPTIONS``; ``status["coarse"]``, and
     ``iterations`` and ``solve_time_s`` count both). Non-convergence is reported in ``status``,
     never raised. ``ipopt_options`` override :data:`.transcription.IPOPT_OPTIONS` (e.g. a tighter
     ``tol``), in the coarse solve too. ``objective``: the paper's objective of the states (``objective``, with its parts),
@@ -177,7 +200,7 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
     W = ca.DM(np.tile(omega, (10, 1)))
     S = None
     if kind == "full":
-        cons["tie"] = ca.vec(D)[np.flatnonzero(tie_mask(N).ravel(order="F"))] == 0
+        cons["tie"] = ca.vec(ca.DM(tie_scale(N)) * D)[np.flatnonzero(tie_mask(N).ravel(order="F"))] == 0
         opti.subject_to(cons["tie"])
         J = cost["snap"] + cost["yaw_rate"] + effort
     elif penalty == "quadratic":
@@ -200,7 +223,8 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         # started on the barrier path at mu = 1e-6, leave it: comparison set 5, 4.8e-6 above V_F.)
         opti.set_initial(S, np.abs(D0))
     scale = max(float(opti.value(J, opti.initial())), 1.0)
-    sol, status = solve_with_ipopt(tr, J, scale, max_iter, verbose, ipopt_options)
+    options = ipopt_options if coarse is None else dict(FINE_STAGE_OPTIONS, **(ipopt_options or {}))
+    sol, status = solve_with_ipopt(tr, J, scale, max_iter, verbose, options)
     X, U = tr.values(sol)
     R_opt = np.asarray(sol.value(R)).reshape(10, N + 1)
     D_opt = np.asarray(sol.value(D)).reshape(10, N + 1)
@@ -312,7 +336,8 @@ def _multipliers(opti, sol, cons: dict, scale: float, omega: np.ndarray) -> dict
     out = {"keyframes": lam["keyframes"], "rest": lam["rest"]}
     if "tie" in lam:
         flat = np.zeros(10 * (N + 1))
-        flat[np.flatnonzero(tie_mask(N).ravel(order="F"))] = lam["tie"].ravel()
+        entries = np.flatnonzero(tie_mask(N).ravel(order="F"))
+        flat[entries] = lam["tie"].ravel() * tie_scale(N).ravel(order="F")[entries]  # per unscaled row
         tie = flat.reshape((10, N + 1), order="F") / (omega[None, :] * np.sqrt(GAP_WEIGHT))
         out["tie"] = tie
         out["tie_max"] = {name: float(np.abs(tie[sl]).max()) for name, sl in COMPONENTS.items()}
