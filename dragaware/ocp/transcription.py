@@ -110,8 +110,9 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
 # coarse solve on 2 cores: 14.1 s, 1.9 s of it in the kernel, against 12.9 s and 0.5 s; the same
 # iterates, as the workspace's size does not enter the arithmetic: benchmarks/ocp_memory.py).
 # MUMPS orders the KKT matrix by approximate minimum fill (AMF) rather than its automatic choice
-# (METIS here): set 5's coarse solve, 116 iterations in 14.7 s against 118 in 18.6 s, the linear
-# solves 6.3 against 9.8 s (one process each, quiet).
+# (whose iterates PORD and METIS, options 4 and 5, both reproduce bit for bit): set 5's coarse solve,
+# 116 iterations in 14.7 s against 118 in 18.6 s, the linear solves 6.3 against 9.8 s (one process
+# each, quiet; AMD 16.7 s, QAMD 18.4 s).
 IPOPT_OPTIONS = {"tol": 1e-6, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-7,
                  "acceptable_dual_inf_tol": 1e-2, "acceptable_obj_change_tol": 1e-6, "acceptable_iter": 10,
                  "mu_strategy": "adaptive", "bound_relax_factor": 0.0,  # commands never leave their bounds
