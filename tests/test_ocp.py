@@ -18,11 +18,6 @@ POINTS = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.3], [1.5, 0.8, 0.3]])  # 1 m ap
 YAW = np.zeros(3)
 
 
-# from an optimum: start on the barrier path near its end, the iterate where it is, and solve to 1e-9
-POLISH = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "bound_push": 1e-10, "bound_frac": 1e-10,
-          "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
-
-
 @pytest.fixture(scope="module")
 def full():
     return solve_full(POINTS, YAW)
@@ -118,6 +113,7 @@ def test_grid_relaxation_is_below_the_full_ocp_and_tends_to_it(full, grid_relaxa
 def test_tie_multipliers_are_per_unscaled_row(full, monkeypatch):
     # the tie's acceleration rows are weighted (layered.TIE_SCALE); solved again from the optimum
     # with every row at weight 1, the reported multipliers must be the same numbers
+    from dragaware.experiments.relaxation_limit import L1_IPOPT_OPTIONS as POLISH  # from an optimum, to tol 1e-9
     from dragaware.ocp import layered
 
     assert layered.TIE_SCALE["a"] != 1
