@@ -96,9 +96,9 @@ for f, s in l1.items():
 # The paper's planning form: the reference is a spline through the keyframes (min-snap's
 # constraints A c = b, its time allocation), scored by the same C_h and gap, at rho = 1e4 from the
 # default guess (the SE(3) loop flying the exact planner's spline), then at 1e6 from that solution.
-# (From the grid solution at 1e4 IPOPT took 520 iterations, against 157 from the guess, and
-# stopped in a poorer local optimum, V_S / V_F = 2,810 against 2,550; from the full optimum it
-# reached 8,880: a spline cannot follow a grid trajectory.)
+# (From the grid solution at 1e4 IPOPT took 385 iterations, against 123 from the guess, and
+# stopped in a poorer local optimum, V_S / V_F = 2,635 against 2,553; from the full optimum it
+# reached 8,876: a spline cannot follow a grid trajectory.)
 
 # %%
 spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", substeps=SUBSTEPS)}
