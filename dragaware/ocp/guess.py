@@ -3,8 +3,9 @@
 * ``exact`` (default): as ``closed-loop``, flying the exact planner's plan
   (:mod:`dragaware.planners.exact`, its defaults: the paper's Crazyflie and the closed loop's own
   cost) in place of min-snap. That flight tracks its reference far better than min-snap's where
-  the rotors saturate, so it starts IPOPT much nearer the optimum: on the example keyframes 217
-  iterations in place of 707, at a lower optimum (12,436 against 12,487).
+  the rotors saturate, so it starts IPOPT much nearer the optimum: on the example keyframes 257
+  iterations in place of 597, at a lower optimum (12,405.3 against 12,454.7; ``plain``: 512
+  iterations, 12,398.7).
 * ``closed-loop``: the SE(3) controller flying the min-snap reference (noiseless, the
   OCP's integrator, one controller update per interval): the flown states, and the rotor commands
   as the motors accept them (clipped to their range). Dynamically consistent, so IPOPT starts with
