@@ -29,6 +29,20 @@ def _finite_float(text: str) -> float:
     return v
 
 
+MAX_SEED = 2**63 - 1
+
+
+def _seed(text: str) -> int:
+    """--seed: an integer from 0 to MAX_SEED."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= n <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be from 0 to 2**63 - 1, got {n}")
+    return n
+
+
 def _workers(text: str) -> int:
     """--workers: an integer from 1 to MAX_WORKERS."""
     try:
@@ -76,13 +90,13 @@ def _build_parser() -> argparse.ArgumentParser:
     si.add_argument("--controller", choices=CONTROLLERS, default="se3")
     si.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
     si.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
-    si.add_argument("--seed", type=int, default=0)
+    si.add_argument("--seed", type=_seed, default=0)
     si.add_argument("--out", required=True, help="LOG.csv to write")
     si.add_argument("--summary", default=None, help="SUMMARY.json to write")
 
     co = sub.add_parser("collect", help="Monte Carlo dataset of (coefficients, tracking-cost labels); resumable")
     co.add_argument("--n", type=int, required=True, help="number of flights")
-    co.add_argument("--seed", type=int, default=0)
+    co.add_argument("--seed", type=_seed, default=0)
     co.add_argument("--out", required=True, help="dataset folder")
     co.add_argument("--rho-bar", default="0,0.1,0.5,1", help="comma-separated effort weights to label")
     co.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
@@ -103,7 +117,7 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("dataset", help="dataset folder (from dragaware collect)")
     tr.add_argument("--rho-bar", type=_finite_float, required=True, help="which label to fit")
     tr.add_argument("--epochs", type=int, default=None, help="default: 1000 (paper), 100 (planner-aware)")
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--seed", type=_seed, default=0)
     tr.add_argument("--hidden", default=None, help="hidden layer sizes, comma-separated (default: 100,100,20 (paper), 256,256,64 (planner-aware))")
     tr.add_argument("--gradient-weight", type=_finite_float, default=None,
                     help="weight of the null-space gradient fit (default: 0 (paper), 1 (planner-aware); needs a dataset collected with --gradients)")
@@ -220,11 +234,6 @@ def _collect(args) -> None:
 
 
 def _train(args) -> None:
-    import os
-    import shutil
-    import tempfile
-    from pathlib import Path
-
     from . import io
     from .learned.dataset import Dataset
     from .learned.training import PLANNER_AWARE_TRAINING, TrainConfig, train
@@ -239,26 +248,11 @@ def _train(args) -> None:
         if getattr(args, name) is not None:
             recipe[name] = getattr(args, name)
     config = TrainConfig(activation=args.activation, seed=args.seed, **recipe)
-    if not args.out:
-        raise InputError("the model folder name is empty")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"model folder {str(out)!r} exists and is not a folder")
-    if out.exists() and any(out.iterdir()):
-        raise InputError(f"model folder {str(out)!r} exists and is not empty")
-    parent = io.writable_folder(out.parent)
+    out = io.check_output_folder(args.out)
     data = Dataset(args.dataset)
-    io.make_folder(parent)  # the inputs are good: the folders the model goes in may be made
-    for stale in parent.glob(f".{out.name}.*"):  # what a killed train into this folder left
-        if stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
-    with tempfile.TemporaryDirectory(dir=parent, prefix=f".{out.name}.") as tmp:
-        model = train(data, args.rho_bar, config, progress=not args.quiet, loss_plot=os.path.join(tmp, "loss.png"))
+    with io.writing_folder(out) as tmp:  # the inputs are good: the folders the model goes in may be made
+        model = train(data, args.rho_bar, config, progress=not args.quiet, loss_plot=str(tmp / "loss.png"))
         model.save(tmp)
-        if out.exists():
-            out.rmdir()
-        shutil.move(tmp, out)
-        os.makedirs(tmp)  # let TemporaryDirectory clean up the name it made
     m = model.meta["metrics"]
     print(f"rho_bar {args.rho_bar:g}: validation R^2 of log cost {m['validation_r2_log_cost']:.3f}, "
           f"RMSE {m['validation_rmse_log_cost']:.3f}, {model.meta['training']['seconds']:.0f} s -> {out}")
@@ -267,6 +261,7 @@ def _train(args) -> None:
 def _ocp(args) -> None:
     from . import io
 
+    io.check_output(args.out, [args.keyframes])  # refuse a bad target before the solve
     kf = io.read_keyframes(args.keyframes)
     v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
     if args.max_iter < 1:
@@ -288,7 +283,7 @@ def _ocp(args) -> None:
         from .ocp.full import solve_full
 
         solution = solve_full(kf.points, kf.yaw, **common)
-    solution.save(args.out)
+    solution.save(args.out, inputs=[args.keyframes])
     st = solution.status
     verdict = "converged" if st["success"] else f"NOT converged ({st['message']})"
     obj = solution.objective

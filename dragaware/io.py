@@ -11,9 +11,13 @@ Reads validate and raise :class:`~dragaware.errors.InputError`.
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import io as _io
 import json
 import os
+import secrets
+import shutil
 import stat
 import tempfile
 import threading
@@ -135,6 +139,75 @@ def write_files(outputs, inputs=()) -> list[Path]:
             if os.path.exists(tmp):
                 os.unlink(tmp)
     return targets
+
+
+FOLDER_TEMP_TAG = ".dragaware-partial-"  # in the name of a folder being written: no user file has it
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):  # another user's process, or no such pid
+        return True
+    return True
+
+
+def check_output_folder(out) -> Path:
+    """``out`` as a Path if a folder can be written there by :func:`writing_folder`: absent or an
+    empty folder (not a symbolic link), with a name short enough for its temporary; else one InputError."""
+    text = os.fspath(out)
+    if not text:
+        raise InputError("the output folder name is empty")
+    out = Path(text)
+    if out.name in ("", ".", ".."):
+        raise InputError(f"output folder {text!r} must name a new folder")
+    if len(os.fsencode(out.name)) + len(FOLDER_TEMP_TAG) + 40 > NAME_MAX:
+        raise InputError(f"output folder name {out.name[:40]!r}... is too long "
+                         f"(at most {NAME_MAX - len(FOLDER_TEMP_TAG) - 40} bytes)")
+    if out.is_symlink():
+        raise InputError(f"output folder {text!r} is a symbolic link; give the folder itself")
+    if os.path.lexists(out) and not out.is_dir():
+        raise InputError(f"output folder {text!r} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        raise InputError(f"output folder {text!r} exists and is not empty")
+    writable_folder(out.parent)
+    return out
+
+
+@contextlib.contextmanager
+def writing_folder(out):
+    """Write a folder whole or not at all: yields a temporary folder beside ``out`` (checked by
+    :func:`check_output_folder`), named ``.NAME.dragaware-partial-PID-RANDOM`` so that no user file
+    matches it, which becomes ``out`` by one rename when the block ends without an error (mode 0777
+    less the umask) and is removed when it fails. Temporaries of processes that are gone (killed
+    mid-write) are removed first; those of running processes are left alone."""
+    out = check_output_folder(out)
+    make_folder(out.parent)
+    stem = f".{out.name}{FOLDER_TEMP_TAG}"
+    for stale in out.parent.glob(glob.escape(stem) + "*"):  # a name like a[1] matches itself only
+        pid = stale.name[len(stem):].split("-")[0]
+        if pid.isascii() and pid.isdigit() and stale.is_dir() and not stale.is_symlink() and not _process_alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
+    tmp = out.parent / f"{stem}{os.getpid()}-{secrets.token_hex(6)}"
+    try:
+        tmp.mkdir(mode=0o700)
+    except OSError as exc:
+        raise InputError(f"cannot make a folder in {str(out.parent)!r}: {exc.strerror or exc}") from None
+    try:
+        yield tmp
+        os.chmod(tmp, 0o777 & ~_umask())
+        try:
+            os.rename(tmp, out)  # over an absent or empty folder only: atomic
+        except OSError as exc:
+            if os.path.lexists(out):
+                raise InputError(f"output folder {str(out)!r} was written by another process meanwhile; "
+                                 "this result is discarded") from None
+            raise InputError(f"cannot write output folder {str(out)!r}: {exc.strerror or exc}") from None
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def save_figure(fig, path, **savefig_kwargs) -> Path:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 GRAVITY = 9.81  # m/s^2, as RotorPy and the paper use
 
 
@@ -150,10 +152,12 @@ def get_vehicle(name: str | Vehicle) -> Vehicle:
     """A preset by name (``crazyflie-paper``, ``hummingbird``), or the vehicle itself."""
     if isinstance(name, Vehicle):
         return name
+    if not isinstance(name, str):
+        raise InputError(f"vehicle must be a preset name or a Vehicle, got {type(name).__name__}")
     try:
         return PRESETS[name]
     except KeyError:
-        raise ValueError(f"unknown vehicle {name!r}; presets: {', '.join(PRESETS)}") from None
+        raise InputError(f"unknown vehicle {name!r}; presets: {', '.join(PRESETS)}") from None
 
 
 __all__ = ["Vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "PRESETS", "get_vehicle", "GRAVITY"]

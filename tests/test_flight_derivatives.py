@@ -127,4 +127,24 @@ def test_flight_derivatives_refuse_mismatched_shapes():
     with pytest.raises(ValueError, match="coefficients"):
         flight_gradients(PAPER_CLOSED_LOOP)(prob.c0[:, :-8], prob.durations)
     with pytest.raises(ValueError, match="directions"):
-        flight_sensitivities(PAPER_CLOSED_LOOP)(prob.c0, prob.durations, np.zeros((2, 96, 17)))
+        flight_sensitivities(PAPER_CLOSED_LOOP)(prob.c0, prob.durations, np.zeros((2, 95, 17)))
+
+
+def test_more_directions_than_one_pass_carries_give_the_same_derivatives():
+    """Five keyframes: 24 free directions, more than one pass's 16. The passes' gradient equals the
+    adjoint's projected onto them, and the Gauss-Newton matrix the one-pass blocks it is made of."""
+    pts = np.array([[[0, 0, 1], [1.5, 0.5, 1.2], [2.5, -0.5, 1.0], [3.5, 0.5, 1.5], [4.5, 1.5, 1.2]]], float)
+    prob = pl.planning_problem(pts, np.zeros((1, 5)), spline.time_allocation(pts, 2.0))
+    C, N = _perturbed(prob, 0.05)[:1], prob.N
+    assert N.shape[2] == 24
+    sens = flight_sensitivities(PAPER_CLOSED_LOOP)
+    whole = sens(C, prob.durations, N, 0.1)
+    adjoint = flight_gradients(PAPER_CLOSED_LOOP)(C, prob.durations, 0.1)
+    np.testing.assert_allclose(whole.gradient[0], N[0].T @ adjoint.gradient[0], rtol=1e-9,
+                               atol=1e-9 * np.abs(whole.gradient).max())
+    assert whole.value[0] == pytest.approx(adjoint.value[0], rel=1e-13)
+    for cols in (np.arange(16), np.arange(8, 24), np.r_[0:8, 16:24]):
+        one = sens(C, prob.durations, N[:, :, cols], 0.1)
+        np.testing.assert_allclose(whole.gauss_newton[0][np.ix_(cols, cols)], one.gauss_newton[0], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(whole.gauss_newton, np.swapaxes(whole.gauss_newton, 1, 2))
+    assert np.linalg.eigvalsh(whole.gauss_newton[0]).min() > -1e-9 * np.abs(whole.gauss_newton).max()

@@ -4,6 +4,7 @@ drag-compensated variant. The strings ``"se3"`` and ``"se3-drag"`` are shorthand
 
 from __future__ import annotations
 
+from ..errors import InputError
 from .base import N_REF, Controller, controller_function, describe
 from .se3 import PAPER_GAINS, SE3, SE3Drag, SE3Gains
 
@@ -17,10 +18,10 @@ def get_controller(controller: "Controller | str") -> Controller:
         try:
             return SHORTHANDS[controller]()
         except KeyError:
-            raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(SHORTHANDS)} "
+            raise InputError(f"unknown controller {controller!r}; use one of {', '.join(SHORTHANDS)} "
                              "or a Controller object") from None
     if not isinstance(controller, Controller):
-        raise ValueError(f"{controller!r} is not a controller (it needs name, parameters() and command())")
+        raise InputError(f"{type(controller).__name__} object is not a controller (it needs name, parameters() and command())")
     return controller
 
 

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics import ETA, Q, V, W, P, norm_with_zero_derivative_at_zero
+from ..errors import InputError, finite_real
 from ..geometry import hopf_tilt, hopf_yaw, quat_to_rotmat, rotz, vee
 from ..vehicle import Vehicle
 
@@ -41,13 +42,14 @@ class SE3Gains:
     kd_att: float = 46.64
 
     def __post_init__(self):
+        """Every gain a finite positive real number (a NaN gain would fly a non-finite loop)."""
         for name in ("kp_pos", "kd_pos"):
-            value = tuple(float(v) for v in getattr(self, name))
-            if len(value) != 3:
-                raise ValueError(f"{name} needs 3 gains (x, y, z)")
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "kp_att", float(self.kp_att))
-        object.__setattr__(self, "kd_att", float(self.kd_att))
+            given = getattr(self, name)
+            if isinstance(given, (str, bytes)) or not hasattr(given, "__len__") or len(given) != 3:
+                raise InputError(f"{name} needs 3 gains (x, y, z)")
+            object.__setattr__(self, name, tuple(finite_real(v, f"{name} gain", positive=True) for v in given))
+        for name in ("kp_att", "kd_att"):
+            object.__setattr__(self, name, finite_real(getattr(self, name), name, positive=True))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -63,6 +65,10 @@ class SE3:
     gains: SE3Gains = field(default_factory=SE3Gains)
     name = "se3"
     drag_compensation = False
+
+    def __post_init__(self):
+        if not isinstance(self.gains, SE3Gains):
+            raise InputError(f"gains must be an SE3Gains, got {type(self.gains).__name__}")
 
     def parameters(self) -> dict:
         return {"gains": self.gains.to_dict()}

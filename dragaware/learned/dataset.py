@@ -21,6 +21,7 @@ import io as _io
 import json
 import os
 import socket
+import stat
 import time
 from pathlib import Path
 
@@ -104,8 +105,15 @@ def exclusive(folder: Path):
     import fcntl
 
     path = Path(folder) / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:  # never through a symbolic link (a planted link would have its target truncated)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        raise InputError(f"cannot open the collect lock {str(path)!r} ({exc.strerror or exc}); "
+                         "it must be a regular file or absent") from None
     try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_nlink != 1:  # a hard link: another file's bytes
+            raise InputError(f"the collect lock {str(path)!r} is not a regular file of its own; remove it or use another folder")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -124,7 +132,7 @@ def exclusive(folder: Path):
 def remove_stale_temporaries(folder: Path) -> None:
     """Remove what an interrupted run left half-written: shard and manifest temporaries (a kill
     while the manifest is rewritten leaves ``.manifest.json.*.tmp``)."""
-    for pattern in (".shard_*.tmp", f".{MANIFEST}.*.tmp"):
+    for pattern in (".shard_*.npy.*.tmp", f".{MANIFEST}.*.tmp"):
         for tmp in Path(folder).glob(pattern):
             tmp.unlink(missing_ok=True)
 

@@ -69,5 +69,6 @@ class OCPSolution:
                 out["multipliers"]["tie_max"] = mult["tie_max"]
         return out
 
-    def save(self, path) -> None:
-        io.write_json(path, self.to_dict())
+    def save(self, path, inputs=()) -> None:
+        """Write OCP.json to ``path`` (refused where it is one of ``inputs``, see :func:`dragaware.io.check_output`)."""
+        io.write_json(path, self.to_dict(), inputs)

@@ -37,7 +37,7 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
       const double* tau_b = local_time + b * k_max;
       const double* coef_b = coef + b * m * n_coef;
       double* gc = grad_coef + b * m * n_coef;
-      double cost = 0.0, pos = 0.0, last_cost = 0.0, last_pos = 0.0;
+      double cost = 0.0, pos = 0.0, last_cost = UNFLOWN_SAMPLE_COST, last_pos = UNFLOWN_SAMPLE_COST;
       long long flown = 0, k_end = n_total[b], last_counted = -1, extra = 0;
       crashed[b] = 0;
       memcpy(xs, x0 + b * N_STATE, sizeof(double) * N_STATE);
@@ -47,9 +47,8 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
         res[0] = xs + (k + 1) * N_STATE; res[1] = smp;
         counted[k] = 0;
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
-        int finite_x = all_finite(x, N_STATE);
-        int unsafe = !finite_x || beyond_limits(x, speed_limit, rate_limit);
-        if (finite_x && all_finite(smp, N_SAMPLE)) {
+        int unsafe = unsafe_sample(x, smp, N_SAMPLE, speed_limit, rate_limit);
+        if (all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE)) {
           last_cost = smp[IDX_TRACKING] + rho * smp[IDX_EFFORT];
           cost += last_cost;
           last_pos = smp[IDX_POSITION_ERROR];

@@ -42,7 +42,7 @@ def default_threads() -> int:
     (its affinity mask, which taskset and container limits narrow), read at every call."""
     given = os.environ.get("DRAGAWARE_THREADS")
     if given is not None:
-        if not (given.strip().isdigit() and 1 <= int(given) <= MAX_THREADS):
+        if not (given.strip().isascii() and given.strip().isdigit() and 1 <= int(given) <= MAX_THREADS):
             from ..errors import InputError
 
             raise InputError(f"DRAGAWARE_THREADS must be an integer from 1 to {MAX_THREADS}, got {given!r}")
@@ -113,7 +113,9 @@ def compile_driver(functions, driver: str, symbol: str, argtypes: list, defines:
     SZ_RES, SZ_IW, SZ_W (the largest of the functions') as #defines, the shared crash rule
     (``crash_rule.c``), then the driver. Returns (library, its entry point ``symbol`` with
     ``argtypes`` and an int result); keep the library while the entry point is in use."""
-    sizes = {"SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
+    from .closed_loop import UNFLOWN_SAMPLE_COST
+
+    sizes = {"UNFLOWN_SAMPLE_COST": repr(float(UNFLOWN_SAMPLE_COST)), "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
              "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions)}
     here = resources.files(__package__)
     source = (generated_source(*functions) + "".join(f"#define {k} {v}\n" for k, v in {**defines, **sizes}.items())

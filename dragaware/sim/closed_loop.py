@@ -17,9 +17,11 @@ that flies a spline or reasons about its flight takes its facts from here:
   integrated (:func:`dragaware.dynamics.integrate_held_command`); then ``noise`` (rad/s) is added
   to the rotor speeds, which are clipped to the vehicle's range, as RotorPy 3.0 does. ``sample``
   records what was computed at x: see :data:`SAMPLE_FIELDS`;
-* the **crash rule**: a flight whose state is non-finite, or whose world velocity exceeds
+* the **crash rule**: a flight whose state or sample is non-finite, or whose world velocity exceeds
   ``speed_limit`` (m/s) or body rate ``rate_limit`` (rad/s) in any component (RotorPy's
-  OVER_SPEED and OVER_SPIN), is stopped there (see :mod:`dragaware.sim.rollout`);
+  OVER_SPEED and OVER_SPIN), is stopped there and flagged crashed (see :mod:`dragaware.sim.rollout`);
+  its remaining samples are charged the last counted sample's cost, or :data:`UNFLOWN_SAMPLE_COST`
+  each where none was counted (a controller whose first command is not finite);
 * the **identity** (:meth:`ClosedLoop.to_dict`, :meth:`ClosedLoop.digest`): datasets and models
   record it, and a model refuses a closed loop other than the one it was trained on.
 
@@ -36,7 +38,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -45,6 +46,7 @@ import numpy as np
 from .. import dynamics, spline
 from ..control import SE3, SHORTHANDS, Controller, SE3Gains, describe, get_controller
 from ..dynamics import P, V
+from ..errors import InputError, finite_real, is_seed
 from ..geometry import hopf_yaw, quat_to_rotmat, wrap_angle
 from ..vehicle import CRAZYFLIE_PAPER, Vehicle, get_vehicle
 
@@ -57,6 +59,8 @@ SAMPLE_FIELDS = (
 N_SAMPLE = len(SAMPLE_FIELDS)
 SAMPLE = {name: i for i, name in enumerate(SAMPLE_FIELDS)}
 # tracking = sum of the squares of the first seven, effort = of the last four (m, m/s, rad, N, N m)
+UNFLOWN_SAMPLE_COST = 1e6  # per sample (m^2; every label and the position error) of a flight crashed at once
+MAX_SUBSTEPS = 64  # RK4 sub-steps per 10 ms sample
 RESIDUAL_FIELDS = ("ex", "ey", "ez", "evx", "evy", "evz", "eyaw", "thrust", "mx", "my", "mz")
 N_RESIDUAL = len(RESIDUAL_FIELDS)
 N_TRACKING_RESIDUAL = 7
@@ -108,16 +112,15 @@ class ClosedLoop:
         object.__setattr__(self, "vehicle", get_vehicle(self.vehicle))
         object.__setattr__(self, "controller", get_controller(self.controller))
         if self.integrator not in INTEGRATORS:
-            raise ValueError(f"unknown integrator {self.integrator!r}; use one of {', '.join(INTEGRATORS)}")
-        if not (isinstance(self.substeps, int) and self.substeps >= 1):
-            raise ValueError("substeps must be a positive integer")
+            raise InputError(f"unknown integrator {self.integrator!r}; use one of {', '.join(INTEGRATORS)}")
+        if not (is_seed(self.substeps) and 1 <= self.substeps <= MAX_SUBSTEPS):
+            raise InputError(f"substeps must be an integer from 1 to {MAX_SUBSTEPS}")
         if self.start_yaw not in START_YAWS:
-            raise ValueError(f"unknown start_yaw {self.start_yaw!r}; use one of {', '.join(START_YAWS)}")
+            raise InputError(f"unknown start_yaw {self.start_yaw!r}; use one of {', '.join(START_YAWS)}")
         if self.yaw_error not in YAW_ERRORS:
-            raise ValueError(f"unknown yaw_error {self.yaw_error!r}; use one of {', '.join(YAW_ERRORS)}")
+            raise InputError(f"unknown yaw_error {self.yaw_error!r}; use one of {', '.join(YAW_ERRORS)}")
         for name in ("dt", "speed_limit", "rate_limit"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise ValueError(f"{name} must be finite and positive")
+            finite_real(getattr(self, name), name, positive=True)
 
     # -- time ------------------------------------------------------------------------------------
 

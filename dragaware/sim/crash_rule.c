@@ -1,7 +1,11 @@
 /* The closed loop's crash rule, shared by every compiled driver (prepended to each at build time,
  * after the generated functions and the #defines): a state is unsafe when it is not finite
  * (all_finite) or a world velocity component exceeds speed_limit (m/s) or a body rate component
- * rate_limit (rad/s) (beyond_limits); see the crash rule in dragaware/sim/closed_loop.py. */
+ * rate_limit (rad/s) (beyond_limits), or when its sample (the command and the cost terms the
+ * controller gives there) is not finite; see the crash rule in dragaware/sim/closed_loop.py. A
+ * crashed flight's remaining samples are charged its last counted sample's cost; one that crashes
+ * before any sample was counted is charged UNFLOWN_SAMPLE_COST per sample (#defined by
+ * backends.compile_driver from dragaware/sim/closed_loop.py). */
 #include <math.h>
 
 static int all_finite(const double* v, int n) {
@@ -14,4 +18,8 @@ static int beyond_limits(const double* x, double speed_limit, double rate_limit)
   for (int i = 3; i < 6; ++i) beyond |= fabs(x[i]) > speed_limit;
   for (int i = 10; i < 13; ++i) beyond |= fabs(x[i]) > rate_limit;
   return beyond;
+}
+
+static int unsafe_sample(const double* x, const double* smp, int n_sample, double speed_limit, double rate_limit) {
+  return !all_finite(x, N_STATE) || !all_finite(smp, n_sample) || beyond_limits(x, speed_limit, rate_limit);
 }

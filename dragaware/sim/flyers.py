@@ -22,7 +22,7 @@ import numpy as np
 
 from ..dynamics import N_STATE
 from .backends import BACKENDS, EvaluatorBatch, compile_driver, driver_threads
-from .closed_loop import N_SAMPLE, SAMPLE, ClosedLoop, Schedule
+from .closed_loop import N_SAMPLE, SAMPLE, UNFLOWN_SAMPLE_COST, ClosedLoop, Schedule
 
 _P = ctypes.c_void_p
 MAX_RHO = 16  # rho_bar values labelled in one flight
@@ -98,8 +98,8 @@ class PythonFlyer:
         sat[:] = 0.0
         n_flown[:] = 0
         crashed = np.zeros(B, dtype=bool)
-        last_cost = np.zeros((B, len(rho)))
-        last_pos = np.zeros(B)
+        last_cost = np.full((B, len(rho)), UNFLOWN_SAMPLE_COST)  # charged where nothing was counted
+        last_pos = np.full(B, UNFLOWN_SAMPLE_COST)
         zero = np.zeros((B, 4))
         for k in range(schedule.tau.shape[1]):
             live = ~crashed & (k < n_total)
@@ -108,10 +108,9 @@ class PythonFlyer:
             seg = schedule.segment[:, k]
             x_next, smp = self.step(x, coef[rows, seg], schedule.tau[:, k], zero if noise is None else noise[:, k])
 
-            finite_x = np.isfinite(x).all(axis=1)
-            unsafe = (~finite_x | (np.abs(x[:, 3:6]) > self.speed_limit).any(axis=1)
+            counted = live & np.isfinite(x).all(axis=1) & np.isfinite(smp).all(axis=1)
+            unsafe = (~counted | (np.abs(x[:, 3:6]) > self.speed_limit).any(axis=1)
                       | (np.abs(x[:, 10:13]) > self.rate_limit).any(axis=1))
-            counted = live & finite_x & np.isfinite(smp).all(axis=1)
             cost_k = smp[:, SAMPLE["tracking"], None] + rho * smp[:, SAMPLE["effort"], None]
             labels[counted] += cost_k[counted]
             last_cost[counted] = cost_k[counted]

@@ -7,11 +7,12 @@ noise (if any) is added to the rotor speeds afterwards. The step itself is one C
 evaluated over the batch by a compiled or an evaluator backend (:mod:`dragaware.sim.flyers`);
 this module only sets the batch up.
 
-Crashes (the closed loop's crash rule): a flight whose state is non-finite or beyond the speed or
-body-rate limit is stopped at that sample and flagged ``crashed``. The sample where the limit is
-found is kept (as RotorPy keeps it) when it is finite. Its labels stay finite and are never
-cheaper than flying on: the cost so far plus, for every remaining sample, the cost of the last
-finite sample. Its ``position_error`` is completed in the same way.
+Crashes (the closed loop's crash rule): a flight whose state or sample is non-finite, or whose
+state is beyond the speed or body-rate limit, is stopped at that sample and flagged ``crashed``. The
+sample where the limit is found is kept (as RotorPy keeps it) when it is finite. Its labels stay
+finite and are never cheaper than flying on: the cost so far plus, for every remaining sample, the
+cost of the last finite sample (``UNFLOWN_SAMPLE_COST`` of :mod:`~dragaware.sim.closed_loop` where
+the very first sample is not finite). Its ``position_error`` is completed in the same way.
 
 Motor noise (:class:`MotorNoise`): flight i of a batch draws its noise from
 ``numpy.random.default_rng([seed, index_i])``, one (4,) draw per sample in order, so its stream

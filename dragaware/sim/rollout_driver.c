@@ -31,9 +31,9 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
       const int* seg_b = segment + b * k_max;
       const double* tau_b = local_time + b * k_max;
       const double* coef_b = coef + b * m * n_coef;
-      double last_cost[MAX_RHO] = {0}, last_pos = 0.0;
+      double last_cost[MAX_RHO], last_pos = UNFLOWN_SAMPLE_COST;
       double* lab = labels + b * n_rho;
-      for (int r = 0; r < n_rho; ++r) lab[r] = 0.0;
+      for (int r = 0; r < n_rho; ++r) { lab[r] = 0.0; last_cost[r] = UNFLOWN_SAMPLE_COST; }
       position_error[b] = 0.0; saturated[b] = 0.0; n_flown[b] = 0; crashed[b] = 0;
       memcpy(x, x0 + b * N_STATE, sizeof(x));
       for (long long k = 0; k < n_total[b]; ++k) {
@@ -42,9 +42,8 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
         res[0] = x_next; res[1] = smp;
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
 
-        int finite_x = all_finite(x, N_STATE);
-        int unsafe = !finite_x || beyond_limits(x, speed_limit, rate_limit);
-        if (finite_x && all_finite(smp, N_SAMPLE)) {
+        int unsafe = unsafe_sample(x, smp, N_SAMPLE, speed_limit, rate_limit);
+        if (all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE)) {
           for (int r = 0; r < n_rho; ++r) {
             last_cost[r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];
             lab[r] += last_cost[r];

@@ -18,7 +18,9 @@ The per-sample function (:func:`sensitivity_step`) is CasADi SX with ``ND`` = 16
 C generated once and compiled with ``sensitivity_driver.c`` (cached like the simulator's code,
 :func:`~dragaware.sim.backends.compile_driver`); flights of different lengths share one build (the
 driver walks each flight's own schedule); B flights run on parallel threads. Fewer directions are
-padded with zeros. A pass costs about one flight per direction (the reverse-mode gradient of
+padded with zeros; more (a spline through 5 or more keyframes has 24 or more free coefficients) are
+taken in passes of ND: the gradient by passes of ND directions, the Gauss-Newton matrix by a pass
+for each pair of blocks of ND/2 directions, which holds the pair's diagonal and cross blocks. A pass costs about one flight per direction (the reverse-mode gradient of
 :mod:`dragaware.sim.adjoint` about four flights for all of c); the exact planner uses it once per
 plan, for the Gauss-Newton matrix it starts BFGS from.
 """
@@ -117,14 +119,34 @@ class FlightSensitivities:
     def __call__(self, C, durations, directions, rho_bar: float = 0.0, gauss_newton: bool = True,
                  threads: int | None = None) -> FlightDerivatives:
         """Derivatives of the flights of decision vectors C (B, n_c) on durations (B, m) s, along
-        ``directions`` (B, n_c, n_d), n_d <= ND (fewer are padded with zeros)."""
+        ``directions`` (B, n_c, n_d): one pass for n_d <= ND, several for more (module doc)."""
         f = flight_inputs(self.loop, C, durations, self.degree)
         D = np.asarray(directions, float)
         (B, n_c), n_d = f.C.shape, D.shape[2]
-        if D.shape[:2] != (B, n_c):
+        if D.ndim != 3 or D.shape[:2] != (B, n_c):
             raise ValueError(f"{B} decision vectors of {n_c} need ({B}, {n_c}, n_d) directions, got {D.shape}")
-        if n_d > ND:
-            raise ValueError(f"at most {ND} directions in one pass, got {n_d}")
+        if n_d <= ND:
+            return self._pass(f, D, rho_bar, gauss_newton, threads)
+        grad = np.empty((B, n_d))
+        if not gauss_newton:
+            for start in range(0, n_d, ND):
+                cols = np.arange(start, min(start + ND, n_d))
+                out = self._pass(f, D[:, :, cols], rho_bar, False, threads)
+                grad[:, cols] = out.gradient
+            return FlightDerivatives(out.value, out.position_error, out.crashed, grad, None)
+        gn = np.empty((B, n_d, n_d))
+        blocks = [np.arange(a, min(a + ND // 2, n_d)) for a in range(0, n_d, ND // 2)]
+        for i in range(len(blocks)):
+            for j in range(i + 1, len(blocks)):
+                cols = np.concatenate([blocks[i], blocks[j]])
+                out = self._pass(f, D[:, :, cols], rho_bar, True, threads)
+                grad[:, cols] = out.gradient
+                gn[:, cols[:, None], cols[None, :]] = out.gauss_newton
+        return FlightDerivatives(out.value, out.position_error, out.crashed, grad, gn)
+
+    def _pass(self, f, D, rho_bar, gauss_newton, threads) -> FlightDerivatives:
+        """One pass of the compiled driver over the flights ``f`` along D (B, n_c, n_d <= ND)."""
+        (B, n_c), n_d = f.C.shape, D.shape[2]
         Dc = np.zeros((B, n_c, ND))
         Dc[:, :, :n_d] = D
         S0 = np.ascontiguousarray(np.swapaxes(start_jvp(self.loop, self.degree, f.C, Dc), 1, 2))  # column-major 17 x ND

@@ -41,7 +41,7 @@ int dragaware_sensitivities(long long n_flights, int threads, int m, int n_coef,
       const double* G_b = G + b * m * n_coef * ND;
       double* grad_b = grad + b * ND;
       double* gn_b = gn ? gn + b * ND * ND : NULL;
-      double last_cost = 0.0, last_pos = 0.0, cost = 0.0, pos = 0.0;
+      double last_cost = UNFLOWN_SAMPLE_COST, last_pos = UNFLOWN_SAMPLE_COST, cost = 0.0, pos = 0.0;
       long long flown = 0;
       memset(grad_b, 0, sizeof(double) * ND);
       memset(last_g, 0, sizeof(last_g));
@@ -55,9 +55,8 @@ int dragaware_sensitivities(long long n_flights, int threads, int m, int n_coef,
         res[0] = x_next; res[1] = smp; res[2] = r; res[3] = S_next; res[4] = R;
         if (SENS_FN(arg, res, iw, w, 0)) { failed = 1; break; }
 
-        int finite_x = all_finite(x, N_STATE);
-        int unsafe = !finite_x || beyond_limits(x, speed_limit, rate_limit);
-        if (finite_x && all_finite(smp, N_SAMPLE)) {
+        int unsafe = unsafe_sample(x, smp, N_SAMPLE, speed_limit, rate_limit);
+        if (all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE)) {
           last_cost = smp[IDX_TRACKING] + rho * smp[IDX_EFFORT];
           cost += last_cost;
           last_pos = smp[IDX_POSITION_ERROR];
