@@ -235,24 +235,61 @@ def write_json(path, obj, inputs=()) -> Path:
     return write_atomic(path, json_text(obj), inputs)
 
 
-def read_json(path, what: str) -> dict:
-    """A JSON object from path, or one clear InputError."""
+def read_bytes(path, what: str, limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them; else one InputError. The
+    file is opened without blocking and checked before it is read: a FIFO would block forever, a
+    device such as /dev/zero never end."""
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block, a device never end
-            raise InputError(f"{what} file {str(path)!r} is not a regular file")
-        if os.stat(path).st_size > MAX_INPUT_BYTES:
-            raise InputError(f"{what} file {str(path)!r} is larger than {MAX_INPUT_BYTES // 2**20} MiB")
-        text = Path(path).read_text()
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except FileNotFoundError:
         raise InputError(f"{what} file {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read {what} file {str(path)!r}: {exc}") from None
+    except (OSError, TypeError, ValueError) as exc:
+        raise InputError(f"cannot read {what} file {str(path)!r}: {getattr(exc, 'strerror', None) or exc}") from None
     try:
-        obj = json.loads(text, parse_constant=lambda c: float("nan"))
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise InputError(f"{what} file {str(path)!r} is {kind}")
+        if info.st_size > limit:
+            raise InputError(f"{what} file {str(path)!r} is larger than {_size(limit)}")
+        chunks, total = [], 0
+        while True:
+            chunk = os.read(fd, min(1 << 24, limit + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+            if total > limit:  # it grew while being read
+                raise InputError(f"{what} file {str(path)!r} is larger than {_size(limit)}")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise InputError(f"cannot read {what} file {str(path)!r}: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+
+
+def _size(n: int) -> str:
+    return f"{n // 2**20} MiB" if n >= 2**20 else f"{n} bytes"
+
+
+def parse_json(raw: bytes, path, what: str):
+    """The JSON value in ``raw`` (read from ``path``), or one InputError; NaN and Infinity are read
+    as NaN, which every reader's own checks then refuse."""
+    try:
+        return json.loads(raw.decode("utf-8"), parse_constant=lambda c: float("nan"))
+    except UnicodeDecodeError:
+        raise InputError(f"{what} file {str(path)!r} is not UTF-8 text") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{what} file {str(path)!r} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
     except RecursionError:
         raise InputError(f"{what} file {str(path)!r} is nested too deeply to be a {what} file") from None
+    except ValueError as exc:  # e.g. an integer literal with more digits than Python converts
+        raise InputError(f"{what} file {str(path)!r} is not usable JSON ({exc})") from None
+
+
+def read_json(path, what: str) -> dict:
+    """A JSON object from the regular file ``path`` (at most MAX_INPUT_BYTES), or one clear InputError."""
+    obj = parse_json(read_bytes(path, what), path, what)
     if not isinstance(obj, dict):
         raise InputError(f"{what} file {str(path)!r} must hold a JSON object")
     return obj

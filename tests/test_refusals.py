@@ -173,7 +173,7 @@ def test_truncated_weights_with_matching_digests_and_deep_json_are_refused(model
     with pytest.raises(da.InputError, match="malformed"):
         TrackingCostModel.load(model_folder)
     (model_folder / "model.json").write_text('{"a": ' + "[" * 100_000 + "]" * 100_000 + "}")
-    with pytest.raises(da.InputError, match="unreadable"):
+    with pytest.raises(da.InputError, match="nested too deeply"):
         TrackingCostModel.load(model_folder)
 
 
@@ -255,7 +255,7 @@ def test_tampered_datasets_are_refused(small_dataset, tmp_path):
     with pytest.raises(da.InputError, match="another layout"):
         Dataset(bad)
     (bad / "manifest.json").write_bytes(b'{"configuration": "\xff"}')
-    with pytest.raises(da.InputError, match="cannot read"):
+    with pytest.raises(da.InputError, match="not UTF-8"):
         Dataset(bad)
 
 
@@ -264,9 +264,19 @@ def test_training_refusals_leave_nothing(small_dataset, here, capsys):
     for argv in (["--out", "file"], ["--out", ""], ["--out", "m", "--hidden", "100000000"], ["--out", "m", "--epochs", "0"]):
         _refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", *argv, "--quiet"])
     assert sorted(os.listdir(here)) == ["file"]
-    os.mkdir(here / ".m.killed")  # what a train killed with -9 leaves
+    import subprocess
+
+    gone = subprocess.Popen(["true"])
+    gone.wait()  # a process id that is no longer running
+    os.mkdir(here / f".m.dragaware-partial-{gone.pid}-0a1b2c")  # what a train killed with -9 leaves
+    running = here / f".m.dragaware-partial-{os.getpid()}-3d4e5f"  # another train's, still running
+    user = here / ".m.backup"  # the user's own folder, with a name like a temporary's
+    for folder in (running, user):
+        folder.mkdir()
+        (folder / "keep").write_text("mine")
     assert main(["train", str(small_dataset), "--rho-bar", "0", "--epochs", "1", "--out", "m", "--quiet"]) == 0
-    assert sorted(os.listdir(here)) == ["file", "m"]
+    assert sorted(os.listdir(here)) == sorted(["file", "m", running.name, user.name])
+    assert (user / "keep").read_text() == "mine" and (running / "keep").read_text() == "mine"
 
 
 def test_worker_counts_are_bounded(here, capsys):

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..cluster import scheduler_client
 from ..errors import InputError
-from ..io import write_json
+from ..io import read_json, write_json
 from . import fig1a, fig1b, fig2a, fig2b, tables
 from .paper_setup import FULL, PROFILES, QUICK, RHO_BARS, TEXT, Profile, RunSize
 
@@ -94,7 +94,9 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
     summary = {"size": size.name, "profile": profile.name, "test_sets": size.test_sets, "exact_sets": size.exact_sets,
                "ocp_sets": ocp_sets, "models": "retrained" if retrain else "bundled", "experiments": {}}
     if len(only) < len(EXPERIMENTS) and (out / "summary.json").exists():
-        earlier = json.loads((out / "summary.json").read_text())
+        earlier = read_json(out / "summary.json", "summary")
+        if not isinstance(earlier.get("experiments", {}), dict):
+            raise InputError(f"{out}/summary.json is malformed ('experiments' is not an object); use another folder")
         keys = ("size", "models", "profile")
         # a summary from before profiles existed is the text profile's
         if tuple(earlier.get(k, "text" if k == "profile" else None) for k in keys) != tuple(summary[k] for k in keys):

@@ -27,10 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from ..io import save_figure, write_files, write_json
+from ..errors import InputError, is_seed
+from ..io import parse_json, read_bytes, save_figure, write_files, write_json
 
 MANIFEST = "manifest.json"
+SHARD_HEADER_BYTES = 1 << 16  # a .npy header (the record layout) is far smaller
 
 
 def shard_name(index: int) -> str:
@@ -55,16 +56,45 @@ def write_shard(folder: Path, index: int, records: np.ndarray) -> str:
 
 
 def read_manifest(folder: Path) -> dict | None:
+    """The folder's manifest, or None where it has none; one InputError where it is not a regular
+    file, too large, not JSON, or its shard list is malformed (:func:`check_manifest`)."""
     path = Path(folder) / MANIFEST
-    if not path.exists():
+    if not os.path.lexists(path):
         return None
-    try:
-        obj = json.loads(path.read_bytes().decode("utf-8"))
-    except (OSError, ValueError, RecursionError) as exc:  # ValueError: bad JSON or bytes not UTF-8
-        raise InputError(f"cannot read {path}: {type(exc).__name__}") from None
-    if not isinstance(obj, dict) or "configuration" not in obj:
+    obj = parse_json(read_bytes(path, "dataset manifest"), path, "dataset manifest")
+    if not isinstance(obj, dict) or not isinstance(obj.get("configuration"), dict):
         raise InputError(f"{path} is not a dragaware dataset manifest")
+    check_manifest(obj, path)
     return obj
+
+
+def check_manifest(obj: dict, path) -> None:
+    """Refuse (InputError) a manifest whose shard list does not add up: every entry an object with a
+    ``file`` named for its ``index`` (unique, below the shard count), a positive ``n`` and a sha256;
+    the counts the sum of the entries; ``complete`` true exactly when every shard is listed, and the
+    flights then the configuration's ``n``."""
+    bad = f"{path} is malformed"
+    shards, counts, cfg = obj.get("shards"), obj.get("counts"), obj["configuration"]
+    if not isinstance(shards, list) or not isinstance(counts, dict):
+        raise InputError(f"{bad}: it needs a 'shards' list and a 'counts' object")
+    n_shards, n_total = counts.get("shards"), cfg.get("n")
+    if not (is_seed(n_shards) and n_shards >= 1 and is_seed(n_total) and n_total >= 1):
+        raise InputError(f"{bad}: its shard count and flight count must be positive integers")
+    seen = set()
+    for entry in shards:
+        if not (isinstance(entry, dict) and is_seed(entry.get("index")) and is_seed(entry.get("n"))
+                and isinstance(entry.get("sha256"), str) and isinstance(entry.get("file"), str)):
+            raise InputError(f"{bad}: each shard entry needs an integer index and n, a file name and a sha256")
+        i = entry["index"]
+        if i >= n_shards or i in seen or entry["file"] != shard_name(i) or entry["n"] < 1:
+            raise InputError(f"{bad}: shard entry {i} (file {entry['file'][:40]!r}, n {entry['n']}) is out of place")
+        seen.add(i)
+    flights = sum(e["n"] for e in shards)
+    if counts.get("shards_done") != len(shards) or counts.get("flights_done") != flights or flights > n_total:
+        raise InputError(f"{bad}: its counts do not match its shard list")
+    if obj.get("complete") is not (len(shards) == n_shards) or (obj["complete"] and flights != n_total):
+        raise InputError(f"{bad}: 'complete' does not match its shard list ({len(shards)} of {n_shards} shards, "
+                         f"{flights} of {n_total} flights)")
 
 
 def manifest(config_dict: dict, shards: dict[int, dict], n_shards: int) -> dict:
@@ -85,11 +115,11 @@ def write_manifest(folder: Path, obj: dict) -> None:
 
 
 def verified_shards(folder: Path, existing: dict) -> dict[int, dict]:
-    """Shards listed in a manifest whose file exists with the recorded sha256."""
+    """Shards listed in a manifest whose file is a regular file with the recorded sha256."""
     good = {}
     for entry in existing.get("shards", []):
         path = Path(folder) / entry["file"]
-        if path.exists() and sha256_file(path) == entry["sha256"]:
+        if path.is_file() and not path.is_symlink() and sha256_file(path) == entry["sha256"]:
             good[int(entry["index"])] = {k: entry[k] for k in ("file", "sha256", "n")}
     return good
 
@@ -179,16 +209,18 @@ class Dataset:
         expected = record_dtype(self.configuration)
         for entry in m["shards"]:
             p = self.path / entry["file"]
-            if not p.exists():
+            if not os.path.lexists(p):
                 raise InputError(f"dataset shard {entry['file']} is missing")
-            if verify and sha256_file(p) != entry["sha256"]:
+            raw = read_bytes(p, "dataset shard", SHARD_HEADER_BYTES + entry["n"] * expected.itemsize)
+            if verify and hashlib.sha256(raw).hexdigest() != entry["sha256"]:
                 raise InputError(f"dataset shard {entry['file']} does not match its sha256 in the manifest")
             try:
-                part = np.load(p, allow_pickle=False)
+                part = np.load(_io.BytesIO(raw), allow_pickle=False)
             except (ValueError, OSError, EOFError) as exc:
                 raise InputError(f"cannot read dataset shard {entry['file']}: {exc}") from None
-            if part.dtype != expected:
-                raise InputError(f"dataset shard {entry['file']} holds records of another layout than its manifest describes")
+            if part.dtype != expected or part.shape != (entry["n"],):
+                raise InputError(f"dataset shard {entry['file']} holds records of another layout or number "
+                                 "than its manifest describes")
             parts.append(part)
         data = np.concatenate(parts)
         field = lambda name: np.ascontiguousarray(data[name])  # noqa: E731  (plain arrays, not record views)

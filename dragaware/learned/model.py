@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, is_number
-from ..io import write_files
+from ..io import MAX_INPUT_BYTES, parse_json, read_bytes, write_files
 from .activations import ACTIVATIONS, get_activation
 
 MODEL_FORMAT = "dragaware.model/1"
@@ -38,6 +38,7 @@ DIGEST = "model_sha256"
 LOG_FLOAT_MAX = float(np.log(np.finfo(float).max))  # about 709.8
 MAX_LOG_COST = 1e3  # |output_mean|: log cost labels lie far inside
 WEIGHTS = "weights.npz"
+MAX_WEIGHTS_BYTES = 2**30  # a network of about 130 million float64 weights
 META = "model.json"
 DEFAULT_SMOOTHING = 100.0  # softplus beta for a ReLU network in second-order solvers (IPOPT)
 
@@ -213,22 +214,15 @@ class TrackingCostModel:
         the weights' sha256 is still checked), so that it can be saved again with one."""
         folder = Path(folder)
         where = f"model folder {str(folder)!r}"
-        try:
-            raw = (folder / META).read_bytes()
-            meta = json.loads(raw.decode("utf-8"))
-        except FileNotFoundError:
-            raise InputError(f"{str(folder)!r} is not a model folder ({META} not found)") from None
-        except (OSError, ValueError, RecursionError) as exc:  # ValueError: bad JSON or bytes not UTF-8
-            raise InputError(f"cannot read {where}: {META} is unreadable ({type(exc).__name__})") from None
+        if not (folder / META).exists() and not (folder / META).is_symlink():
+            raise InputError(f"{str(folder)!r} is not a model folder ({META} not found)")
+        meta = parse_json(read_bytes(folder / META, "model", MAX_INPUT_BYTES), folder / META, "model")
         if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
             raise InputError(f"{folder / META} is not a {MODEL_FORMAT} file")
         if meta.get("weights_file", WEIGHTS) != WEIGHTS:
             raise InputError(f"{where}: weights_file must be {WEIGHTS!r} in the model's own folder")
         path = folder / WEIGHTS
-        try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise InputError(f"cannot read model weights {path}: {exc.strerror or exc}") from None
+        data = read_bytes(path, "model weights", MAX_WEIGHTS_BYTES)
         if hashlib.sha256(data).hexdigest() != meta.get("weights_sha256"):
             raise InputError(f"model weights {path} do not match the sha256 in {META} (modified or corrupt)")
         if DIGEST not in meta and not allow_unstamped:
