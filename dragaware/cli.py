@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import math
+import os
 import sys
 
 import numpy as np
@@ -15,7 +17,7 @@ MAX_WORKERS = 256  # local worker processes of collect and reproduce
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own errors: one line, exit 2
-        sys.stderr.write(f"error: {message}\n")
+        _say(f"error: {message}")
         sys.exit(2)
 
 
@@ -294,43 +296,83 @@ def _ocp(args) -> None:
           "IPOPT's log shows it divided by its value at the initial guess")
 
 
+def _say(line: str) -> None:
+    """One line on stderr; where stderr itself cannot be written, nothing (the exit code still tells)."""
+    try:
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+    except (OSError, ValueError, AttributeError):  # AttributeError: stderr closed, sys.stderr None
+        pass
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    _say(f"warning: {message}")
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
 def main(argv=None) -> int:
+    import warnings
+
+    warnings.showwarning = _warning_line  # a library warning is one line here, as an error is
     try:
         args = _build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error already printed (2)
         return int(exc.code or 0)
     try:
-        if args.command == "plan":
-            _plan(args)
-        elif args.command == "simulate":
-            _simulate(args)
-        elif args.command == "collect":
-            _collect(args)
-        elif args.command == "train":
-            _train(args)
-        elif args.command == "ocp":
-            _ocp(args)
-        elif args.command == "demo":
-            from .demo import run_demo
-
-            run_demo(args.out)
-        elif args.command == "reproduce":
-            from .experiments.paper_setup import SIZES
-            from .experiments.reproduce import reproduce
-
-            only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
-            if args.quick and args.size not in (None, "quick"):
-                raise InputError(f"--quick and --size {args.size} contradict each other")
-            size = SIZES[args.size or ("quick" if args.quick else "full")]
-            reproduce(args.out, retrain=args.retrain, size=size, workers=args.workers, only=only,
-                      scheduler=args.scheduler, resume=args.resume, profile=args.profile)
+        _run(args)
+        if sys.stdout is not None:  # None: started with stdout closed (print then writes nothing)
+            sys.stdout.flush()
     except InputError as exc:
-        sys.stderr.write(f"error: {exc}\n")
+        _say(f"error: {exc}")
         return 2
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted\n")
+        _say("error: interrupted")
         return 130
+    except OSError as exc:
+        # the files are written through dragaware.io, whose faults are InputErrors: an OSError of this
+        # kind with no file name is standard output's (a closed pipe, a full device)
+        if exc.errno not in (errno.EPIPE, errno.ENOSPC, errno.EIO, errno.EDQUOT) or exc.filename is not None:
+            raise
+        _silence_stdout()
+        _say(f"error: cannot write to standard output ({exc.strerror or exc}); the output files are written")
+        return 2
     return 0
+
+
+def _run(args) -> None:
+    if args.command == "plan":
+        _plan(args)
+    elif args.command == "simulate":
+        _simulate(args)
+    elif args.command == "collect":
+        _collect(args)
+    elif args.command == "train":
+        _train(args)
+    elif args.command == "ocp":
+        _ocp(args)
+    elif args.command == "demo":
+        from .demo import run_demo
+
+        run_demo(args.out)
+    elif args.command == "reproduce":
+        from .experiments.paper_setup import SIZES
+        from .experiments.reproduce import reproduce
+
+        only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
+        if args.quick and args.size not in (None, "quick"):
+            raise InputError(f"--quick and --size {args.size} contradict each other")
+        size = SIZES[args.size or ("quick" if args.quick else "full")]
+        reproduce(args.out, retrain=args.retrain, size=size, workers=args.workers, only=only,
+                  scheduler=args.scheduler, resume=args.resume, profile=args.profile)
 
 
 if __name__ == "__main__":

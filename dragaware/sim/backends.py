@@ -82,24 +82,92 @@ def generated_source(*functions: ca.Function) -> str:
 
 
 def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Path:
-    """Compile C source to a shared library in the cache (once per source, flags and CPU); its path."""
+    """Compile C source to a shared library in the cache (once per source, flags and CPU); its path.
+
+    Beside each library its size and sha256 (``.so.sha256``), written after it: a library that does
+    not match them (truncated, emptied, half-copied) is compiled again, never loaded (a truncated
+    library kills the process with SIGBUS when loaded). A cache folder that cannot be written
+    (read-only, or a file in its place) is replaced, with one warning, by a folder of this process's
+    own, removed when it ends."""
     cflags = CFLAGS if cflags is None else cflags
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError("no C compiler found (set CC or install gcc)")
     key = hashlib.sha256("\0".join([source, " ".join(cflags), _cpu_tag(), ca.__version__]).encode()).hexdigest()[:20]
-    target = cache_dir() / f"{stem}_{key}.so"
-    if not target.exists():
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-            src = Path(tmp) / f"{stem}.c"
-            src.write_text(source)
-            lib = Path(tmp) / f"{stem}.so"
-            proc = subprocess.run([compiler, *cflags, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"compiling {stem} failed: {proc.stderr.strip()[:2000]}")
-            os.replace(lib, target)
+    folder = _usable_cache()
+    target = folder / f"{stem}_{key}.so"
+    if _intact(target):
+        return target
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        src = Path(tmp) / f"{stem}.c"
+        src.write_text(source)
+        lib = Path(tmp) / f"{stem}.so"
+        try:
+            proc = subprocess.run([compiler, *cflags, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True,
+                                  errors="replace")
+        except OSError as exc:
+            raise RuntimeError(f"compiling {stem} failed: {exc.strerror or exc}") from None
+        if proc.returncode != 0:
+            raise RuntimeError(f"compiling {stem} failed: {_first_error(proc.stderr)}")
+        data = lib.read_bytes()
+        stamp = Path(tmp) / "stamp"
+        stamp.write_text(f"{len(data)} {hashlib.sha256(data).hexdigest()}\n")
+        os.replace(lib, target)
+        os.replace(stamp, _stamp(target))  # after the library: a stamp always describes a whole file
+    if not _intact(target):
+        raise RuntimeError(f"the compiled {stem} in {folder} does not match what was written (another process?)")
     return target
+
+
+def _stamp(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def _intact(library: Path) -> bool:
+    """Whether ``library`` is a regular file of the size and sha256 its stamp records."""
+    try:
+        size, digest = _stamp(library).read_text().split()
+        if not library.is_file() or library.stat().st_size != int(size):
+            return False
+        return hashlib.sha256(library.read_bytes()).hexdigest() == digest
+    except (OSError, ValueError):
+        return False
+
+
+_PRIVATE_CACHE: list[Path] = []
+
+
+def _usable_cache() -> Path:
+    """:func:`cache_dir` if it is, or can be made as, a writable folder; else (with one warning) a
+    temporary folder of this process's own."""
+    import atexit
+    import warnings
+
+    folder = cache_dir()
+    try:
+        if os.path.lexists(folder) and not folder.is_dir():
+            raise NotADirectoryError(0, "it is not a folder")
+        folder.mkdir(parents=True, exist_ok=True)
+        if folder.is_dir() and os.access(folder, os.W_OK | os.X_OK):
+            return folder
+        problem = "it is not writable"
+    except OSError as exc:
+        problem = exc.strerror or str(exc)
+    if not _PRIVATE_CACHE:
+        _PRIVATE_CACHE.append(Path(tempfile.mkdtemp(prefix="dragaware-cache-")))
+        atexit.register(shutil.rmtree, _PRIVATE_CACHE[0], True)
+        warnings.warn(f"the compile cache {str(folder)!r} cannot be used ({problem}); compiling into a temporary "
+                      "folder for this process only (set DRAGAWARE_CACHE to a writable folder)", RuntimeWarning, stacklevel=3)
+    return _PRIVATE_CACHE[0]
+
+
+def _first_error(stderr: str) -> str:
+    """The compiler's first line that says what went wrong (its full output can run to pages)."""
+    lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    for line in lines:
+        if "error" in line.lower() or "fatal" in line.lower():
+            return line[:300]
+    return (lines[0][:300] if lines else "no message")
 
 
 def compile_library(source: str, stem: str) -> ctypes.CDLL:
