@@ -16,8 +16,8 @@ import numpy as np
 
 from . import io, spline
 from .control import get_controller
-from .errors import InputError, is_number, is_seed
-from .keyframes import validate_keyframes
+from .errors import InputError, is_number, is_seed, real_array
+from .keyframes import MAX_KEYFRAMES, validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
 from .planners.bounded_minsnap import V_MAX, YAW_RATE_MAX, bounded_minsnap_coefficients
 from .planners.verdict import verified_choice
@@ -26,6 +26,8 @@ from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rol
 from .vehicle import get_vehicle
 
 PLANNERS = ("minsnap", "pgd", "ipopt", "exact")
+MAX_COEFFICIENTS = 32  # per segment and variable in a plan file (degree 31)
+WAYPOINT_TOLERANCE = 1e-6  # relative: a plan file's spline passes its waypoints and yaw angles
 _MODELS: dict = {}
 
 
@@ -85,25 +87,41 @@ class Plan:
     def from_dict(cls, obj: dict, source: str = "plan") -> "Plan":
         if obj.get("format") != io.PLAN_FORMAT:
             raise InputError(f"{source} is not a {io.PLAN_FORMAT} file (format: {obj.get('format')!r})")
+        segs = obj.get("segments")
+        if not (isinstance(segs, list) and 1 <= len(segs) <= MAX_KEYFRAMES and all(isinstance(g, dict) for g in segs)):
+            raise InputError(f"{source} is malformed: 'segments' must be a list of 1 to {MAX_KEYFRAMES} segment objects")
         try:
-            segs = obj["segments"]
-            durations = np.array([s["duration"] for s in segs], dtype=float)
-            C = np.array([[s[v] for v in ("x", "y", "z", "yaw")] for s in segs], dtype=float)
-            waypoints = np.array(obj["waypoints"], dtype=float)
-            yaw = np.array(obj["yaw"], dtype=float)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"{source} is malformed: {exc}") from None
+            durations = real_array([g["duration"] for g in segs], f"{source}: durations", MAX_KEYFRAMES)
+            C = real_array([[g[v] for v in ("x", "y", "z", "yaw")] for g in segs], f"{source}: coefficients",
+                           MAX_KEYFRAMES * 4 * MAX_COEFFICIENTS)
+            waypoints = real_array(obj["waypoints"], f"{source}: waypoints", 3 * (MAX_KEYFRAMES + 1))
+            yaw = real_array(obj["yaw"], f"{source}: yaw", MAX_KEYFRAMES + 1)
+        except KeyError as exc:
+            raise InputError(f"{source} is malformed: {exc} is missing") from None
         m = len(durations)
-        if m < 1 or C.ndim != 3 or C.shape[:2] != (m, 4) or C.shape[2] < 2:
-            raise InputError(f"{source} is malformed: segments must hold x, y, z, yaw coefficient lists of one length")
+        if C.ndim != 3 or C.shape[:2] != (m, 4) or not 2 <= C.shape[2] <= MAX_COEFFICIENTS:
+            raise InputError(f"{source} is malformed: segments must hold x, y, z, yaw coefficient lists of one length "
+                             f"(2 to {MAX_COEFFICIENTS})")
         if waypoints.shape != (m + 1, 3) or yaw.shape != (m + 1,):
             raise InputError(f"{source} is malformed: {m} segments need {m + 1} waypoints and yaw angles")
-        if not (np.isfinite(C).all() and np.isfinite(durations).all() and np.isfinite(waypoints).all() and np.isfinite(yaw).all()):
-            raise InputError(f"{source} contains a non-finite number")
         if (durations <= 0).any():
             raise InputError(f"{source} has a segment of non-positive duration")
-        return cls(obj.get("planner", "unknown"), waypoints, yaw, durations, C,
+        for name in ("objective", "status"):
+            if not isinstance(obj.get(name) or {}, dict):
+                raise InputError(f"{source} is malformed: {name!r} must be an object")
+        if not (isinstance(obj.get("planner", "unknown"), str) and isinstance(obj.get("model"), (dict, type(None)))):
+            raise InputError(f"{source} is malformed: 'planner' must be a name and 'model' an object or null")
+        plan = cls(obj.get("planner", "unknown"), waypoints, yaw, durations, C,
                    obj.get("objective") or {}, obj.get("status") or {}, obj.get("model"))
+        with np.errstate(all="ignore"):
+            at_knots = plan.evaluate(plan.t_keyframes)
+        miss = np.abs(at_knots - np.column_stack([waypoints, yaw]))
+        if not (miss <= WAYPOINT_TOLERANCE * (1 + np.abs(at_knots))).all():
+            k = int(np.argmax(miss.max(axis=1) / (1 + np.abs(at_knots).max(axis=1))))
+            raise InputError(f"{source} is inconsistent: its spline passes keyframe {k} at "
+                             f"{np.round(at_knots[k], 6).tolist()}, not at its waypoint and yaw "
+                             f"{np.round(np.r_[waypoints[k], yaw[k]], 6).tolist()}")
+        return plan
 
     @classmethod
     def load(cls, path) -> "Plan":
@@ -211,7 +229,25 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         objective = {"snap": snap, "tracking_cost_predicted": predicted, "weight": w}
     if bounds_status is not None:
         status["bounds"] = bounds_status
-    return Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
+    result = Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
+    _check_plan_flyable(result, kf.points)
+    return result
+
+
+def _check_plan_flyable(plan: Plan, points: np.ndarray) -> None:
+    """Refuse a plan that :func:`simulate` would refuse, saying what in the keyframes makes it so
+    (segment lengths that differ by orders of magnitude make min-snap's spline swing far out)."""
+    try:
+        check_flyable(plan)
+    except InputError as exc:
+        gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        hint = ""
+        if len(gaps) > 1:
+            ratio = np.maximum(gaps[1:] / gaps[:-1], gaps[:-1] / gaps[1:])
+            i = int(np.argmax(ratio))
+            hint = (f"; keyframes {i} to {i + 2} are {gaps[i]:.3g} m then {gaps[i + 1]:.3g} m apart (a factor "
+                    f"{ratio[i]:.3g}): space them more evenly")
+        raise InputError(f"{exc}{hint}") from None
 
 
 def _penalty(spec, model, controller, segments: int):
@@ -418,15 +454,16 @@ def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
 
     if not plan.duration <= MAX_FLIGHT_S:
         raise InputError(f"the plan lasts {plan.duration:.4g} s; at most {MAX_FLIGHT_S:g} s is flown")
+    where = f"the {plan.planner} plan" if plan.planner in PLANNERS else "the plan"
     tau = np.linspace(0.0, 1.0, samples_per_segment)
     t = (plan.t_keyframes[:-1, None] + plan.durations[:, None] * tau).ravel()
     with np.errstate(all="ignore"):
         for order in range(5):
             values = plan.evaluate(t, order)
             if not np.isfinite(values).all():
-                raise InputError(f"the plan's reference (derivative {order}) is not finite; it cannot be flown")
+                raise InputError(f"{where}'s reference (derivative {order}) is not finite; it cannot be flown")
             if order == 0 and np.abs(values[:, :3]).max() > 10 * MAX_COORDINATE_M:
-                raise InputError(f"the plan's reference leaves {10 * MAX_COORDINATE_M:g} m of the origin; it cannot be flown")
+                raise InputError(f"{where}'s reference leaves {10 * MAX_COORDINATE_M:g} m of the origin; it cannot be flown")
 
 
 def simulate(plan: Plan, controller="se3", motor_noise: float | None = None, seed: int = 0,

@@ -32,3 +32,35 @@ def finite_real(v, what: str, positive: bool = False) -> float:
     if positive and not f > 0:
         raise InputError(f"{what} must be positive, got {f:g}")
     return f
+
+
+def real_array(value, name: str, max_size: int) -> np.ndarray:
+    """``value`` (an array or nested lists of real numbers, :func:`is_number`) as a float64 array, or
+    one InputError: no masked arrays (their mask would be dropped), no strings, booleans, complex
+    numbers or objects, at most ``max_size`` entries (checked before converting), finite in float64."""
+    if isinstance(value, np.ma.MaskedArray):
+        raise InputError(f"{name} is a masked array; fill or drop the masked entries first (np.ma.filled)")
+    if isinstance(value, np.ndarray):
+        if value.size > max_size:
+            raise InputError(f"{name} has {value.size} entries, more than the {max_size} it may have")
+        if value.dtype.kind not in "iuf":
+            raise InputError(f"{name} must be real numbers, got an array of {value.dtype}")
+        arr = value.astype(np.float64)
+    else:
+        if isinstance(value, (str, bytes)):
+            raise InputError(f"{name} must be numbers, got {type(value).__name__}")
+        try:
+            obj = np.asarray(value, dtype=object)
+        except (ValueError, TypeError, RecursionError):
+            raise InputError(f"{name} must be a list of numbers of one shape") from None
+        if obj.size > max_size:
+            raise InputError(f"{name} has {obj.size} entries, more than the {max_size} it may have")
+        if not all(is_number(v) for v in obj.ravel()):
+            raise InputError(f"{name} must be real numbers (no strings, booleans, lists of another length or complex numbers)")
+        try:
+            arr = obj.astype(np.float64)
+        except OverflowError:  # a Python int beyond float64's range
+            raise InputError(f"{name} holds a number too large for float64") from None
+    if not np.isfinite(arr).all():
+        raise InputError(f"{name} contains a non-finite number")
+    return arr

@@ -48,7 +48,7 @@ def check_output(path, inputs=()) -> Path:
     a name too long for its temporary, a folder that cannot be made or written (a missing folder is
     fine: :func:`write_files` creates it, with its parents, when it writes), an existing target that
     is not a regular file, or a target that is one of ``inputs``."""
-    text = os.fspath(path)
+    text = path_text(path, "output")
     if not text:
         raise InputError("the output file name is empty")
     if text.endswith(("/", os.sep)) or Path(text).name in ("", ".", ".."):
@@ -66,6 +66,14 @@ def check_output(path, inputs=()) -> Path:
             if given is not None and os.path.exists(given) and os.path.samefile(path, given):
                 raise InputError(f"output {text!r} is also an input of this command; write elsewhere")
     return path
+
+
+def path_text(path, what: str) -> str:
+    """A file name given as text, bytes or a path object, as text; else one InputError."""
+    try:
+        return os.fsdecode(os.fspath(path))
+    except TypeError:
+        raise InputError(f"the {what} file name must be text or a path, got {type(path).__name__}") from None
 
 
 def writable_folder(folder: Path) -> Path:
@@ -111,6 +119,7 @@ def write_files(outputs, inputs=()) -> list[Path]:
     disk, then renamed into place one by one. A failure before the renames writes none; a rename
     that fails (rare: each is within one folder) leaves those before it done, and the error says so."""
     targets = [check_output(path, inputs) for path, _ in outputs]
+    inputs = [path_text(p, "input") for p in inputs if p is not None]
     if len({os.path.abspath(t) for t in targets}) < len(targets):
         raise InputError("two outputs of this command name the same file")
     temps, replaced, current = [], [], targets[0]
@@ -127,10 +136,11 @@ def write_files(outputs, inputs=()) -> list[Path]:
                 f.flush()
                 os.fsync(f.fileno())
             os.chmod(tmp, mode)
-        for target, tmp in zip(targets, temps):
-            current = target
-            os.replace(tmp, target)
-            replaced.append(target)
+        with _folders_locked({t.parent for t in targets}):
+            for target, tmp in zip(targets, temps):
+                current = target
+                os.replace(tmp, target)
+                replaced.append(target)
     except OSError as exc:
         done = f" ({', '.join(repr(str(t)) for t in replaced)} already written)" if replaced else ""
         raise InputError(f"cannot write {str(current)!r}: {exc.strerror or exc}{done}") from None
@@ -157,7 +167,7 @@ def _process_alive(pid: int) -> bool:
 def check_output_folder(out) -> Path:
     """``out`` as a Path if a folder can be written there by :func:`writing_folder`: absent or an
     empty folder (not a symbolic link), with a name short enough for its temporary; else one InputError."""
-    text = os.fspath(out)
+    text = path_text(out, "output folder")
     if not text:
         raise InputError("the output folder name is empty")
     out = Path(text)
@@ -210,6 +220,31 @@ def writing_folder(out):
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def _folders_locked(folders):
+    """Hold an flock on each folder (in a fixed order) for the block: two processes writing the same
+    several outputs rename them one whole set after the other, never interleaved (the kernel drops
+    the locks when a process dies). A folder that cannot be locked is renamed into unlocked."""
+    import fcntl
+
+    fds = []
+    try:
+        for folder in sorted({os.path.realpath(f) for f in folders}):
+            try:
+                fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+            except OSError:
+                continue
+            fds.append(fd)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:  # a file system without flock
+                pass
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
 def save_figure(fig, path, **savefig_kwargs) -> Path:
     """Save a matplotlib figure (the format from the target's suffix, default PNG) as
     :func:`write_files` writes, so an interrupted run never leaves half a picture."""
@@ -239,6 +274,7 @@ def read_bytes(path, what: str, limit: int = MAX_INPUT_BYTES) -> bytes:
     """The bytes of the regular file ``path``, at most ``limit`` of them; else one InputError. The
     file is opened without blocking and checked before it is read: a FIFO would block forever, a
     device such as /dev/zero never end."""
+    path = path_text(path, what)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except FileNotFoundError:

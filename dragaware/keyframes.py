@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, is_number
+from .errors import InputError, finite_real, real_array
 
 MIN_KEYFRAME_SPACING_M = 0.01
 MAX_KEYFRAMES = 100
@@ -38,23 +38,10 @@ class Keyframes:
 
 
 def _finite_array(value, name: str) -> np.ndarray:
-    """value as a float array, or one InputError: only real numbers (no strings, booleans, complex)."""
-    if isinstance(value, np.ndarray):
-        if value.dtype.kind not in "iuf":
-            raise InputError(f"{name} must be real numbers, got an array of {value.dtype}")
-        arr = value.astype(np.float64)
-    else:
-        try:
-            obj = np.asarray(value, dtype=object)
-        except (ValueError, RecursionError):
-            raise InputError(f"{name} must be a list of numbers of one shape") from None
-        if obj.size > 4 * MAX_KEYFRAMES or obj.ndim > 2:
-            raise InputError(f"{name} must be a list of at most {MAX_KEYFRAMES} keyframes")
-        if not all(is_number(v) for v in obj.ravel()):
-            raise InputError(f"{name} must be real numbers (no strings, booleans, lists of another length or complex numbers)")
-        arr = obj.astype(np.float64)
-    if not np.isfinite(arr).all():
-        raise InputError(f"{name} contains a non-finite number")
+    """value as a float array, or one InputError (:func:`~dragaware.errors.real_array`)."""
+    arr = real_array(value, name, 4 * MAX_KEYFRAMES)
+    if arr.ndim > 2:
+        raise InputError(f"{name} must be a list of at most {MAX_KEYFRAMES} keyframes")
     return arr
 
 
@@ -81,10 +68,8 @@ def validate_keyframes(points, yaw=None, v_avg=2.0) -> Keyframes:
             raise InputError(f"yaw must have one angle per keyframe ({len(pts)}), got shape {yaw_arr.shape}")
         if np.abs(yaw_arr).max() > MAX_YAW_RAD:
             raise InputError(f"yaw angles must lie within {MAX_YAW_RAD:g} rad")
-    if not is_number(v_avg):
-        raise InputError("v_avg must be a number")
-    v = float(v_avg)
-    if not (np.isfinite(v) and MIN_V_AVG <= v <= MAX_V_AVG):
+    v = finite_real(v_avg, "v_avg")
+    if not MIN_V_AVG <= v <= MAX_V_AVG:
         raise InputError(f"v_avg must lie in [{MIN_V_AVG:g}, {MAX_V_AVG:g}] m/s, got {v_avg:g}")
     gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     close = np.flatnonzero(gaps < MIN_KEYFRAME_SPACING_M * (1 - 1e-9))  # 0.01 m typed is 0.01 m, whatever the rounding

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, is_number
+from ..errors import InputError, is_number, real_array
 from ..io import MAX_INPUT_BYTES, parse_json, read_bytes, write_files
 from .activations import ACTIVATIONS, get_activation
 
@@ -38,6 +38,7 @@ DIGEST = "model_sha256"
 LOG_FLOAT_MAX = float(np.log(np.finfo(float).max))  # about 709.8
 MAX_LOG_COST = 1e3  # |output_mean|: log cost labels lie far inside
 WEIGHTS = "weights.npz"
+MAX_PREDICT_ENTRIES = 2**28  # decision vectors' entries in one call (2 GiB of float64)
 MAX_WEIGHTS_BYTES = 2**30  # a network of about 130 million float64 weights
 META = "model.json"
 DEFAULT_SMOOTHING = 100.0  # softplus beta for a ReLU network in second-order solvers (IPOPT)
@@ -131,11 +132,10 @@ class TrackingCostModel:
         return cache[smoothing]
 
     def _inputs(self, C) -> np.ndarray:
-        C = np.atleast_2d(np.asarray(C, dtype=np.float64))
+        """C as a float64 (n, n_inputs) array: real, unmasked, finite (:func:`~dragaware.errors.real_array`)."""
+        C = np.atleast_2d(real_array(C, "decision vectors", MAX_PREDICT_ENTRIES))
         if C.ndim != 2 or C.shape[1] != self.n_inputs:
             raise InputError(f"the model takes decision vectors of length {self.n_inputs}, got shape {C.shape}")
-        if not np.isfinite(C).all():
-            raise InputError("decision vectors contain a non-finite number")
         return C
 
     def to_casadi(self, kind: str = "mx", smoothing: float | None = None):
