@@ -22,6 +22,7 @@ from typing import Protocol, runtime_checkable
 import casadi as ca
 
 from ..dynamics import N_STATE
+from ..errors import InputError
 from ..vehicle import Vehicle
 
 N_REF = 11  # p (3), v (3), a (3), yaw, yaw_dot
@@ -50,7 +51,7 @@ def describe(controller: Controller) -> dict:
 def controller_function(vehicle: Vehicle, controller: Controller) -> ca.Function:
     """``ctrl(x[17], ref[11]) -> (eta_cmd[4], thrust, moment[3], yaw_cmd)`` as a CasADi SX function."""
     x, ref = ca.SX.sym("x", N_STATE), ca.SX.sym("ref", N_REF)
-    out = controller.command(vehicle, x, ref)
+    out = checked_command(controller, vehicle, x, ref)
     return ca.Function(
         controller.name.replace("-", "_"),
         [x, ref],
@@ -58,3 +59,28 @@ def controller_function(vehicle: Vehicle, controller: Controller) -> ca.Function
         ["x", "ref"],
         ["eta_cmd", "thrust", "moment", "yaw_cmd"],
     )
+
+
+COMMAND_SIZES = {"eta_cmd": 4, "thrust": 1, "moment": 3, "yaw_cmd": 1}
+
+
+def checked_command(controller: Controller, vehicle: Vehicle, x, ref) -> dict:
+    """``controller.command(vehicle, x, ref)`` with its outputs as CasADi SX column vectors of the
+    sizes the interface names (COMMAND_SIZES); one InputError for a controller that returns anything else."""
+    name = getattr(controller, "name", type(controller).__name__)
+    try:
+        out = controller.command(vehicle, x, ref)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, RuntimeError, NotImplementedError) as exc:
+        raise InputError(f"controller {name!r} failed to write its command: {type(exc).__name__} {exc}") from None
+    if not isinstance(out, dict) or not set(COMMAND_SIZES) <= set(out):
+        raise InputError(f"controller {name!r} must return a dict with {', '.join(COMMAND_SIZES)}")
+    checked = dict(out)
+    for key, size in COMMAND_SIZES.items():
+        try:
+            value = ca.SX(out[key]) if not isinstance(out[key], ca.SX) else out[key]
+        except (NotImplementedError, TypeError, ValueError, RuntimeError):
+            raise InputError(f"controller {name!r}: its {key} is not a CasADi expression or number") from None
+        if value.numel() != size:
+            raise InputError(f"controller {name!r}: its {key} must have {size} entries, got {value.numel()}")
+        checked[key] = ca.reshape(value, size, 1)
+    return checked

@@ -234,6 +234,11 @@ class Dataset:
         self.crashed = field("crashed")
         self.rho_bars = tuple(self.configuration["rho_bars"])
         self.gradients = field("gradients") if "gradients" in data.dtype.names else None
+        numbers = [self.vectors, self.durations, self.keyframes, self.labels, self.position_error, self.saturated_fraction]
+        if not all(np.isfinite(a).all() for a in numbers + ([self.gradients] if self.gradients is not None else [])):
+            raise InputError(f"dataset {str(self.path)!r} holds a non-finite number (collect never writes one)")
+        if (self.labels < 0).any() or (self.position_error < 0).any() or not (self.durations > 0).all():
+            raise InputError(f"dataset {str(self.path)!r} holds a negative label or a non-positive duration")
 
     def __len__(self) -> int:
         return len(self.index)

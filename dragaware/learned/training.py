@@ -137,7 +137,12 @@ def train(dataset: Dataset, rho_bar: float, config: TrainConfig = TrainConfig(),
     except ImportError:  # pragma: no cover - torch is in the 'learn' extra
         raise InputError("training needs torch: pip install 'dragaware[learn]' -c constraints.txt") from None
 
-    y_all = np.log(dataset.cost(rho_bar))
+    labels = dataset.cost(rho_bar)
+    if not (np.isfinite(labels).all() and (labels > 0).all()):
+        bad = int((~(np.isfinite(labels) & (labels > 0))).sum())
+        raise InputError(f"{bad} of the dataset's {len(labels)} labels for rho_bar {rho_bar:g} are not finite positive "
+                         "numbers (their log is fitted); the dataset is corrupt or was not written by dragaware collect")
+    y_all = np.log(labels)
     cfg = dataset.configuration
     T = input_map_matrix(config.input_map, cfg["segments"], cfg["degree"])
     C_all = dataset.vectors

@@ -45,6 +45,7 @@ import numpy as np
 
 from .. import dynamics, spline
 from ..control import SE3, SHORTHANDS, Controller, SE3Gains, describe, get_controller
+from ..control.base import checked_command
 from ..dynamics import P, V
 from ..errors import InputError, finite_real, is_seed
 from ..geometry import hopf_yaw, quat_to_rotmat, wrap_angle
@@ -250,7 +251,7 @@ def core_expressions(loop: ClosedLoop, x, ref, noise, dt: float):
     """(x_next, sample, residual) of one sample as CasADi expressions of x, ref and noise (see
     :meth:`ClosedLoop.core_function`)."""
     vehicle = loop.vehicle
-    cmd = loop.controller.command(vehicle, x, ref)
+    cmd = checked_command(loop.controller, vehicle, x, ref)
     x_next = dynamics.integrate_held_command(vehicle, x, cmd["eta_cmd"], dt, loop.substeps, loop.integrator)
     eta_next = dynamics.clip_rotor_command(vehicle, x_next[13:17] + noise)
     x_next = ca.vertcat(x_next[0:13], eta_next)
