@@ -10,7 +10,8 @@ class InputError(ValueError):
 
 def is_number(v) -> bool:
     """A real number (Python or NumPy int or float), not a bool, string or complex number."""
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+    return (isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, (bool, np.bool_, np.timedelta64)))  # NumPy's timedelta64 is an integer type
 
 
 def is_seed(v) -> bool:
@@ -43,7 +44,7 @@ def real_array(value, name: str, max_size: int) -> np.ndarray:
     if isinstance(value, np.ndarray):
         if value.size > max_size:
             raise InputError(f"{name} has {value.size} entries, more than the {max_size} it may have")
-        if value.dtype.kind not in "iuf":
+        if value.dtype.kind not in "iuf":  # (timedelta64 is kind "m")
             raise InputError(f"{name} must be real numbers, got an array of {value.dtype}")
         arr = value.astype(np.float64)
     else:

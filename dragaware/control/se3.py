@@ -45,9 +45,13 @@ class SE3Gains:
         """Every gain a finite positive real number (a NaN gain would fly a non-finite loop)."""
         for name in ("kp_pos", "kd_pos"):
             given = getattr(self, name)
-            if isinstance(given, (str, bytes)) or not hasattr(given, "__len__") or len(given) != 3:
+            try:
+                values = [] if isinstance(given, (str, bytes)) else list(given)
+            except TypeError:  # not a sequence (a number, a 0-d array)
+                values = []
+            if len(values) != 3:
                 raise InputError(f"{name} needs 3 gains (x, y, z)")
-            object.__setattr__(self, name, tuple(finite_real(v, f"{name} gain", positive=True) for v in given))
+            object.__setattr__(self, name, tuple(finite_real(v, f"{name} gain", positive=True) for v in values))
         for name in ("kp_att", "kd_att"):
             object.__setattr__(self, name, finite_real(getattr(self, name), name, positive=True))
 

@@ -15,7 +15,6 @@ Writes every figure as PNG and PDF, every table as markdown and CSV, and summary
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io as _io
-import json
 import os
 import socket
 import stat
