@@ -14,16 +14,14 @@ physical units.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
-import threading
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from .. import dynamics
+from ..interrupts import deferred_interrupt, stop_if_interrupted
 from ..vehicle import Vehicle
 from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import PAPER_CLOSED_LOOP
@@ -155,39 +153,15 @@ def _solve(opti: ca.Opti, opts: dict):
 
     opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True}, opts)
     t0 = time.perf_counter()
-    with _interruptible(opti) as interrupted:
+    with deferred_interrupt() as interrupted:  # Ctrl-C: KeyboardInterrupt after the solve stops
+        opti.callback(stop_if_interrupted(interrupted))  # ... at IPOPT's next iteration
         try:
             sol = opti.solve()
-        except RuntimeError:  # an interrupt (below), or older CasADi that raise on failure despite error_on_fail=False
+        except RuntimeError:  # the interrupt, or older CasADi that raise on failure despite error_on_fail=False
             sol = opti.debug
-    if interrupted:
-        raise KeyboardInterrupt
+        finally:
+            opti.callback()
     elapsed = time.perf_counter() - t0
     stats = opti.stats()
     return sol, {"success": bool(stats.get("success", False)), "iterations": int(stats.get("iter_count", -1)),
                  "solve_time_s": elapsed, "message": str(stats.get("return_status", ""))}
-
-
-@contextlib.contextmanager
-def _interruptible(opti: ca.Opti):
-    """Ctrl-C stops the solve at IPOPT's next iteration and is raised as KeyboardInterrupt after it.
-    CasADi checks Python's signals inside the solve and drops the KeyboardInterrupt they raise, so
-    the solve would run on; here SIGINT only sets a flag (the yielded list), and the iteration
-    callback aborts the solve once it is set. Outside the main thread signals cannot be caught and
-    the solve runs as it is."""
-    flag: list = []
-
-    def stop_if_interrupted(_iteration):
-        if flag:
-            raise KeyboardInterrupt
-
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-    previous = signal.signal(signal.SIGINT, lambda *_: flag.append(True))
-    opti.callback(stop_if_interrupted)
-    try:
-        yield flag
-    finally:
-        opti.callback()
-        signal.signal(signal.SIGINT, previous)

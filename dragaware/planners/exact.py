@@ -35,6 +35,7 @@ import casadi as ca
 import numpy as np
 
 from .. import dynamics
+from ..interrupts import deferred_interrupt
 from ..sim.adjoint import flight_gradients
 from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import SAMPLE, ClosedLoop
@@ -176,7 +177,8 @@ def _solve_ipopt_vm(problem: PlanningProblem, penalty, weight: float, options: E
                           "acceptable_iter": 3, "hessian_approximation": "limited-memory"},
                 "print_time": False, "error_on_fail": False, "show_eval_warnings": False}
         solver = ca.nlpsol("exact_planner", "ipopt", {"x": z, "f": J / max(J0, 1e-12)}, opts)
-        sol = solver(x0=np.zeros(n_free))
+        with deferred_interrupt():  # Ctrl-C: KeyboardInterrupt once the solve returns
+            sol = solver(x0=np.zeros(n_free))
         stats = solver.stats()
         C[i] = problem.c0[i] + problem.N[i] @ np.asarray(sol["x"]).ravel()
         info["solve_time_s"][i] = time.perf_counter() - t0

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from .. import spline
+from ..interrupts import deferred_interrupt
 from ..sim.backends import single_threaded_blas
 from .pgd import PGDOptions, solve_pgd
 from .problem import PlanningProblem
@@ -116,7 +117,8 @@ class IpoptPlanner:
                 x0 = problem.c0[i] if C_start is None else C_start[i]
                 kw = {"lbg": 0, "ubg": 0}
             t0 = time.perf_counter()
-            sol = self.solver(x0=x0, p=p, **kw)
+            with deferred_interrupt():  # Ctrl-C: KeyboardInterrupt once this set's solve returns
+                sol = self.solver(x0=x0, p=p, **kw)
             info["solve_time_s"][i] = time.perf_counter() - t0
             stats = self.solver.stats()
             C[i] = np.array(self.c_of(sol["x"], p)).ravel()
