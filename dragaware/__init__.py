@@ -38,9 +38,10 @@ def bundled_model(rho_bar: float = 0.0, recipe: str = "planner-aware"):
 
     if recipe not in RECIPES:
         raise InputError(f"unknown model recipe {recipe!r}; use one of {', '.join(RECIPES)}")
-    if isinstance(rho_bar, bool) or not isinstance(rho_bar, (int, float)) or rho_bar != rho_bar:
-        raise InputError(f"rho_bar must be a number (bundled: 0, 0.1, 0.5, 1), got {rho_bar!r}")
-    path = bundled_dir(recipe) / model_dirname(float(rho_bar))
+    from .errors import finite_real
+
+    rho_bar = finite_real(rho_bar, "rho_bar (bundled: 0, 0.1, 0.5, 1)")
+    path = bundled_dir(recipe) / model_dirname(rho_bar)
     if not (path / "model.json").exists():
         raise InputError(f"no bundled {recipe} model for rho_bar = {rho_bar:g} (bundled: 0, 0.1, 0.5, 1; rebuild with make models)")
     return path

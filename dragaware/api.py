@@ -16,7 +16,7 @@ import numpy as np
 
 from . import io, spline
 from .control import get_controller
-from .errors import InputError, is_number, is_seed, real_array
+from .errors import InputError, finite_real, is_seed, real_array
 from .keyframes import MAX_KEYFRAMES, validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
 from .planners.bounded_minsnap import V_MAX, YAW_RATE_MAX, bounded_minsnap_coefficients
@@ -27,6 +27,7 @@ from .vehicle import get_vehicle
 
 PLANNERS = ("minsnap", "pgd", "ipopt", "exact")
 MAX_COEFFICIENTS = 32  # per segment and variable in a plan file (degree 31)
+MAX_EVALUATION_TIMES = 10**8
 WAYPOINT_TOLERANCE = 1e-6  # relative: a plan file's spline passes its waypoints and yaw angles
 _MODELS: dict = {}
 
@@ -59,7 +60,12 @@ class Plan:
 
     def evaluate(self, t, order: int = 0) -> np.ndarray:
         """(len(t), 4) values of the order-th derivative of (x, y, z, yaw) at times t, s."""
-        return spline.evaluate(self.coefficients, self.t_keyframes, np.atleast_1d(t), order)
+        if not (is_seed(order) and order < self.coefficients.shape[2]):
+            raise InputError(f"order must be an integer from 0 to {self.coefficients.shape[2] - 1}, got {repr(order)[:40]}")
+        times = np.atleast_1d(real_array(t, "times", MAX_EVALUATION_TIMES))
+        if times.ndim != 1:
+            raise InputError(f"times must be a number or a list of numbers, got shape {times.shape}")
+        return spline.evaluate(self.coefficients, self.t_keyframes, times, order)
 
     def to_dict(self) -> dict:
         segs = io.segments_json(self.durations, self.coefficients)
@@ -329,19 +335,16 @@ def _bounds(v_max, yaw_rate_max) -> dict | None:
     if v_max is None and yaw_rate_max is None:
         return None
     out = {"v_max": V_MAX if v_max is None else v_max, "yaw_rate_max": YAW_RATE_MAX if yaw_rate_max is None else yaw_rate_max}
-    for name, value in out.items():
-        if not is_number(value) or not math.isfinite(value) or value <= 0:
-            raise InputError(f"{name} must be a positive number, got {value!r}")
-    return {k: float(v) for k, v in out.items()}
+    return {name: finite_real(value, name, positive=True) for name, value in out.items()}
 
 
 MAX_WEIGHT = 1e12
 
 
 def _weight(weight, default: float) -> float:
-    w = default if weight is None else weight
-    if not is_number(w) or not math.isfinite(w) or w < 0:
-        raise InputError(f"the weight must be a finite non-negative number, got {weight!r}")
+    w = finite_real(default if weight is None else weight, "the weight")
+    if w < 0:
+        raise InputError(f"the weight must be non-negative, got {w:g}")
     if w > MAX_WEIGHT:
         raise InputError(f"the weight must be at most {MAX_WEIGHT:g} (the penalty would swamp the snap cost in rounding), got {w:g}")
     return float(w)
@@ -402,7 +405,7 @@ class Rollout:
     def cost(self, rho_bar: float) -> float:
         """Tracking cost label cost(rho_bar) (the docs' interfaces page), rho_bar in (0, 0.1, 0.5, 1)."""
         try:
-            return float(self.labels[rho_index(self.rho_bars, rho_bar)])
+            return float(self.labels[rho_index(self.rho_bars, finite_real(rho_bar, "rho_bar"))])
         except ValueError as exc:
             raise InputError(str(exc)) from None
 
@@ -478,10 +481,8 @@ def simulate(plan: Plan, controller="se3", motor_noise: float | None = None, see
         loop = ClosedLoop(get_vehicle(vehicle), get_controller(controller))
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    if not (motor_noise is None or is_number(motor_noise)):
-        raise InputError(f"motor noise must be a number (rad/s) or None, got {motor_noise!r}")
-    noise = loop.vehicle.motor_noise_std if motor_noise is None else float(motor_noise)
-    if not math.isfinite(noise) or noise < 0:
+    noise = loop.vehicle.motor_noise_std if motor_noise is None else finite_real(motor_noise, "motor noise")
+    if noise < 0:
         raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")
     if not is_seed(seed):
         raise InputError(f"the seed must be a non-negative integer, got {seed!r}")

@@ -341,6 +341,19 @@ def test_fifos_and_devices_in_place_of_data_files_are_refused_without_blocking(s
 
 # -- interruptions -------------------------------------------------------------------------------
 
+def test_an_interrupt_inside_a_solver_is_raised_when_it_returns():
+    from dragaware.interrupts import deferred_interrupt
+
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupt() as flag:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            reached.append(bool(flag))  # the solver would have run on to here
+    assert reached == [True]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_ctrl_c_during_an_ocp_solve_exits_130_and_writes_nothing(here):
     kf = _keyframes(here / "kf.json")
     proc = subprocess.Popen([*DRAGAWARE, "ocp", kf, "--out", "ocp.json"], stdout=subprocess.PIPE,
@@ -418,6 +431,18 @@ def test_a_file_size_limit_gives_warning_lines_not_compiler_output(here, tmp_pat
 
 
 # -- API types -----------------------------------------------------------------------------------
+
+def test_python_ints_beyond_float64_and_endless_iterations_are_input_errors():
+    plan, big = da.plan(KF), 10**400
+    run = da.simulate(plan, motor_noise=0)
+    for call in (lambda: da.plan(KF, planner="pgd", weight=big), lambda: da.plan(KF, v_max=big),
+                 lambda: da.plan(KF, v_max=3.0, yaw_rate_max=big), lambda: da.plan(KF, planner="pgd", iterations=big),
+                 lambda: da.plan(KF, planner="exact", iterations=10**6), lambda: da.simulate(plan, motor_noise=big),
+                 lambda: run.cost(big), lambda: da.bundled_model(big), lambda: plan.evaluate([big]),
+                 lambda: plan.evaluate([0.1], order=big), lambda: plan.evaluate([[0.1]])):
+        with pytest.raises(da.InputError):
+            call()
+
 
 def test_plan_files_with_wrong_waypoints_or_booleans_are_refused(here):
     da.plan(KF).save("p.json")

@@ -28,7 +28,7 @@ from .. import spline
 from ..interrupts import deferred_interrupt
 from ..sim.backends import single_threaded_blas
 from .pgd import PGDOptions, solve_pgd
-from .problem import PlanningProblem
+from .problem import MAX_ITERATIONS, PlanningProblem
 from .verdict import USABLE_STOPS, new_info, objective
 
 IPOPT_FORMS = ("reduced", "full")
@@ -55,8 +55,8 @@ class IpoptOptions:
             raise ValueError(f"unknown Hessian option {self.hessian!r}; available: {', '.join(HESSIANS)}")
         if self.start not in IPOPT_STARTS:
             raise ValueError(f"unknown IPOPT start {self.start!r}; available: {', '.join(IPOPT_STARTS)}")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
-            raise ValueError("IPOPT's iteration limit must be a positive integer")
+        if not (isinstance(self.max_iter, int) and not isinstance(self.max_iter, bool) and 1 <= self.max_iter <= MAX_ITERATIONS):
+            raise ValueError(f"IPOPT's iteration limit must be an integer from 1 to {MAX_ITERATIONS}")
         sm = self.smoothing
         if not (sm is None or sm == "default" or (isinstance(sm, (int, float)) and not isinstance(sm, bool) and sm > 0
                                                   and sm != float("inf"))):

@@ -17,6 +17,8 @@ import numpy as np
 from .. import spline
 from .minsnap import minsnap_coefficients
 
+MAX_ITERATIONS = 100_000  # of any planner's solver (PGD keeps every iterate: 1e5 of 96 floats a set)
+
 
 @dataclass
 class PlanningProblem:
