@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -150,7 +151,9 @@ def main(argv=None) -> None:
         target.mkdir(parents=True, exist_ok=True)
         for r in RHO_BARS:
             dest = target / model_dirname(r)
-            if dest.exists():
+            if os.path.lexists(dest) and (dest.is_symlink() or not (dest / "model.json").is_file()):
+                raise SystemExit(f"error: {dest} exists and is not a model folder; it is left as it is")
+            if dest.exists():  # an earlier model: replaced
                 shutil.rmtree(dest)
             shutil.copytree(work / model_dirname(r), dest)
         write_json(target / "build.json", {
