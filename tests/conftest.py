@@ -110,3 +110,31 @@ def flight_pool():
     pts, yaw = random_keyframes(rng, 60)
     dur = spline.time_allocation(pts, 2.0)
     return pts, yaw, dur, minsnap_coefficients(pts, yaw, dur)
+
+
+def refused(capsys, argv) -> str:
+    """Run the command line on argv: exit 2 and exactly one ``error:`` line, no traceback; the line."""
+    from dragaware.cli import main
+
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
+    return lines[0]
+
+
+@pytest.fixture
+def here(tmp_path, monkeypatch):
+    """A fresh empty working folder."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory):
+    """A collected dataset of 40 flights in 2 shards (read only: copy it to edit it)."""
+    from dragaware.learned.collect import CollectConfig, collect
+
+    folder = tmp_path_factory.mktemp("ds") / "d"
+    collect(CollectConfig(n=40, seed=4, shard_size=20), folder, progress=False)
+    return folder

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import dragaware as da
+from conftest import refused
 from dragaware import io
 from dragaware.cli import main
 from dragaware.learned.collect import CollectConfig, collect
@@ -29,30 +30,9 @@ KF = [[0.0, 0.0, 1.0], [1.5, 0.5, 1.2], [2.5, -0.5, 1.0], [3.5, 0.5, 1.5]]
 DRAGAWARE = [sys.executable, "-m", "dragaware.cli"]
 
 
-def _refused(capsys, argv):
-    rc = main(argv)
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
-    return lines[0]
-
-
-@pytest.fixture
-def here(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
-
 def _keyframes(path, points=KF):
     path.write_text(json.dumps({"points": points}))
     return str(path)
-
-
-@pytest.fixture(scope="module")
-def small_dataset(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("faults") / "d"
-    collect(CollectConfig(n=40, seed=4, shard_size=20), folder, progress=False)
-    return folder
 
 
 def _copy(folder, to):
@@ -86,7 +66,7 @@ def test_the_three_data_loss_traps_leave_the_planted_files_untouched(small_datas
     kf = _keyframes(here / "kf.json")
     before = (here / "kf.json").read_bytes()
     t0 = time.perf_counter()
-    assert "also an input" in _refused(capsys, ["ocp", kf, "--out", kf])
+    assert "also an input" in refused(capsys, ["ocp", kf, "--out", kf])
     assert time.perf_counter() - t0 < 5.0 and (here / "kf.json").read_bytes() == before
 
 
@@ -184,7 +164,7 @@ def test_malformed_controller_output_is_an_input_error():
             da.simulate(plan, controller=bad)
 
 
-def test_masked_complex_and_object_arrays_are_refused():
+def test_masked_complex_and_object_arrays_arerefused():
     model = TrackingCostModel.load(da.bundled_model(0.0))
     c = da.plan(KF).vector()[None]
     for bad in (np.ma.masked_array(c, mask=np.zeros_like(c, bool)), c.astype(complex), c.astype(object), c.astype(bool),
@@ -219,14 +199,14 @@ def _edit_manifest(folder, edit):
     lambda m: m.__setitem__("shards", []),                        # no shards at all
     lambda m: m["counts"].__setitem__("shards", 0),
 ])
-def test_hand_edited_manifests_are_refused(small_dataset, tmp_path, edit):
+def test_hand_edited_manifests_arerefused(small_dataset, tmp_path, edit):
     folder = _copy(small_dataset, tmp_path / "d")
     _edit_manifest(folder, edit)
     with pytest.raises(da.InputError, match="malformed"):
         Dataset(folder)
 
 
-def test_an_empty_shard_with_a_matching_manifest_and_non_finite_labels_are_refused(small_dataset, tmp_path, capsys):
+def test_an_empty_shard_with_a_matching_manifest_and_non_finite_labels_arerefused(small_dataset, tmp_path, capsys):
     folder = _copy(small_dataset, tmp_path / "d")
     shard = folder / "shard_00001.npy"
     records = np.load(shard)
@@ -239,7 +219,7 @@ def test_an_empty_shard_with_a_matching_manifest_and_non_finite_labels_are_refus
         bad["labels"][3, 0] = label
         np.save(shard, bad)
         _edit_manifest(folder, lambda m: m["shards"][1].__setitem__("sha256", hashlib.sha256(shard.read_bytes()).hexdigest()))
-        line = _refused(capsys, ["train", str(folder), "--rho-bar", "0", "--out", str(tmp_path / "m"), "--quiet"])
+        line = refused(capsys, ["train", str(folder), "--rho-bar", "0", "--out", str(tmp_path / "m"), "--quiet"])
         assert "learning rate" not in line and str(folder) in line
 
 
@@ -281,7 +261,7 @@ def test_ocp_solves_five_keyframes_from_its_default_guess(here, capsys):
 
 def test_keyframes_whose_spline_cannot_be_flown_are_refused_by_plan_naming_the_gaps(here, capsys):
     kf = _keyframes(here / "kf.json", [[0, 0, 1], [0.01, 0, 1], [100, 0, 1]])
-    line = _refused(capsys, ["plan", kf, "--out", "p.json"])
+    line = refused(capsys, ["plan", kf, "--out", "p.json"])
     assert "0.01 m then 100 m" in line and not (here / "p.json").exists()
 
 
@@ -375,25 +355,25 @@ def test_train_output_folders_that_cannot_be_used(small_dataset, here, capsys):
     for out in ("x" * 250, "link", "file/m"):
         if out == "file/m":
             (here / "file").write_text("x")
-        _refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", "--out", out, "--quiet"])
-    _refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", "--seed", "-1", "--out", "m", "--quiet"])
+        refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", "--out", out, "--quiet"])
+    refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", "--seed", "-1", "--out", "m", "--quiet"])
     assert sorted(os.listdir(here)) == ["file", "link", "real"] and os.listdir(here / "real") == []
 
 
 def test_collect_lock_that_is_a_folder_and_reproduce_over_a_malformed_summary(here, capsys):
     os.makedirs(here / "d" / ".collect.lock")
-    assert "collect lock" in _refused(capsys, ["collect", "--n", "10", "--out", "d", "--quiet"])
+    assert "collect lock" in refused(capsys, ["collect", "--n", "10", "--out", "d", "--quiet"])
     for text in ("[1, 2]", '{"size": "tiny", "models": "bundled", "experiments": [1]}', "{", "\xff"):
         (here / "r").mkdir(exist_ok=True)
         (here / "r" / "summary.json").write_text(text, encoding="latin-1")
-        assert "summary" in _refused(capsys, ["reproduce", "--size", "tiny", "--only", "fig1a", "--out", "r"])
+        assert "summary" in refused(capsys, ["reproduce", "--size", "tiny", "--only", "fig1a", "--out", "r"])
 
 
 def test_threads_setting_with_a_non_ascii_digit(monkeypatch, capsys, here):
     monkeypatch.setenv("DRAGAWARE_THREADS", "\u00b2")
     plan = _keyframes(here / "kf.json")
     assert main(["plan", plan, "--out", "p.json"]) == 0
-    assert "DRAGAWARE_THREADS" in _refused(capsys, ["simulate", "p.json", "--out", "log.csv"])
+    assert "DRAGAWARE_THREADS" in refused(capsys, ["simulate", "p.json", "--out", "log.csv"])
 
 
 def _run(argv, **kw):
@@ -444,7 +424,7 @@ def test_python_ints_beyond_float64_and_endless_iterations_are_input_errors():
             call()
 
 
-def test_plan_files_with_wrong_waypoints_or_booleans_are_refused(here):
+def test_plan_files_with_wrong_waypoints_or_booleans_arerefused(here):
     da.plan(KF).save("p.json")
     good = json.loads((here / "p.json").read_text())
     for edit in (lambda p: p["waypoints"][2].__setitem__(1, 3.0), lambda p: p["yaw"].__setitem__(1, 0.5),

@@ -10,25 +10,12 @@ import numpy as np
 import pytest
 
 import dragaware as da
+from conftest import refused
 from dragaware.cli import main
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.model import TrackingCostModel
 
 KF = [[0.0, 0.0, 1.0], [1.5, 0.5, 1.2], [2.5, -0.5, 1.0], [3.5, 0.5, 1.5]]
-
-
-def _refused(capsys, argv):
-    rc = main(argv)
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
-    return lines[0]
-
-
-@pytest.fixture
-def here(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
 
 
 def _write(path, obj):
@@ -49,7 +36,7 @@ def _write(path, obj):
     {"points": [[0, 0, 0], [3000, 0, 0]], "v_avg": 0.5},  # a flight of 6,000 s
 ])
 def test_keyframes_out_of_bounds_or_of_the_wrong_type(here, capsys, keyframes):
-    _refused(capsys, ["plan", _write(here / "kf.json", keyframes), "--out", "plan.json"])
+    refused(capsys, ["plan", _write(here / "kf.json", keyframes), "--out", "plan.json"])
     assert sorted(os.listdir(here)) == ["kf.json"]
 
 
@@ -64,11 +51,11 @@ def test_keyframes_exactly_the_minimum_spacing_apart_are_accepted():
 
 def test_nested_and_non_regular_keyframe_files(here, capsys):
     deep = _write(here / "deep.json", '{"points": ' + "[" * 100_000 + "]" * 100_000 + "}")
-    assert "nested too deeply" in _refused(capsys, ["plan", deep, "--out", "plan.json"])
+    assert "nested too deeply" in refused(capsys, ["plan", deep, "--out", "plan.json"])
     os.mkfifo(here / "fifo")
-    assert "not a regular file" in _refused(capsys, ["plan", "fifo", "--out", "plan.json"])  # would block
-    _refused(capsys, ["plan", ".", "--out", "plan.json"])
-    _refused(capsys, ["plan", _write(here / "kf.json", {"points": KF}), "--out", "p.json", "--v-avg", "1e300"])
+    assert "not a regular file" in refused(capsys, ["plan", "fifo", "--out", "plan.json"])  # would block
+    refused(capsys, ["plan", ".", "--out", "plan.json"])
+    refused(capsys, ["plan", _write(here / "kf.json", {"points": KF}), "--out", "p.json", "--v-avg", "1e300"])
 
 
 def test_plans_that_cannot_be_flown(here, capsys):
@@ -80,21 +67,21 @@ def test_plans_that_cannot_be_flown(here, capsys):
         tampered = json.loads(json.dumps(plan))
         edit(tampered)
         path = _write(here / f"{name}.json", tampered)
-        _refused(capsys, ["simulate", path, "--out", "log.csv", "--summary", "s.json"])
-    _refused(capsys, ["simulate", "plan.json", "--out", "log.csv", "--seed", "-1"])
+        refused(capsys, ["simulate", path, "--out", "log.csv", "--summary", "s.json"])
+    refused(capsys, ["simulate", "plan.json", "--out", "log.csv", "--seed", "-1"])
     assert not (here / "log.csv").exists() and not (here / "s.json").exists()
 
 
 def test_bad_numbers_and_environment(here, capsys, monkeypatch):
     _write(here / "kf.json", {"points": KF})
-    _refused(capsys, ["plan", "kf.json", "--planner", "pgd", "--weight", "1e308", "--out", "p.json"])
-    _refused(capsys, ["collect", "--n", "10", "--seed", "-1", "--out", "d1"])
-    _refused(capsys, ["collect", "--n", "10", "--rho-bar", "1e308", "--out", "d2"])
-    _refused(capsys, ["collect", "--n", "10", "--out", ""])
+    refused(capsys, ["plan", "kf.json", "--planner", "pgd", "--weight", "1e308", "--out", "p.json"])
+    refused(capsys, ["collect", "--n", "10", "--seed", "-1", "--out", "d1"])
+    refused(capsys, ["collect", "--n", "10", "--rho-bar", "1e308", "--out", "d2"])
+    refused(capsys, ["collect", "--n", "10", "--out", ""])
     assert sorted(os.listdir(here)) == ["kf.json"]  # no manifest, no folder
     monkeypatch.setenv("DRAGAWARE_THREADS", "abc")
     assert main(["plan", "kf.json", "--out", "p.json"]) == 0  # min-snap runs no compiled driver
-    _refused(capsys, ["simulate", "p.json", "--out", "log.csv"])
+    refused(capsys, ["simulate", "p.json", "--out", "log.csv"])
 
 
 @pytest.mark.parametrize("call", [
@@ -138,13 +125,13 @@ def _edit_meta(folder, edit):
     lambda m: m.__setitem__("weights_file", "../other/weights.npz"),
     lambda m: m.pop("model_sha256"),
 ])
-def test_an_edited_model_json_is_refused(model_folder, edit):
+def test_an_edited_model_json_isrefused(model_folder, edit):
     _edit_meta(model_folder, edit)
     with pytest.raises(da.InputError):
         TrackingCostModel.load(model_folder)
 
 
-def test_consistently_rehashed_but_broken_models_are_refused(model_folder, tmp_path):
+def test_consistently_rehashed_but_broken_models_arerefused(model_folder, tmp_path):
     good = TrackingCostModel.load(model_folder)
     broken = []
     W0, b0 = good.weights[0]
@@ -159,7 +146,7 @@ def test_consistently_rehashed_but_broken_models_are_refused(model_folder, tmp_p
             TrackingCostModel.load(folder)
 
 
-def test_truncated_weights_with_matching_digests_and_deep_json_are_refused(model_folder):
+def test_truncated_weights_with_matching_digests_and_deep_json_arerefused(model_folder):
     import hashlib
 
     from dragaware.learned.model import model_digest
@@ -197,7 +184,7 @@ def test_unreadable_model_folders_are_one_error(model_folder, tmp_path, capsys):
     (empty / "model.json").write_text((model_folder / "model.json").read_text())
     (empty / "weights.npz").write_bytes(b"")
     for folder in (loop, tmp_path / "latin", empty):
-        _refused(capsys, ["plan", str(tmp_path / "kf.json"), "--planner", "pgd", "--model", str(folder),
+        refused(capsys, ["plan", str(tmp_path / "kf.json"), "--planner", "pgd", "--model", str(folder),
                           "--out", str(tmp_path / "p.json")])
     assert not (tmp_path / "p.json").exists()
 
@@ -231,14 +218,7 @@ def test_a_second_collect_into_a_folder_is_refused_at_once(tmp_path):
 
 # -- datasets, training and workers --------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def small_dataset(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("ds") / "d"
-    collect(CollectConfig(n=40, seed=4, shard_size=20), folder, progress=False)
-    return folder
-
-
-def test_tampered_datasets_are_refused(small_dataset, tmp_path):
+def test_tampered_datasets_arerefused(small_dataset, tmp_path):
     import hashlib
     import shutil
 
@@ -262,7 +242,7 @@ def test_tampered_datasets_are_refused(small_dataset, tmp_path):
 def test_training_refusals_leave_nothing(small_dataset, here, capsys):
     (here / "file").write_text("x")
     for argv in (["--out", "file"], ["--out", ""], ["--out", "m", "--hidden", "100000000"], ["--out", "m", "--epochs", "0"]):
-        _refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", *argv, "--quiet"])
+        refused(capsys, ["train", str(small_dataset), "--rho-bar", "0", *argv, "--quiet"])
     assert sorted(os.listdir(here)) == ["file"]
     import subprocess
 
@@ -281,6 +261,6 @@ def test_training_refusals_leave_nothing(small_dataset, here, capsys):
 
 def test_worker_counts_are_bounded(here, capsys):
     for n in ("0", "1000"):
-        _refused(capsys, ["collect", "--n", "10", "--workers", n, "--out", "d"])
-        _refused(capsys, ["reproduce", "--quick", "--workers", n, "--out", "r"])
+        refused(capsys, ["collect", "--n", "10", "--workers", n, "--out", "d"])
+        refused(capsys, ["reproduce", "--quick", "--workers", n, "--out", "r"])
     assert os.listdir(here) == []
