@@ -6,6 +6,9 @@ themselves (:mod:`dragaware.planners`) never import the learned models.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
 import os
 import time
@@ -15,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from . import io, spline
-from .control import get_controller
+from .control import CONTROLLER_NAMES, get_controller
 from .errors import InputError, finite_real, is_seed, real_array
 from .keyframes import MAX_KEYFRAMES, validate_keyframes
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
@@ -44,6 +47,8 @@ class Plan:
     objective: dict = field(default_factory=dict)
     status: dict = field(default_factory=dict)
     model: dict | None = None
+    closed_loop: ClosedLoop | None = None  # the loop it was planned for (None: min-snap, planned for none)
+    closed_loop_record: dict | None = field(default=None, repr=False)  # as read, where it cannot be rebuilt
 
     @property
     def t_keyframes(self) -> np.ndarray:
@@ -79,7 +84,14 @@ class Plan:
             "objective": self.objective,
             "status": self.status,
             "model": self.model,
+            **self._loop_json(),
         }
+
+    def _loop_json(self) -> dict:
+        """PLAN.json's ``closed_loop`` and ``closed_loop_digest`` (a plan planned for no loop has neither)."""
+        if self.closed_loop is not None:
+            return {"closed_loop": self.closed_loop.to_dict(), "closed_loop_digest": self.closed_loop.digest()}
+        return dict(self.closed_loop_record or {})
 
     def save(self, path, crazyflie_csv=None, inputs=()) -> None:
         """Write PLAN.json (and optionally the Crazyflie CSV): both or neither (``inputs``: files that
@@ -117,8 +129,9 @@ class Plan:
                 raise InputError(f"{source} is malformed: {name!r} must be an object")
         if not (isinstance(obj.get("planner", "unknown"), str) and isinstance(obj.get("model"), (dict, type(None)))):
             raise InputError(f"{source} is malformed: 'planner' must be a name and 'model' an object or null")
+        loop, record = _loop_from_json(obj, source)
         plan = cls(obj.get("planner", "unknown"), waypoints, yaw, durations, C,
-                   obj.get("objective") or {}, obj.get("status") or {}, obj.get("model"))
+                   obj.get("objective") or {}, obj.get("status") or {}, obj.get("model"), loop, record)
         with np.errstate(all="ignore"):
             at_knots = plan.evaluate(plan.t_keyframes)
         miss = np.abs(at_knots - np.column_stack([waypoints, yaw]))
@@ -132,6 +145,34 @@ class Plan:
     @classmethod
     def load(cls, path) -> "Plan":
         return cls.from_dict(io.read_json(path, "plan"), f"plan file {str(path)!r}")
+
+
+def _loop_from_json(obj: dict, source: str):
+    """(ClosedLoop or None, the record kept where its controller is not built in) from PLAN.json's
+    ``closed_loop`` and ``closed_loop_digest``; one InputError where they do not match."""
+    from .sim.closed_loop import closed_loop_from_dict
+
+    if "closed_loop" not in obj and "closed_loop_digest" not in obj:
+        return None, None
+    d, digest = obj.get("closed_loop"), obj.get("closed_loop_digest")
+    if not isinstance(d, dict) or not isinstance(digest, str):
+        raise InputError(f"{source} is malformed: 'closed_loop' must be an object and 'closed_loop_digest' its sha256")
+    try:
+        text = json.dumps(d, sort_keys=True, allow_nan=False)
+    except (ValueError, TypeError, RecursionError):
+        raise InputError(f"{source} is malformed: its closed loop holds a non-finite number") from None
+    if hashlib.sha256(text.encode()).hexdigest() != digest:
+        raise InputError(f"{source}: its closed loop does not match its closed_loop_digest (edited or corrupt)")
+    controller = d.get("controller")
+    if isinstance(controller, dict) and controller.get("name") not in CONTROLLER_NAMES:
+        return None, {"closed_loop": d, "closed_loop_digest": digest}  # a controller of the user's own
+    try:
+        loop = closed_loop_from_dict(d)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{source} is malformed: its closed loop cannot be rebuilt ({type(exc).__name__} {exc})") from None
+    if loop.digest() != digest:
+        raise InputError(f"{source}: its closed loop is not one this version of dragaware builds (digest differs)")
+    return loop, None
 
 
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool | None = None,
@@ -235,7 +276,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         objective = {"snap": snap, "tracking_cost_predicted": predicted, "weight": w}
     if bounds_status is not None:
         status["bounds"] = bounds_status
-    result = Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info)
+    if loop is None and controller is not None:  # min-snap for a controller: the plan says which
+        loop = _closed_loop(controller)
+    result = Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info,
+                  loop)
     _check_plan_flyable(result, kf.points)
     return result
 
@@ -429,6 +473,8 @@ class Rollout:
             "crashed": self.crashed,
             "saturated_fraction": self.saturated_fraction,
             "controller": self.controller,
+            "controller_parameters": self.closed_loop.controller.parameters(),
+            "closed_loop_digest": self.closed_loop.digest(),
             "vehicle": self.vehicle.name,
             "motor_noise": self.motor_noise,
             "seed": self.seed,
@@ -447,6 +493,21 @@ class Rollout:
         if summary is not None:
             outputs.append((summary, io.json_text(self.summary())))
         io.write_files(outputs, inputs)
+
+
+def flight_loop(plan: Plan, controller=None, vehicle=None) -> ClosedLoop:
+    """The closed loop :func:`simulate` flies ``plan`` in: its own (or the paper's where it has none),
+    with ``controller`` and ``vehicle`` in place of the loop's where given."""
+    if plan.closed_loop is None and plan.closed_loop_record is not None and controller is None:
+        name = plan.closed_loop_record["closed_loop"].get("controller", {}).get("name")
+        raise InputError(f"the plan was made for controller {name!r}, which is not built in; pass it as controller=")
+    base = plan.closed_loop or ClosedLoop()
+    changes = {}
+    if controller is not None:
+        changes["controller"] = get_controller(controller)
+    if vehicle is not None:
+        changes["vehicle"] = get_vehicle(vehicle)
+    return dataclasses.replace(base, **changes) if changes else base
 
 
 def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
@@ -469,18 +530,17 @@ def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
                 raise InputError(f"{where}'s reference leaves {10 * MAX_COORDINATE_M:g} m of the origin; it cannot be flown")
 
 
-def simulate(plan: Plan, controller="se3", motor_noise: float | None = None, seed: int = 0,
-             vehicle="crazyflie-paper", backend: str = "auto") -> Rollout:
-    """Fly a plan closed-loop at 100 Hz. ``controller``: a Controller (``da.SE3(gains=...)``) or
-    ``se3`` / ``se3-drag``; ``motor_noise`` in rad/s, by default (None) the vehicle preset's value
-    (crazyflie-paper: 100 rad/s), as ``dragaware simulate`` and the demo; 0 flies noiselessly.
-    ``seed`` chooses the noise stream, so every run is reproducible."""
+def simulate(plan: Plan, controller=None, motor_noise: float | None = None, seed: int = 0,
+             vehicle=None, backend: str = "auto") -> Rollout:
+    """Fly a plan closed-loop at 100 Hz, by default in the closed loop it was planned for
+    (``plan.closed_loop``; the paper's SE(3) loop for a plan made for none, such as min-snap).
+    ``controller``: a Controller (``da.SE3(gains=...)``) or ``se3`` / ``se3-drag`` in its place;
+    ``vehicle``: a preset name or a Vehicle in place of the loop's; ``motor_noise`` in rad/s, by
+    default (None) the vehicle's value (crazyflie-paper: 100 rad/s), as ``dragaware simulate`` and
+    the demo; 0 flies noiselessly. ``seed`` chooses the noise stream, so every run is reproducible."""
     if not isinstance(plan, Plan):
         raise InputError(f"simulate flies a Plan (from da.plan or da.Plan.load), got {type(plan).__name__}")
-    try:
-        loop = ClosedLoop(get_vehicle(vehicle), get_controller(controller))
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
+    loop = flight_loop(plan, controller, vehicle)
     noise = loop.vehicle.motor_noise_std if motor_noise is None else finite_real(motor_noise, "motor noise")
     if noise < 0:
         raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")

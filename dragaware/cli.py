@@ -89,8 +89,10 @@ def _build_parser() -> argparse.ArgumentParser:
 
     si = sub.add_parser("simulate", help="fly a plan closed-loop at 100 Hz")
     si.add_argument("plan", help="PLAN.json")
-    si.add_argument("--controller", choices=CONTROLLERS, default="se3")
-    si.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
+    si.add_argument("--controller", choices=CONTROLLERS, default=None,
+                    help="fly with this controller (default: the one the plan was made for, else se3)")
+    si.add_argument("--vehicle", choices=sorted(PRESETS), default=None,
+                    help="fly this vehicle (default: the plan's, else crazyflie-paper)")
     si.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
     si.add_argument("--seed", type=_seed, default=0)
     si.add_argument("--out", required=True, help="LOG.csv to write")
@@ -204,7 +206,7 @@ def _simulate(args) -> None:
     plan = api.Plan.load(args.plan)
     run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle)
     run.save_log(args.out, summary=args.summary, inputs=[args.plan])
-    print(f"{args.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
+    print(f"{run.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
 
 
 def _collect(args) -> None:
