@@ -21,14 +21,14 @@ from . import io, spline
 from .control import CONTROLLER_NAMES, get_controller
 from .errors import InputError, finite_real, is_seed, real_array
 from .keyframes import MAX_KEYFRAMES, validate_keyframes
+from .planners import PLANNERS as _REGISTRY
 from .planners import ExactPenalty, ZeroPenalty, get_planner, plan_problem, planning_problem
 from .planners.bounded_minsnap import V_MAX, YAW_RATE_MAX, bounded_minsnap_coefficients
-from .planners.verdict import verified_choice
 from .sim.closed_loop import SAMPLE, ClosedLoop
 from .sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rho_index, rollout
 from .vehicle import get_vehicle
 
-PLANNERS = ("minsnap", "pgd", "ipopt", "exact")
+PLANNERS = tuple(_REGISTRY)  # the registry's: one list of planners
 MAX_COEFFICIENTS = 32  # per segment and variable in a plan file (degree 31)
 MAX_EVALUATION_TIMES = 10**8
 WAYPOINT_TOLERANCE = 1e-6  # relative: a plan file's spline passes its waypoints and yaw angles
@@ -196,8 +196,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     up to 1024) as min-snap is with the same streams, its mean position error is no larger
     (else min-snap;
     :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
-    planners' plans (PGD: 47 flights, about 16 ms on one core; 159 flights, about 38 ms, where
-    the candidate saturates), so no plan they hand out flies worse than min-snap in the simulator
+    planners' plans (PGD: 47 flights; 159 where the candidate saturates a rotor), so no plan they
+    hand out flies worse than min-snap in the simulator
     (``verify=False`` to skip); the exact planner's result is always judged by the simulator
     (noiselessly). ``iterations``: PGD iterations (default
     30) or IPOPT's iteration limit (30), or the exact planner's (300 trial points for BFGS, 50 IPOPT
@@ -205,8 +205,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
     ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the
     result is judged by the network as trained. ``optimizer``: the exact planner's, ``bfgs`` (the
-    default: compiled flight gradients, about 70 ms a plan) or ``ipopt`` (CasADi's virtual machine,
-    the first path, about 0.9 s). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s): min-snap with each
+    default: compiled flight gradients) or ``ipopt`` (CasADi's virtual machine, the first path,
+    about ten times slower; plan times in the README). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s): min-snap with each
     axis's velocity and the yaw rate bounded from above at every segment's midpoint, as RotorPy
     3.0.0's ``MinSnap`` does (:mod:`dragaware.planners.bounded_minsnap`), is the plan (min-snap)
     or the start and the baseline the plan must beat (the drag-aware planners, as in the paper's
@@ -246,7 +246,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
     w = _weight(weight, default) if spec.penalty != "none" else 0.0
     try:
-        C, statuses, info = plan_problem(planner, problem, penalty, w, options)
+        C, statuses, _ = plan_problem(planner, problem, penalty, w, options, verify=bool(verify), loop=loop,
+                                      rho_bar=getattr(penalty, "rho_bar", 0.0))
     except ValueError as exc:
         raise InputError(str(exc)) from None
     status, chosen = statuses[0], C[0]
@@ -260,17 +261,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         status["solve_time_s"] = time.perf_counter() - t0
         objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
     elif spec.penalty == "exact":
-        status["tracking_cost_true"] = status.pop("tracking_cost_predicted")
-        if verify:  # the fallback rule has already compared true (noiseless, nominal) objectives
-            status["verify"] = {"candidate_true_objective": status["objective"],
-                                "minsnap_true_objective": status["minsnap_objective"],
-                                "kept": "minsnap" if status["fallback"] else "candidate"}
         objective = {"snap": status["snap"], "tracking_cost_predicted": None,
                      "tracking_cost_true": status["tracking_cost_true"], "weight": w}
     else:
-        if verify:
-            path = info["path"][1:] if "path" in info and len(info["path"]) > 1 else None
-            chosen, status = _verify(problem, chosen, status, loop, penalty.rho_bar, w, path)
         snap, predicted = float(problem.snap(chosen[None])[0]), float(penalty.predict(chosen[None])[0])
         status.update(snap=snap, tracking_cost_predicted=predicted, objective=snap + w * predicted)  # of the plan kept
         objective = {"snap": snap, "tracking_cost_predicted": predicted, "weight": w}
@@ -392,41 +385,6 @@ def _weight(weight, default: float) -> float:
     if w > MAX_WEIGHT:
         raise InputError(f"the weight must be at most {MAX_WEIGHT:g} (the penalty would swamp the snap cost in rounding), got {w:g}")
     return float(w)
-
-
-def _verify(problem, candidate, status, loop, rho_bar, weight, path=None):
-    """Judge the candidate (with ``path``, PGD's iterates (K, 1, n_c): each of them) against min-snap
-    by :func:`~dragaware.planners.verdict.verified_choice` and report it in ``status["verify"]``."""
-    candidates = candidate[None, None] if path is None else path
-    v = verified_choice(problem, candidates, loop, rho_bar, weight)
-    kept, best = int(v["kept"][0]), int(v["best"][0])
-    k = best if best >= 0 else len(candidates) - 1  # the numbers of the best candidate, else of the last
-    J, cost, err = (v[name][:, 0] for name in ("true_objective", "true_cost", "position_error"))
-    status = dict(status)
-    status["verify"] = {
-        "candidates": len(candidates),
-        "candidate_true_cost": float(cost[k]), "minsnap_true_cost": float(cost[-1]),
-        "candidate_true_objective": float(J[k]), "minsnap_true_objective": float(J[-1]),
-        "candidate_position_error": float(err[k]), "minsnap_position_error": float(err[-1]),
-        "kept": "candidate" if kept >= 0 else "minsnap",
-        "vehicle": loop.vehicle.name, "controller": loop.controller.name, "rho_bar": rho_bar,
-    }
-    if path is not None:
-        status["verify"]["iterate"] = k + 1  # PGD's iteration count at the reported candidate
-    if np.isfinite(v["noisy_position_error"][0, 0]):
-        status["verify"]["noisy_position_error"] = {"candidate": float(v["noisy_position_error"][0, 0]),
-                                                    "minsnap": float(v["noisy_position_error"][1, 0]),
-                                                    "streams": int(v["noise_streams"][0]), "motor_noise": loop.vehicle.motor_noise_std}
-        status["verify"]["noise_rejected"] = bool(v["noise_rejected"][0])
-    chosen = v["C"][0]
-    if kept < 0 and not status["fallback"]:
-        status["fallback"] = True
-        status["message"] = ("verification: min-snap flies with a lower true objective or position error "
-                             "(noiselessly, or on average under motor noise); returned min-snap")
-    elif kept >= 0 and status["fallback"]:  # the network judged the plan no better; the simulator did
-        status["fallback"], status["success"] = False, True
-        status["message"] = "verification: an iterate flies with a lower true objective than min-snap"
-    return chosen, status
 
 
 class Rollout:

@@ -29,7 +29,7 @@ def sweep():
 
 
 def _worst_defects(solution, every=1):
-    from dragaware.experiments.ground_truth import defects
+    from dragaware.ocp.defects import rotorpy_defects as defects
 
     d = defects(solution, every)
     return d["position_m"], d["velocity_m_s"], d["rotor_speed_rad_s"]
@@ -113,7 +113,7 @@ def test_grid_relaxation_is_below_the_full_ocp_and_tends_to_it(full, grid_relaxa
 def test_tie_multipliers_are_per_unscaled_row(full, monkeypatch):
     # the tie's acceleration rows are weighted (layered.TIE_SCALE); solved again from the optimum
     # with every row at weight 1, the reported multipliers must be the same numbers
-    from dragaware.experiments.relaxation_limit import L1_IPOPT_OPTIONS as POLISH  # from an optimum, to tol 1e-9
+    from dragaware.ocp.transcription import FROM_OPTIMUM_OPTIONS as POLISH  # from an optimum, to tol 1e-9
     from dragaware.ocp import layered
 
     assert layered.TIE_SCALE["a"] != 1

@@ -278,3 +278,24 @@ def test_pgd_path_starts_at_minsnap_ends_at_the_result_and_stays_feasible(model_
     for k in range(6):
         for b in range(2):
             assert meets_constraints(path[k, b], pts[b], np.zeros(4), problem.durations[b])[0]
+
+
+@pytest.mark.parametrize("planner", ["pgd", "ipopt"])
+def test_the_batched_pipeline_verifies_as_plan_does_set_by_set(planner):
+    """One call of the pipeline over several sets hands out the plans da.plan hands out one by one,
+    with the same verdicts (verification is per set, its noise streams per set too); the solves
+    themselves differ between batch sizes in the last bits (batched linear algebra), which IPOPT
+    carries to its own tolerance (1e-6)."""
+    kf = [sample_keyframes(SamplerConfig.test_set(), 7321, i) for i in range(6)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    model = da.TrackingCostModel.load(da.bundled_model(0.0))
+    weight = float(model.meta["default_weight"]["weight"])
+    problem = pl.planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
+    C, statuses, _ = pl.plan_problem(planner, problem, model, weight, verify=True, loop=model.closed_loop(),
+                                     rho_bar=model.rho_bar)
+    for i in range(len(kf)):
+        one = da.plan(pts[i], yaw[i], planner=planner)
+        tol = 1e-9 if planner == "pgd" else 1e-5
+        np.testing.assert_allclose(C[i], one.vector(), rtol=tol, atol=tol * np.abs(C[i]).max())
+        assert statuses[i]["verify"]["kept"] == one.status["verify"]["kept"]
+        assert statuses[i]["fallback"] == one.status["fallback"]

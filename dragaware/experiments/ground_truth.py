@@ -17,28 +17,12 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 
+from dragaware.ocp.defects import rotorpy_defects as defects
 from dragaware.ocp.transcription import SUBSTEPS
 
 DEFECT_BARS = {"position_m": 1e-5, "velocity_m_s": 1e-4}
 TIME_BAR_S = 60.0
-
-
-def defects(solution, every: int = 1) -> dict:
-    """The largest defect of the solution's grid intervals (every ``every``-th) against RotorPy (module doc)."""
-    from dragaware import dynamics
-    from dragaware.rotorpy_oracle import from_rotorpy_state, multirotor, to_rotorpy_state
-    from dragaware.vehicle import CRAZYFLIE_PAPER
-
-    quad = multirotor(CRAZYFLIE_PAPER)
-    X, U, h = solution.X, solution.U, solution.grid.h
-    worst = np.zeros(3)
-    for k in range(0, solution.grid.N, every):
-        nxt = from_rotorpy_state(quad.step(to_rotorpy_state(X[:, k]), {"cmd_motor_speeds": U[:, k]}, h[k]))
-        err = np.abs(nxt - X[:, k + 1])
-        worst = np.maximum(worst, [err[dynamics.P].max(), err[dynamics.V].max(), err[dynamics.ETA].max()])
-    return {"position_m": float(worst[0]), "velocity_m_s": float(worst[1]), "rotor_speed_rad_s": float(worst[2])}
 
 
 def solve_one(name: str, points, yaw, substeps: int = SUBSTEPS) -> dict:

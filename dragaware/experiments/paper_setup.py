@@ -69,7 +69,7 @@ class RunSize:
 
     name: str
     test_sets: int  # flown by every learned method and the baselines
-    exact_sets: int  # the first ones, also planned by the exact planner (about 1-2 s each)
+    exact_sets: int  # the first ones, also planned by the exact planner
     ocp_sets: int  # OCP comparison sets (0: the OCP rows are left out)
     ocp_max_iter: int = 3000
 

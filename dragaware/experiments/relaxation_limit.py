@@ -37,20 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from dragaware.errors import InputError
-from dragaware.ocp.transcription import SUBSTEPS
+from dragaware.ocp.transcription import FROM_OPTIMUM_OPTIONS, SUBSTEPS
 
 RHOS = tuple(10.0 ** (k / 2) for k in range(12, -1, -1))  # 1e6 down to 1, steps of sqrt(10)
 L1_FACTORS = (0.1, 0.5, 2.0, 10.0)
 TOLERANCE = 1e-6  # relative, for the orderings that hold exactly at the optima
-# The l1 solves start at the full optimum, which solves them above rho*. With IPOPT's defaults (an
-# adaptive barrier from mu = 0.1, slacks pushed 1e-2 into the interior) the first iterations leave
-# it and IPOPT settles in a neighbouring local optimum: on comparison set 0, 5.3e-5 above V_F at
-# 10 rho*. Started on the barrier path at mu = 1e-6 with the slacks where they are, it stays: at
-# 1.2, 2, 10 and 100 rho* within 2.6e-8 of V_F, in 30 to 35 iterations. The full OCP's own solve
-# stops at tol 1e-6, which resolves V_F to about 1e-6 only where the multipliers are large (set 5,
-# rho* = 2.1e5: 8.0e-7 below its value at tol 1e-9), so V_F is polished with the same options.
-L1_IPOPT_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "acceptable_iter": 0,
-                    "bound_push": 1e-10, "bound_frac": 1e-10, "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
+L1_IPOPT_OPTIONS = FROM_OPTIMUM_OPTIONS  # the l1 solves and V_F's polish (the options' reasons: ocp.transcription)
 
 
 def limit_one(i: int, points, yaw, rhos=RHOS, max_iter: int = 3000) -> dict:

@@ -81,12 +81,15 @@ def guess_reference(kind: str, points, yaw, v_avg: float, durations, minsnap_coe
     ``se3`` or ``se3-drag`` is the one the exact planner plans for; a Controller object: SE(3)."""
     if kind != "exact":
         return minsnap_coefficients
-    import dragaware as da
+    from ..planners import EXACT_DEFAULT_WEIGHT, ExactPenalty, plan_problem, planning_problem
 
-    plan = da.plan(points, yaw, planner="exact", v_avg=v_avg, controller=controller if isinstance(controller, str) else None)
-    if plan.coefficients.shape != np.shape(minsnap_coefficients) or not np.allclose(plan.durations, durations):
+    pts, psi = np.asarray(points, float)[None], np.asarray(yaw, float)[None]
+    d = spline.time_allocation(pts[0], v_avg)[None]
+    if d.shape[1:] != np.shape(durations) or not np.allclose(d[0], durations):
         raise ValueError("the exact planner's plan does not share the OCP's segment durations")
-    return plan.coefficients
+    loop = ClosedLoop(controller=controller if isinstance(controller, str) else "se3")
+    C, _, _ = plan_problem("exact", planning_problem(pts, psi, d), ExactPenalty(loop, 0.0), EXACT_DEFAULT_WEIGHT)
+    return spline.vector_to_coefficients(C[0], d.shape[1])
 
 
 def initial_guess(kind: str, vehicle: Vehicle, grid: KeyframeGrid, points, yaw, reference_coefficients,

@@ -28,9 +28,10 @@ from ..sim.closed_loop import PAPER_CLOSED_LOOP
 from .grid import KeyframeGrid
 from .compiled import interval_step
 
-# RK4 sub-steps per 10 ms interval. The simulator takes 2; the OCPs, the ground truth, take 3: against
-# RotorPy's tight RK45 one interval's velocity differs by 1.5e-4 m/s at 2 sub-steps and 3.2e-5 at 3
-# (.layered solves them coarse to fine, from a 2-sub-step solution). The defects are tested.
+# RK4 sub-steps per 10 ms interval. The simulator takes 2; the OCPs, the ground truth, take 3, whose
+# velocity defect against RotorPy's tight RK45 is within the ground truth's bar where 2 is not
+# (.layered solves them coarse to fine, from a 2-sub-step solution; figures in benchmarks/README.md).
+# The defects are tested.
 SUBSTEPS = 3
 THREADS = max(1, min(os.cpu_count() or 1, 8))  # the interval maps evaluate in parallel threads
 
@@ -101,25 +102,29 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
 # objective changing by less than 1e-6 relatively (the nonconvex problem otherwise crawls for hundreds
 # of iterations at an objective that no longer moves).
 # MUMPS's own row/column scaling is off and its pivot tolerance raised from 1e-6 to 1e-4: with
-# MUMPS's defaults IPOPT needed an inertia correction nearly every iteration and crawled (sets 2, 3,
-# 5 and 9 of the OCP comparison: 390 to 793 iterations, 87 to 145 s on this machine); without the
-# scaling the same sets took 112 to 283 iterations and 18 to 43 s, each at a lower objective, but set
-# 0 stopped with Error_In_Step_Computation, which the stricter pivoting removes (167 iterations).
-# A solve that still ends in a numerical error is run once more with MUMPS's defaults (MUMPS_DEFAULTS).
-# MUMPS's workspace is its estimate plus 100% rather than IPOPT's 1000%: allocated afresh at every
-# factorisation, the larger block is mmapped and its pages faulted in each time (comparison set 5's
-# coarse solve on 2 cores: 14.1 s, 1.9 s of it in the kernel, against 12.9 s and 0.5 s; the same
-# iterates, as the workspace's size does not enter the arithmetic: benchmarks/ocp_memory.py).
-# MUMPS orders the KKT matrix by approximate minimum fill (AMF) rather than its automatic choice
-# (whose iterates PORD and METIS, options 4 and 5, both reproduce bit for bit): set 5's coarse solve,
-# 116 iterations in 14.7 s against 118 in 18.6 s, the linear solves 6.3 against 9.8 s (one process
-# each, quiet; AMD 16.7 s, QAMD 18.4 s).
+# MUMPS's defaults IPOPT needed an inertia correction nearly every iteration and crawled; without the
+# scaling it converged in fewer iterations to lower objectives, and the stricter pivoting removes the
+# Error_In_Step_Computation stops that came with it. A solve that still ends in a numerical error is
+# run once more with MUMPS's defaults (MUMPS_DEFAULTS). MUMPS's workspace is its estimate plus 100%
+# rather than IPOPT's 1000%: allocated afresh at every factorisation, a larger block is mmapped and
+# its pages faulted in each time, while its size does not enter the arithmetic (the same iterates).
+# MUMPS orders the KKT matrix by approximate minimum fill (AMF), the fastest of its orderings on the
+# OCP comparison's sets (PORD and METIS, its automatic choices, give the same iterates as each other).
+# The figures behind each choice: benchmarks/README.md.
 IPOPT_OPTIONS = {"tol": 1e-6, "constr_viol_tol": 1e-9, "acceptable_tol": 1e-4, "acceptable_constr_viol_tol": 1e-7,
                  "acceptable_dual_inf_tol": 1e-2, "acceptable_obj_change_tol": 1e-6, "acceptable_iter": 10,
                  "mu_strategy": "adaptive", "bound_relax_factor": 0.0,  # commands never leave their bounds
                  "mumps_scaling": 0, "mumps_permuting_scaling": 0, "mumps_pivtol": 1e-4, "mumps_mem_percent": 100,
                  "mumps_pivot_order": 2}
 MUMPS_DEFAULTS = {"mumps_scaling": 77, "mumps_permuting_scaling": 7, "mumps_pivtol": 1e-6}
+# IPOPT's options for solving on from an optimum (the l1 relaxation above its exactness threshold,
+# a polish of the full OCP to tol 1e-9). With IPOPT's defaults (an adaptive barrier from mu = 0.1,
+# slacks pushed 1e-2 into the interior) the first iterations leave the optimum and IPOPT can settle
+# in a neighbouring local optimum; started on the barrier path at mu = 1e-6 with the slacks where
+# they are, it stays there. The full OCP's own solve stops at tol 1e-6, which resolves its optimum
+# only to about that where the multipliers are large, hence tol 1e-9 here.
+FROM_OPTIMUM_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-6, "tol": 1e-9, "acceptable_iter": 0,
+                        "bound_push": 1e-10, "bound_frac": 1e-10, "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
 NUMERICAL_ERRORS = ("Error_In_Step_Computation", "Restoration_Failed", "Invalid_Number_Detected")
 
 

@@ -14,9 +14,8 @@ trial (parallel threads).
 
 The landscape has several basins where min-snap flies badly, and the Gauss-Newton start does not
 always find the deepest: by default every set is also solved from the identity scaled by the
-Gauss-Newton matrix's mean eigenvalue, and the lower true objective is kept. Measured on 200 test
-sets of each of two seeds: the Gauss-Newton start alone ends at or below the first optimiser's
-(IPOPT) objective on 94% and 95.5% of the sets, the better of the two starts on 98% and 99%.
+Gauss-Newton matrix's mean eigenvalue, and the lower true objective is kept (how often each start
+wins: benchmarks/README.md).
 """
 
 from __future__ import annotations
@@ -31,7 +30,7 @@ from .problem import PlanningProblem
 from .verdict import new_info
 
 C1, C2 = 1e-4, 0.9  # Armijo and weak-curvature constants
-MAX_LINE_TRIALS = 20  # fewer ends runs early on the kinks (measured: 6 trials, worst set 89x the old objective)
+MAX_LINE_TRIALS = 20  # fewer end runs early on the flight cost's kinks (benchmarks/README.md)
 STARTS = ("gauss-newton", "identity")
 STOPS = {
     "converged": "relative decrease below ftol",

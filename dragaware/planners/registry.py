@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 
 from .exact import ExactOptions, solve_exact
 from .ipopt import IpoptOptions, solve_ipopt
@@ -68,11 +67,15 @@ PLANNERS = {
 }
 
 
-def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float, options=None):
-    """Plan every set of ``problem`` with ``planner`` against ``penalty`` (which also judges the
-    result: the learned model, or the simulator for the exact planner), then apply the safety rules.
-    Returns (C (B, n_c), statuses (list of dicts), info)."""
-    from .verdict import finalize
+def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float, options=None, verify: bool = False,
+                 loop=None, rho_bar: float = 0.0):
+    """The pipeline, for every set of ``problem`` at once: solve with ``planner`` against ``penalty``
+    (the learned model, or the simulator for the exact planner), apply the safety rules (the result
+    judged by the penalty: never worse than min-snap), and, with ``verify`` (learned planners only),
+    the verification stage (:func:`~dragaware.planners.verdict.verify_stage`: flown in the closed
+    loop ``loop`` with labels cost(``rho_bar``)). Returns (C (B, n_c), statuses (list of dicts, the
+    plans' ``status``), info (the solver's report))."""
+    from .verdict import finalize, verify_stage
 
     spec = get_planner(planner)
     options = spec.options() if options is None else options
@@ -83,7 +86,21 @@ def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float,
                      "message": "", "objective": float(snap[i]), "snap": float(snap[i]), "tracking_cost_predicted": None,
                      "minsnap_objective": float(snap[i])} for i in range(problem.B)]
         return C, statuses, info
-    C, statuses = finalize(problem, penalty, weight, C, info)
+    judged_by_flight = spec.penalty == "exact"
+    C, statuses = finalize(problem, penalty, weight, C, info,
+                           cost_key="tracking_cost_true" if judged_by_flight else "tracking_cost_predicted")
+    if verify and judged_by_flight:  # the safety rules have already compared true (noiseless, nominal) objectives
+        for status in statuses:
+            status["verify"] = {"candidate_true_objective": status["objective"],
+                                "minsnap_true_objective": status["minsnap_objective"],
+                                "kept": "minsnap" if status["fallback"] else "candidate"}
+    elif verify:
+        if loop is None:
+            raise ValueError("verification needs the closed loop the plans are flown in")
+        path = info.get("path")
+        iterates = path is not None and len(path) > 1
+        candidates = path[1:] if iterates else C[None]
+        C, statuses = verify_stage(problem, C, statuses, candidates, loop, rho_bar, weight, iterates)
     return C, statuses, info
 
 

@@ -28,11 +28,10 @@ from .problem import PlanningProblem
 # the noise check of verification: paired streams of the vehicle preset's motor noise, from a seed of
 # their own (no evaluation draws from it). A plan that saturates a rotor when flown noiselessly is
 # where noise can make the loop lose its reference (a rare stream, a large error), so it is flown on
-# more streams. On 3,000 development sets, 3 verified plans averaged more than 1.05 of min-snap's
-# error over 128 streams, all of them saturating; the worst (2.5 times) was rejected by 3 of 16
-# disjoint draws of 8 streams and by both draws of 64. Where min-snap itself loses its reference on
-# some streams, the paired errors are heavy-tailed and 64 streams can still point the wrong way, so
-# an inconclusive mean (within NOISE_Z standard errors of 0) is measured again on twice the streams.
+# more streams (the plans that flew worse than min-snap under noise while passing 8 streams were all
+# saturating ones: benchmarks/README.md). Where min-snap itself loses its reference on some streams,
+# the paired errors are heavy-tailed and 64 streams can still point the wrong way, so an
+# inconclusive mean (within NOISE_Z standard errors of 0) is measured again on twice the streams.
 NOISE_STREAMS, NOISE_STREAMS_AT_LIMITS, NOISE_STREAMS_MAX, NOISE_Z, NOISE_SEED = 8, 64, 1024, 2.0, 917_503
 # IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
 # when it lowers the objective (finalize checks that)
@@ -111,6 +110,48 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
             "noise_streams": streams, "true_objective": J, "true_cost": cost, "position_error": err}
 
 
+def verify_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], candidates: np.ndarray, loop,
+                 rho_bar: float, weight: float, iterates: bool) -> tuple[np.ndarray, list[dict]]:
+    """Verification as a stage of the pipeline, for every set at once: judge ``candidates`` (K, B,
+    n_c) (PGD's iterates, ``iterates`` true; or the planner's results) against min-snap by
+    :func:`verified_choice`, and record the verdict in each set's status (``verify``, and
+    ``fallback`` / ``message`` where it overrules the solver's own rule). Returns the kept plans
+    (B, n_c) and the statuses."""
+    v = verified_choice(problem, candidates, loop, rho_bar, weight)
+    K = len(candidates)
+    out = []
+    for i, status in enumerate(statuses):
+        kept, best = int(v["kept"][i]), int(v["best"][i])
+        k = best if best >= 0 else K - 1  # the numbers of the best candidate, else of the last
+        J, cost, err = (v[name][:, i] for name in ("true_objective", "true_cost", "position_error"))
+        status = dict(status)
+        record = {
+            "candidates": K,
+            "candidate_true_cost": float(cost[k]), "minsnap_true_cost": float(cost[-1]),
+            "candidate_true_objective": float(J[k]), "minsnap_true_objective": float(J[-1]),
+            "candidate_position_error": float(err[k]), "minsnap_position_error": float(err[-1]),
+            "kept": "candidate" if kept >= 0 else "minsnap",
+            "vehicle": loop.vehicle.name, "controller": loop.controller.name, "rho_bar": rho_bar,
+        }
+        if iterates:
+            record["iterate"] = k + 1  # PGD's iteration count at the reported candidate
+        if np.isfinite(v["noisy_position_error"][0, i]):
+            record["noisy_position_error"] = {"candidate": float(v["noisy_position_error"][0, i]),
+                                              "minsnap": float(v["noisy_position_error"][1, i]),
+                                              "streams": int(v["noise_streams"][i]), "motor_noise": loop.vehicle.motor_noise_std}
+            record["noise_rejected"] = bool(v["noise_rejected"][i])
+        status["verify"] = record
+        if kept < 0 and not status["fallback"]:
+            status["fallback"] = True
+            status["message"] = ("verification: min-snap flies with a lower true objective or position error "
+                                 "(noiselessly, or on average under motor noise); returned min-snap")
+        elif kept >= 0 and status["fallback"]:  # the network judged the plan no better; the simulator did
+            status["fallback"], status["success"] = False, True
+            status["message"] = "verification: an iterate flies with a lower true objective than min-snap"
+        out.append(status)
+    return v["C"], out
+
+
 def _sequential_noise_check(problem: PlanningProblem, C: np.ndarray, loop, std: float, first: np.ndarray, most: int):
     """(means (2, B) of the plans' and min-snap's position error, streams (B,), rejected (B,)): set i
     is flown on streams 0..first[i]-1 of ``NOISE_SEED``, then on as many again while the mean paired
@@ -157,8 +198,11 @@ def new_info(B: int) -> dict:
             "message": np.full(B, "", dtype=object)}
 
 
-def finalize(problem: PlanningProblem, penalty, weight: float, C: np.ndarray, info: dict):
-    """Apply the safety rules; returns (C, status list of dicts) with min-snap where a solve did not help."""
+def finalize(problem: PlanningProblem, penalty, weight: float, C: np.ndarray, info: dict,
+             cost_key: str = "tracking_cost_predicted"):
+    """Apply the safety rules; returns (C, status list of dicts) with min-snap where a solve did not
+    help. ``cost_key`` names the penalty's value in the status: ``tracking_cost_predicted`` for a
+    learned model, ``tracking_cost_true`` for the simulated flight."""
     J0, snap0, g0 = objective(problem, penalty, weight, problem.c0)
     finite = np.isfinite(C).all(axis=1)
     Cs = np.where(finite[:, None], C, problem.c0)
@@ -185,7 +229,7 @@ def finalize(problem: PlanningProblem, penalty, weight: float, C: np.ndarray, in
             "solve_time_s": float(info["solve_time_s"][i]),
             "message": (reason + "; returned min-snap") if fallback else str(info["message"][i] or ""),
             "objective": float(J0[i] if fallback else J[k]), "snap": float(snap0[i] if fallback else snap[k]),
-            "tracking_cost_predicted": float(g0[i] if fallback else gv[k]),
+            cost_key: float(g0[i] if fallback else gv[k]),
             "minsnap_objective": float(J0[i]),
         })
     return out_C, statuses
