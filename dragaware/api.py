@@ -184,7 +184,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
     A c = b with g the learned penalty ``model`` (a model folder, a TrackingCostModel, or None for
     the bundled planner-aware rho_bar = 0 model; ``weight`` None: the model's own default weight
-    where it records one, else 1000); or ``exact``, which puts the simulated noiseless flight's own
+    where it records one, else 1000); or ``accelerated-pgd``, the paper code's planner (100
+    accelerated steps, the lowest-residual iterate, min-snap only where it is not finite; weight
+    default 1, as the paper's code); or ``exact``, which puts the simulated noiseless flight's own
     cost(rho_bar) in place of g (``model`` then only picks rho_bar and the closed loop, default 0
     and the paper's). ``controller`` (a Controller or ``se3`` / ``se3-drag``; default: the model's,
     else SE(3)) is the closed loop's: a learned model refuses one it was not trained with.
@@ -226,15 +228,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         raise InputError(f"verify must be True, False or None, got {verify!r}")
     if verify is None:
         verify = spec.penalty == "learned"
-    if optimizer is not None and planner != "exact":
-        raise InputError("optimizer chooses the exact planner's optimiser (bfgs or ipopt); the other planners take none")
-    given = {"pgd": {"iterations": iterations}, "ipopt": {"max_iter": iterations, "form": form, "hessian": hessian,
-             "start": start}, "exact": {"max_iter": iterations, "optimizer": optimizer}}.get(planner, {})
-    given = {k: v for k, v in given.items() if v is not None}  # None: the planner's default
-    if planner == "ipopt" and smoothing != "default":
+    given = {name: value for name, value in (("iterations", iterations), ("form", form), ("hessian", hessian),
+                                              ("start", start), ("optimizer", optimizer)) if value is not None}
+    if smoothing != "default":
         given["smoothing"] = smoothing  # None here means the network as trained
     try:
-        options = spec.make_options(**given)
+        options = spec.options_from_api(**given)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     t0 = time.perf_counter()
@@ -242,7 +241,7 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
                                bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
     loop, penalty, model_info = _penalty(spec, model, controller, len(d))
     default = spec.default_weight
-    if spec.penalty == "learned" and isinstance(penalty.meta.get("default_weight"), dict):
+    if spec.model_weight and isinstance(penalty.meta.get("default_weight"), dict):
         default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
     w = _weight(weight, default) if spec.penalty != "none" else 0.0
     try:

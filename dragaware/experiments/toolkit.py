@@ -43,17 +43,11 @@ def solve_configuration(planner: str, model, problem, weight: float):
 
 
 def solve_as_the_paper_code(model, problem, weight: float):
-    """(C, statuses, info): accelerated PGD (100 iterations, the lowest-residual iterate) on
-    c'Hc + w g(c), as the paper's code plans, with its one safety rule: min-snap where no iterate is
-    finite (the solver hands out its start there). No verification and no check that the objective fell."""
-    from ..planners.accelerated_pgd import solve_accelerated_pgd
-
-    C, info = solve_accelerated_pgd(problem, model, weight)
-    fallback = ~info["success"]
-    statuses = [{"success": bool(info["success"][i]), "fallback": bool(fallback[i]), "iterations": int(info["iterations"][i]),
-                 "picked": int(info["picked"][i]), "solve_time_s": float(info["solve_time_s"][i]),
-                 "message": "non-finite: min-snap" if fallback[i] else ""} for i in range(problem.B)]
-    return C, statuses, info
+    """(C, statuses, info): the registry's ``accelerated-pgd`` (100 iterations, the lowest-residual
+    iterate) on c'Hc + w g(c), as the paper's code plans, with its one safety rule: min-snap where no
+    iterate is finite (the solver hands out its start there). No verification and no check that the
+    objective fell."""
+    return plan_problem("accelerated-pgd", problem, model, weight)
 
 
 def ratio_summary(name: str, err, crashed, base_err, base_crashed=None, **extra) -> dict:

@@ -1,23 +1,29 @@
-"""Every planner behind one shape: ``solve(problem, penalty, weight, options) -> (C, info)``.
+"""Every planner behind one shape: ``solve(problem, penalty, weight, options) -> (C, info)``, and
+the one pipeline that runs them (:func:`plan_problem`).
 
 ``C`` (B, n_c) holds one decision vector per keyframe set of ``problem``
 (:class:`~dragaware.planners.problem.PlanningProblem`) and ``info`` the per-set solver report
-(success, iterations, solve_time_s, message); :func:`~dragaware.planners.verdict.finalize`
-then applies the rule that no result worse than min-snap is handed out. A new planner is one
-entry here: its solve function, its options dataclass, the penalty it plans against and its
-default weight.
+(success, iterations, solve_time_s, message). The pipeline then applies the entry's fallback
+policy (``never-worse``: :func:`~dragaware.planners.verdict.finalize`, no result worse than
+min-snap by the penalty's own judgement; ``finite``: the paper code's, min-snap only where the
+solver's iterates are not finite) and, where asked, verification. A new planner is one entry here:
+its solve function, its options dataclass and the API's names for them, the penalty it plans
+against, its default weight and its fallback policy; the API and the command line list the
+entries.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
+from .accelerated_pgd import AcceleratedPGDOptions, solve_accelerated_pgd
 from .exact import ExactOptions, solve_exact
 from .ipopt import IpoptOptions, solve_ipopt
 from .pgd import PGDOptions, solve_pgd
 from .problem import PlanningProblem
+from .status import PlanStatus
 from .verdict import new_info
 
 # The default weights, chosen by the planner evaluations (experiments/planner_evaluation.py for the
@@ -40,14 +46,18 @@ def solve_minsnap(problem: PlanningProblem, penalty=None, weight: float = 0.0, o
 
 @dataclass(frozen=True)
 class PlannerSpec:
-    """A planner: ``solve``, its ``options`` type, the ``penalty`` it plans against (``none``,
-    ``learned`` or ``exact``) and its ``default_weight``."""
+    """A planner: ``solve``, its ``options`` type and ``api_options`` (the keyword of ``da.plan``
+    for each option field it sets), the ``penalty`` it plans against (``none``, ``learned`` or
+    ``exact``), its ``default_weight`` and its fallback ``policy`` (module doc)."""
 
     name: str
     solve: Callable
     options: type
     penalty: str
     default_weight: float
+    policy: str = "never-worse"
+    api_options: dict = field(default_factory=dict)
+    model_weight: bool = False  # a learned model's own default weight (chosen for this planner) applies
 
     def make_options(self, **given) -> object:
         """The options dataclass from the given fields (the rest at their defaults), with a clear error."""
@@ -58,12 +68,28 @@ class PlannerSpec:
                              + (f" (its options: {', '.join(fields)})" if fields else ""))
         return self.options(**given)
 
+    def options_from_api(self, **given) -> object:
+        """The options from the ``da.plan`` keywords given (leave out those at their defaults), with
+        a clear error for a keyword this planner does not take."""
+        unknown = sorted(k for k in given if k not in self.api_options)
+        if unknown:
+            takes = f" (it takes {', '.join(self.api_options)})" if self.api_options else ""
+            raise ValueError(f"the {self.name} planner takes no {', '.join(unknown)}{takes}")
+        return self.make_options(**{self.api_options[k]: v for k, v in given.items()})
+
 
 PLANNERS = {
-    "minsnap": PlannerSpec("minsnap", solve_minsnap, MinsnapOptions, "none", 0.0),
-    "pgd": PlannerSpec("pgd", solve_pgd, PGDOptions, "learned", LEARNED_DEFAULT_WEIGHT),
-    "ipopt": PlannerSpec("ipopt", solve_ipopt, IpoptOptions, "learned", LEARNED_DEFAULT_WEIGHT),
-    "exact": PlannerSpec("exact", solve_exact, ExactOptions, "exact", EXACT_DEFAULT_WEIGHT),
+    "minsnap": PlannerSpec("minsnap", solve_minsnap, MinsnapOptions, "none", 0.0, "reference"),
+    "pgd": PlannerSpec("pgd", solve_pgd, PGDOptions, "learned", LEARNED_DEFAULT_WEIGHT,
+                       api_options={"iterations": "iterations"}, model_weight=True),
+    "ipopt": PlannerSpec("ipopt", solve_ipopt, IpoptOptions, "learned", LEARNED_DEFAULT_WEIGHT,
+                         api_options={"iterations": "max_iter", "form": "form", "hessian": "hessian", "start": "start",
+                                      "smoothing": "smoothing"}, model_weight=True),
+    "exact": PlannerSpec("exact", solve_exact, ExactOptions, "exact", EXACT_DEFAULT_WEIGHT,
+                         api_options={"iterations": "max_iter", "optimizer": "optimizer"}),
+    # the paper's code: accelerated PGD at w = 1, the lowest-residual iterate handed out as it is
+    "accelerated-pgd": PlannerSpec("accelerated-pgd", solve_accelerated_pgd, AcceleratedPGDOptions, "learned", 1.0,
+                                   "finite", api_options={"iterations": "iterations"}),
 }
 
 
@@ -80,11 +106,16 @@ def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float,
     spec = get_planner(planner)
     options = spec.options() if options is None else options
     C, info = spec.solve(problem, penalty, weight, options)
-    if spec.penalty == "none":  # min-snap is the reference the safety rules compare against
+    if spec.policy == "reference":  # min-snap is the reference the safety rules compare against
         snap = problem.snap(C)
-        statuses = [{"success": True, "fallback": False, "iterations": 0, "solve_time_s": float(info["solve_time_s"][i]),
-                     "message": "", "objective": float(snap[i]), "snap": float(snap[i]), "tracking_cost_predicted": None,
-                     "minsnap_objective": float(snap[i])} for i in range(problem.B)]
+        statuses = [PlanStatus.of(True, False, 0, info["solve_time_s"][i], "", objective=float(snap[i]), snap=float(snap[i]),
+                                  tracking_cost_predicted=None, minsnap_objective=float(snap[i])) for i in range(problem.B)]
+        return C, statuses, info
+    if spec.policy == "finite":  # as the paper's code: its result as it is, min-snap where it is not finite
+        fallback = ~info["success"]
+        statuses = [PlanStatus.of(info["success"][i], fallback[i], info["iterations"][i], info["solve_time_s"][i],
+                                  "non-finite: min-snap" if fallback[i] else "", picked=int(info["picked"][i]))
+                    for i in range(problem.B)]
         return C, statuses, info
     judged_by_flight = spec.penalty == "exact"
     C, statuses = finalize(problem, penalty, weight, C, info,

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .problem import PlanningProblem
+from .status import PlanStatus
 
 # the noise check of verification: paired streams of the vehicle preset's motor noise, from a seed of
 # their own (no evaluation draws from it). A plan that saturates a rotor when flown noiselessly is
@@ -124,7 +125,7 @@ def verify_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], 
         kept, best = int(v["kept"][i]), int(v["best"][i])
         k = best if best >= 0 else K - 1  # the numbers of the best candidate, else of the last
         J, cost, err = (v[name][:, i] for name in ("true_objective", "true_cost", "position_error"))
-        status = dict(status)
+        status = PlanStatus(status)
         record = {
             "candidates": K,
             "candidate_true_cost": float(cost[k]), "minsnap_true_cost": float(cost[-1]),
@@ -224,12 +225,9 @@ def finalize(problem: PlanningProblem, penalty, weight: float, C: np.ndarray, in
         if fallback:
             out_C[i] = problem.c0[i]
         k = i if not fallback else None
-        statuses.append({
-            "success": not fallback, "fallback": fallback, "iterations": int(info["iterations"][i]),
-            "solve_time_s": float(info["solve_time_s"][i]),
-            "message": (reason + "; returned min-snap") if fallback else str(info["message"][i] or ""),
-            "objective": float(J0[i] if fallback else J[k]), "snap": float(snap0[i] if fallback else snap[k]),
-            cost_key: float(g0[i] if fallback else gv[k]),
-            "minsnap_objective": float(J0[i]),
-        })
+        statuses.append(PlanStatus.of(
+            not fallback, fallback, info["iterations"][i], info["solve_time_s"][i],
+            (reason + "; returned min-snap") if fallback else str(info["message"][i] or ""),
+            objective=float(J0[i] if fallback else J[k]), snap=float(snap0[i] if fallback else snap[k]),
+            **{cost_key: float(g0[i] if fallback else gv[k])}, minsnap_objective=float(J0[i])))
     return out_C, statuses
