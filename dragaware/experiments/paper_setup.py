@@ -27,12 +27,12 @@ from .. import io, spline
 from ..api import load_model
 from ..errors import InputError
 from ..learned.sampling import SamplerConfig, sample_keyframes
-from ..planners import LEARNED_DEFAULT_WEIGHT, PlanningProblem, planning_problem
+from ..planners import LEARNED_DEFAULT_WEIGHT, PlanningProblem, plan_problem, planning_problem
 from ..planners.bounded_minsnap import V_MAX, YAW_RATE_MAX
 from ..sim.closed_loop import PAPER_CLOSED_LOOP, PAPER_CODE_CLOSED_LOOP, ClosedLoop
 from ..sim.rollout import RHO_BARS, FlightBatch
 from . import toolkit
-from .toolkit import VEHICLE, solve_configuration
+from .toolkit import VEHICLE
 
 SEED = 2000
 OURS = {"planner": "pgd", "rho_bar": 0.0, "weight": LEARNED_DEFAULT_WEIGHT}
@@ -136,10 +136,7 @@ def learned_plans(n: int, planner: str, model: str, weight: float, profile: Prof
     of the profile; computed once per arguments and shared (read-only). ``pgd`` and ``ipopt`` after
     the safety rules; ``accelerated-pgd`` as the paper's code hands it out (min-snap only where the
     iterates are not finite)."""
-    problem = minsnap_baseline(n, profile).problem
-    if planner == "accelerated-pgd":
-        return toolkit.solve_as_the_paper_code(load_model(model), problem, weight)
-    return solve_configuration(planner, load_model(model), problem, weight)
+    return plan_problem(planner, minsnap_baseline(n, profile).problem, load_model(model), weight)
 
 
 def ours(n: int, models: dict | None, profile: Profile = TEXT, rho_bar: float = 0.0):

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import spline
 from ..io import write_atomic
-from ..planners import IpoptOptions, PGDOptions, plan_problem
+from ..planners import plan_problem
 from ..sim.closed_loop import ClosedLoop
 from ..sim.rollout import FlightBatch, MotorNoise, RolloutOptions, rollout
 from ..vehicle import CRAZYFLIE_PAPER
@@ -36,18 +36,10 @@ def fly(C: np.ndarray, d: np.ndarray, controller: str = "se3", noise_std: float 
 
 
 def solve_configuration(planner: str, model, problem, weight: float):
-    """Plans of one learned-planner configuration on every set of ``problem``, after the safety
-    rules: (C, statuses, info); PGD's time is the batch's, shared evenly."""
-    options = PGDOptions() if planner == "pgd" else IpoptOptions()
-    return plan_problem(planner, problem, model, weight, options)
-
-
-def solve_as_the_paper_code(model, problem, weight: float):
-    """(C, statuses, info): the registry's ``accelerated-pgd`` (100 iterations, the lowest-residual
-    iterate) on c'Hc + w g(c), as the paper's code plans, with its one safety rule: min-snap where no
-    iterate is finite (the solver hands out its start there). No verification and no check that the
-    objective fell."""
-    return plan_problem("accelerated-pgd", problem, model, weight)
+    """Plans of one learned-planner configuration on every set of ``problem`` through the
+    registry's pipeline, its safety rules and default options, no verification: (C, statuses,
+    info); PGD's time is the batch's, shared evenly."""
+    return plan_problem(planner, problem, model, weight)
 
 
 def ratio_summary(name: str, err, crashed, base_err, base_crashed=None, **extra) -> dict:
