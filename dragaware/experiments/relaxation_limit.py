@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from dragaware.errors import InputError
+from dragaware.io import write_atomic
 from dragaware.ocp.transcription import FROM_OPTIMUM_OPTIONS, SUBSTEPS
 
 RHOS = tuple(10.0 ** (k / 2) for k in range(12, -1, -1))  # 1e6 down to 1, steps of sqrt(10)
@@ -240,7 +241,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
                     keep(a[0], fn(*a), bar)
     results, rows = write_summary()
     table = _table(rows)
-    (out / "table.md").write_text(table)
+    write_atomic(out / "table.md", table)
     _figure(results, out / "limit.png", example)
     return rows, table
 
