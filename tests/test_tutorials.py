@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 TUTORIALS = sorted((Path(__file__).resolve().parents[1] / "docs" / "tutorials").glob("*.py"))
-LIMIT_S = 120  # each tutorial's budget on the project's machine
-TIMEOUT_S = 1.5 * LIMIT_S  # the hard stop leaves room for a loaded machine; the measured times go in the notes
+LIMIT_S = 120  # each tutorial's budget on the project's machine, asserted
+TIMEOUT_S = 1.5 * LIMIT_S  # the hard stop, past which the run is killed rather than waited for
 
 
 def test_there_are_six_tutorials_in_order():
@@ -32,4 +32,4 @@ def test_tutorial_runs(path, tmp_path):
                           timeout=TIMEOUT_S)
     elapsed = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr[-3000:]
-    print(f"{path.name}: {elapsed:.1f} s")
+    assert elapsed <= LIMIT_S, f"{path.name} took {elapsed:.1f} s, over its budget of {LIMIT_S} s"
