@@ -58,16 +58,14 @@ from .solution import OCPSolution
 from .transcription import SUBSTEPS, THREADS, multiple_shooting, solve_with_ipopt
 
 DEGREE = 7
-# Asked for more RK4 sub-steps than the simulator's 2 (3 meet RotorPy to 3e-5 m/s, 2 to 1.5e-4) and
-# given no warm start, a solve first runs at 2 and starts from that solution: on the example
-# keyframes 241 iterations at 2, then 16 at 3 (FINE_STAGE_OPTIONS).
+# Asked for more RK4 sub-steps than the simulator's 2 and given no warm start, a solve first runs at
+# 2 and starts from that solution, where the finer solve needs only a few iterations
+# (FINE_STAGE_OPTIONS; figures in benchmarks/README.md).
 COARSE_SUBSTEPS = 2
 # The fine solve starts at the coarse optimum, so it starts IPOPT's barrier parameter at the end of
-# its path (mu = 1e-10, the iterate on its bounds) instead of at the default mu = 0.1, which moved the
-# iterate back into the interior and re-solved the problem: comparison set 1, 226 iterations at 3
-# sub-steps after 73 at 2; so started, 12, and the example keyframes 16 against 55, each within
-# 7.9e-7 of its optimum polished to tol 1e-9. (At mu = 1e-6 the solve stopped 7.7e-6 to 2.3e-5 above
-# it: the barrier's own bias.)
+# its path (mu = 1e-10, the iterate on its bounds) instead of at the default mu = 0.1, which moves the
+# iterate back into the interior and solves the problem again; a start at mu = 1e-6 stops above the
+# optimum by the barrier's own bias.
 FINE_STAGE_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-10, "bound_push": 1e-10, "bound_frac": 1e-10,
                       "slack_bound_push": 1e-10, "slack_bound_frac": 1e-10}
 COMPONENTS = {"p": slice(0, 3), "v": slice(3, 6), "a": slice(6, 9), "yaw": slice(9, 10)}
@@ -77,10 +75,8 @@ PENALTIES = ("quadratic", "l1")
 YAW_ROW = 9
 # The tie r = y(x) of the lifted full OCP weighs its acceleration rows by 0.1: y's acceleration moves
 # 27.4 m/s^2 per unit of the scaled rotor speeds, its position and velocity rows by O(1) per unit of
-# their variables, and rows that much steeper stalled IPOPT (comparison set 4: 347 of its 364
-# iterations in the 2-sub-step stage; so weighted, with the other settings here, 168; over the
-# example keyframes and sets 0 to 9 at most 257 and 1,616 in all against 364 and 1,852). The
-# constraint's zero set is the same; its multipliers are reported per unscaled row.
+# their variables, and rows that much steeper stalled IPOPT (iteration counts in benchmarks/README.md).
+# The constraint's zero set is the same; its multipliers are reported per unscaled row.
 TIE_SCALE = {"a": 0.1}
 
 

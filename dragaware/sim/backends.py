@@ -198,10 +198,10 @@ def compile_driver(functions, driver: str, symbol: str, argtypes: list, defines:
 @functools.cache
 def single_threaded_blas() -> None:
     """Run CasADi's own OpenBLAS (under IPOPT's MUMPS) on one thread; called (once per process) by
-    every IPOPT solve of the package, not on import. Its default is one thread per core, and a different thread count changes MUMPS's sums
-    in the last bits (measured: 1e-10 relative on the OCP comparison's objectives between a local run
-    and a Dask worker, which sets one BLAS thread). One thread in every process gives every machine
-    and worker the same bits; the KKT systems solved here are too small to gain from more."""
+    every IPOPT solve of the package, not on import. Its default is one thread per core, and a
+    different thread count changes MUMPS's sums in the last bits (between a local run and a Dask
+    worker, which sets one BLAS thread: benchmarks/README.md). One thread in every process gives every
+    machine and worker the same bits; the KKT systems solved here are too small to gain from more."""
     lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
     if lib.exists():
         try:
