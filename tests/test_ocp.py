@@ -221,7 +221,7 @@ def test_ocp_comparison_resumes_only_the_unfinished_sets(tmp_path, monkeypatch, 
     assert but_times(resumed) == but_times(rows)  # set 1 as in a run in one go
     again, _, _ = exp.run(n=1, **kw)  # without resume, the finished sets are solved again
     assert solved == [1, 0] and but_times(again) == but_times(rows[:10])
-    with pytest.raises(InputError, match="different comparison"):
+    with pytest.raises(InputError, match="run with other settings"):
         exp.run(n=2, resume=True, **{**kw, "max_iter": 4})
 
 

@@ -71,7 +71,7 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import save_figure, write_json
     from dragaware.learned.sampling import SamplerConfig
-    from dragaware.processes import process_pool
+    from dragaware.experiments.runner import each_set
     from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
 
     out = Path(out)
@@ -80,12 +80,13 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     rows, ratios, rechecked = [], {}, []
     for k, dist in enumerate(DISTRIBUTIONS):
         pts, yaw, d = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
-        if workers > 1:
-            with process_pool(workers) as pool:
-                plans = list(tqdm(pool.map(plan_set, pts, yaw, chunksize=8), total=n, desc=f"planning ({dist})",
-                                  unit="set", disable=not progress))
-        else:
-            plans = [plan_set(p, y) for p, y in tqdm(list(zip(pts, yaw)), desc=f"planning ({dist})", disable=not progress)]
+        got = {}
+        with tqdm(total=n, desc=f"planning ({dist})", unit="set", disable=not progress) as bar, \
+                each_set(plan_set, list(zip(pts, yaw)), list(range(n)), workers=workers) as work:
+            for i, res in work:
+                got[i] = res
+                bar.update()
+        plans = [got[i] for i in range(n)]
         idx = np.arange(n)
         err, noisy = {}, {}
         for name in names:

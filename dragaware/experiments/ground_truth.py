@@ -53,22 +53,17 @@ def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/gr
         substeps: int = SUBSTEPS):
     from tqdm.auto import tqdm
 
+    from dragaware.experiments.runner import each_set
     from dragaware.io import write_atomic, write_json
-    from dragaware.processes import pool_results_as_completed, process_pool
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sets = [(*s, substeps) for s in keyframe_sets(n, seed)]
     results = {}
     with tqdm(total=len(sets), desc="full OCPs", unit="set", disable=not progress) as bar:
-        if workers > 1:
-            with process_pool(min(workers, len(sets))) as pool:
-                for i, r in pool_results_as_completed(pool, solve_one, sets, list(range(len(sets)))):
-                    results[i] = r
-                    bar.update()
-        else:
-            for i, s in enumerate(sets):
-                results[i] = solve_one(*s)
+        with each_set(solve_one, sets, list(range(len(sets))), workers=workers) as work:
+            for i, r in work:
+                results[i] = r
                 bar.update()
     rows = [results[i] for i in range(len(sets))]
     summary = {

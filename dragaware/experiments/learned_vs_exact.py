@@ -25,11 +25,11 @@ import numpy as np
 
 import dragaware as da
 from dragaware import bundled_model
-from dragaware.cluster import results_as_completed, scheduler_client
+from dragaware.cluster import scheduler_client
+from dragaware.experiments.runner import each_set
 from dragaware.errors import InputError
 from dragaware.io import save_figure, write_json
 from dragaware.planners import LEARNED_DEFAULT_WEIGHT
-from dragaware.processes import process_pool
 from dragaware.sim.rollout import RHO_BARS
 from dragaware.experiments.paper_setup import evaluation_sets
 from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
@@ -79,19 +79,13 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
         names = [p[0] for p in planners()]
         pts, yaw, d = evaluation_sets(n, seed)
         sets = list(zip(pts, yaw))
-        if client is not None:
-            got = {}
-            with tqdm(total=n, desc="planning (cluster)", unit="set", disable=not progress) as bar:
-                for i, res in results_as_completed(client, plan_set, sets, list(range(n))):
-                    got[i] = res
-                    bar.update()
-            plans = [got[i] for i in range(n)]
-        elif workers > 1:  # plan_set is a pure function of the set: plan the sets in worker processes
-            with process_pool(workers) as pool:
-                plans = list(tqdm(pool.map(plan_set, pts, yaw), total=n, desc="planning",
-                                  unit="set", disable=not progress))
-        else:
-            plans = [plan_set(p, y) for p, y in tqdm(sets, desc="planning", unit="set", disable=not progress)]
+        got = {}  # plan_set is a pure function of the set: on the cluster, in worker processes or here alike
+        with tqdm(total=n, desc="planning", unit="set", disable=not progress) as bar, \
+                each_set(plan_set, sets, list(range(n)), client, workers) as work:
+            for i, res in work:
+                got[i] = res
+                bar.update()
+        plans = [got[i] for i in range(n)]
     C = {k: np.stack([p[k][0] for p in plans]) for k in names}
     times = {k: np.array([p[k][1] for p in plans]) for k in names}
     fallback = {k: np.array([p[k][2] for p in plans]) for k in names}

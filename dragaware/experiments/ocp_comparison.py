@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
-import json
 import time
 from pathlib import Path
 
@@ -52,9 +51,9 @@ import numpy as np
 
 import dragaware as da
 from dragaware import dynamics, spline
-from dragaware.cluster import results_as_completed, scheduler_client
+from dragaware.cluster import scheduler_client
 from dragaware.errors import InputError
-from dragaware.io import read_json, save_figure, write_atomic, write_json
+from dragaware.io import save_figure, write_atomic, write_json
 from dragaware.planners.minsnap import minsnap_coefficients
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.ocp.full import solve_full
@@ -63,8 +62,8 @@ from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
 from dragaware.ocp.relaxed import rho_sweep
 from dragaware.ocp.transcription import SUBSTEPS
-from dragaware.processes import pool_results_as_completed, process_pool
 from dragaware.vehicle import CRAZYFLIE_PAPER
+from dragaware.experiments.runner import SetFiles, each_set
 from dragaware.experiments.toolkit import csv_table
 
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
@@ -328,27 +327,19 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     config = {"seed": seed, "rhos": [float(r) for r in rhos], "spacing_m": list(SPACING_M), "max_iter": max_iter,
               "model": "bundled rho_bar = 0" if model is None else str(model), "weight": "the model's default",
               "substeps": SUBSTEPS}
+    files = SetFiles(out / "sets", config, "OCP comparison set", settings_key="config", result_key="rows")
     with contextlib.ExitStack() as stack:
         client = stack.enter_context(scheduler_client(scheduler))  # before anything is written
-        per_set = _finished_sets(out / "sets", config, n) if resume else _clear_sets(out / "sets")
-        (out / "sets").mkdir(parents=True, exist_ok=True)
+        per_set = files.start(n, resume, valid=_rows_of_set)
         sets = keyframe_sets(n, seed)
         todo = [i for i in range(n) if i not in per_set]
         args = [(i, *sets[i], rhos, max_iter, model) for i in todo]
         bar = stack.enter_context(tqdm(total=n, initial=n - len(todo), desc="keyframe sets", unit="set",
                                        disable=not progress))
-        if client is not None:
-            work = results_as_completed(client, compare_one, args, todo)
-        elif workers > 1 and len(todo) > 1:
-            pool = process_pool(min(workers, len(todo)))
-            stack.callback(pool.shutdown, cancel_futures=True)  # an interrupted run does not wait for the queue
-            work = pool_results_as_completed(pool, compare_one, args, todo)
-        else:
-            work = zip(todo, (compare_one(*a) for a in args))
+        work = stack.enter_context(each_set(compare_one, args, todo, client, workers))
         for i, set_rows in work:
             per_set[i] = [_plain(r) for r in set_rows]
-            # NaN allowed: a failed solve's figures are kept as they came (read_json reads them back)
-            write_atomic(_set_path(out / "sets", i), json.dumps({"config": config, "rows": per_set[i]}, indent=1) + "\n")
+            files.save(i, per_set[i])
             rows = [r for k in sorted(per_set) for r in per_set[k]]
             write_atomic(out / "rows.csv", csv_table(rows, COLUMNS))
             bar.update()
@@ -359,37 +350,14 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/ocp_comparison", rho
     return rows, table, per_set_md
 
 
-def _set_path(folder: Path, i: int) -> Path:
-    return folder / f"set_{i:04d}.json"
-
-
 def _plain(row: dict) -> dict:
     """A row with numpy scalars as Python numbers, so it survives JSON unchanged."""
     return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in row.items()}
 
 
-def _clear_sets(folder: Path) -> dict:
-    for f in folder.glob("set_*.json"):
-        f.unlink()
-    return {}
-
-
-def _finished_sets(folder: Path, config: dict, n: int) -> dict:
-    """{set index: rows} of the finished sets below n in folder; InputError if they belong to another comparison."""
-    done = {}
-    for i in range(n):
-        path = _set_path(folder, i)
-        if not path.exists():
-            continue
-        saved = read_json(path, "OCP comparison set")
-        if saved.get("config") != config:
-            raise InputError(f"{str(folder)!r} holds sets of a different comparison ({saved.get('config')}); "
-                             "use another --out, or run without --resume to start afresh")
-        rows = saved.get("rows")
-        if not (isinstance(rows, list) and rows and all(isinstance(r, dict) and r.get("set") == i for r in rows)):
-            raise InputError(f"OCP comparison set file {str(path)!r} does not hold the rows of set {i}")
-        done[i] = rows
-    return done
+def _rows_of_set(i: int, rows) -> bool:
+    """Whether a kept set file's rows are set i's."""
+    return isinstance(rows, list) and bool(rows) and all(isinstance(r, dict) and r.get("set") == i for r in rows)
 
 
 def write_summaries(rows, out: Path):

@@ -188,13 +188,13 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
         workers: int = 1, progress: bool = True, example: bool = True, resume: bool = False, resume_from=None):
     from tqdm.auto import tqdm
 
+    from dragaware.experiments.runner import SetFiles, each_set
     from dragaware.io import read_json, write_json
-    from dragaware.processes import pool_results_as_completed, process_pool
 
     out = Path(out)
-    (out / "sets").mkdir(parents=True, exist_ok=True)
     settings = {"seed": seed, "example": example, "rhos": [float(r) for r in rhos], "max_iter": max_iter,
                 "substeps": SUBSTEPS, "l1_ipopt_options": L1_IPOPT_OPTIONS, "full_polished": True}
+    files = SetFiles(out / "sets", settings, "relaxation limit set")
     sets = keyframe_sets(n, seed, example)
     results = {}
     if resume_from is not None:
@@ -202,14 +202,8 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
         if earlier.get("settings") != settings:
             raise InputError(f"{resume_from} was run with other settings; nothing to resume from it")
         results = {r["set"]: r for r in earlier["sets"] if r["set"] < len(sets)}
-    for i in range(len(sets)):
-        path = out / "sets" / f"set_{i:04d}.json"
-        if path.exists():
-            saved = read_json(path, "set")
-            if resume and saved.get("settings") == settings:
-                results.setdefault(i, saved["result"])
-            else:
-                path.unlink()
+    for i, r in files.start(len(sets), resume, valid=lambda i, r: isinstance(r, dict) and r.get("set") == i).items():
+        results.setdefault(i, r)
     args = [(i, p, y, rhos, max_iter) for i, (p, y) in enumerate(sets) if i not in results]
     retries = [(i, p, y, results[i], rhos, max_iter) for i, (p, y) in enumerate(sets) if i in results and needs_retry(results[i])]
 
@@ -224,7 +218,7 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
 
     def keep(i, r, bar):
         results[i] = r
-        write_json(out / "sets" / f"set_{i:04d}.json", {"settings": settings, "result": r})
+        files.save(i, r)
         write_summary()
         bar.update()
 
@@ -232,13 +226,9 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
     for fn, jobs, desc, initial in ((retry_unconverged, retries, "spline retries", 0),
                                     (limit_one, args, "keyframe sets", len(results))):
         with tqdm(total=len(jobs) + initial, initial=initial, desc=desc, unit="set", disable=not progress or not jobs) as bar:
-            if workers > 1 and len(jobs) > 1:
-                with process_pool(min(workers, len(jobs))) as pool:
-                    for i, r in pool_results_as_completed(pool, fn, jobs, [a[0] for a in jobs]):
-                        keep(i, r, bar)
-            else:
-                for a in jobs:
-                    keep(a[0], fn(*a), bar)
+            with each_set(fn, jobs, [a[0] for a in jobs], workers=workers) as work:
+                for i, r in work:
+                    keep(i, r, bar)
     results, rows = write_summary()
     table = _table(rows)
     write_atomic(out / "table.md", table)
