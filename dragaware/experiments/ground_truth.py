@@ -54,6 +54,7 @@ def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/gr
     from tqdm.auto import tqdm
 
     from dragaware.experiments.runner import each_set
+    from dragaware.experiments.toolkit import markdown_table
     from dragaware.io import write_atomic, write_json
 
     out = Path(out)
@@ -76,14 +77,11 @@ def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/gr
     write_json(out / "results.json", {"n": n, "seed": seed, "workers": workers, "substeps": substeps,
                                       "bars": {**DEFECT_BARS, "time_s": TIME_BAR_S},
                                       "summary": summary, "sets": rows})
-    lines = [f"{substeps} RK4 sub-steps per grid interval; solve times on {workers} worker(s).", "", "| set | converged | iterations | solve time (s) | V_F | keyframe miss (m) | defect p (m) | defect v (m/s) "
-             "| defect rotor speed (rad/s) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        d = r["defects"]
-        lines.append(f"| {r['set']} | {r['success']} ({r['message']}) | {r['iterations']} | {r['solve_time_s']:.1f} | "
-                     f"{r['objective']:.6g} | {r['keyframe_miss_m']:.1e} | {d['position_m']:.2e} | {d['velocity_m_s']:.2e} | "
-                     f"{d['rotor_speed_rad_s']:.2e} |")
-    table = "\n".join(lines) + "\n"
+    table = f"{substeps} RK4 sub-steps per grid interval; solve times on {workers} worker(s).\n\n" + markdown_table([{
+        "set": str(r["set"]), "converged": f"{r['success']} ({r['message']})", "iterations": str(r["iterations"]),
+        "solve time (s)": f"{r['solve_time_s']:.1f}", "V_F": f"{r['objective']:.6g}", "keyframe miss (m)": f"{r['keyframe_miss_m']:.1e}",
+        "defect p (m)": f"{r['defects']['position_m']:.2e}", "defect v (m/s)": f"{r['defects']['velocity_m_s']:.2e}",
+        "defect rotor speed (rad/s)": f"{r['defects']['rotor_speed_rad_s']:.2e}"} for r in rows])
     write_atomic(out / "table.md", table)
     return rows, summary, table
 

@@ -64,7 +64,7 @@ from dragaware.ocp.relaxed import rho_sweep
 from dragaware.ocp.transcription import SUBSTEPS
 from dragaware.vehicle import CRAZYFLIE_PAPER
 from dragaware.experiments.runner import SetFiles, each_set
-from dragaware.experiments.toolkit import csv_table
+from dragaware.experiments.toolkit import csv_table, markdown_table
 
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
 SPACING_M = (1.0, 2.0)
@@ -139,30 +139,30 @@ def _ok(row) -> bool:
 def _tables(rows):
     methods = list(dict.fromkeys(r["method"] for r in rows))
     sets = sorted({r["set"] for r in rows})
-    lines = ["| method | median paper objective V | median own optimum | median planner objective | max keyframe miss (m) "
-             "| median position error (m^2) | median saturated fraction | median time (s) | converged |",
-             "|---|---|---|---|---|---|---|---|---|"]
 
     def med(vals):
         vals = [float(v) for v in vals if v != ""]
         return f"{np.median(vals):.5g}" if vals else ""
 
+    summary = []
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
-        lines.append(f"| {m} | {med(r['paper_objective'] for r in rs)} | {med(r['value'] for r in rs)} | "
-                     f"{med(r['planner_objective'] for r in rs)} | "
-                     f"{max(float(r['keyframe_miss_m']) for r in rs):.2e} | {med(r['position_error_m2'] for r in rs)} | "
-                     f"{med(r['saturated_fraction'] for r in rs)} | {med(r['time_s'] for r in rs)} | "
-                     f"{sum(_ok(r) for r in rs)}/{len(rs)} |")
-    per_set = ["| set | " + " | ".join(methods) + " | full lowest of the flown |", "|---" * (len(methods) + 2) + "|"]
+        summary.append({
+            "method": m, "median paper objective V": med(r["paper_objective"] for r in rs),
+            "median own optimum": med(r["value"] for r in rs), "median planner objective": med(r["planner_objective"] for r in rs),
+            "max keyframe miss (m)": f"{max(float(r['keyframe_miss_m']) for r in rs):.2e}",
+            "median position error (m^2)": med(r["position_error_m2"] for r in rs),
+            "median saturated fraction": med(r["saturated_fraction"] for r in rs), "median time (s)": med(r["time_s"] for r in rs),
+            "converged": f"{sum(_ok(r) for r in rs)}/{len(rs)}"})
+    per_set = []
     for s in sets:
         by = {r["method"]: r for r in rows if r["set"] == s}
         full = by["full"]
         lowest = "yes" if float(full["paper_objective"]) < min(float(by[m]["paper_objective"]) for m in FLOWN) else "NO"
         if not _ok(full):
             lowest += f" (full OCP not converged: {full['message']})"
-        per_set.append(f"| {s} | " + " | ".join(f"{float(by[m]['paper_objective']):.4g}" for m in methods) + f" | {lowest} |")
-    return "\n".join(lines) + "\n", "\n".join(per_set) + "\n"
+        per_set.append({"set": s, **{m: f"{float(by[m]['paper_objective']):.4g}" for m in methods}, "full lowest of the flown": lowest})
+    return markdown_table(summary), markdown_table(per_set, ["set", *methods, "full lowest of the flown"])
 
 
 def _by_set(rows) -> dict:
@@ -214,18 +214,17 @@ def ladder(rows, rho: float | None = None) -> dict:
 
 
 def ladder_table(lad: dict) -> str:
-    lines = [f"The gap from the full OCP down to min-snap, step by step, at rho = {lad['rho']:g} (gap / V_F over the "
-             f"{len(lad['per_set'])} sets; V the full OCP's objective of each trajectory).", "",
-             "| step | V(upper) - V(lower) | cause | median | min | max | sets below 0 |", "|---|---|---|---|---|---|---|"]
+    intro = (f"The gap from the full OCP down to min-snap, step by step, at rho = {lad['rho']:g} (gap / V_F over the "
+             f"{len(lad['per_set'])} sets; V the full OCP's objective of each trajectory).\n\n")
+    steps = []
     for step in lad["steps"]:
         sm = lad["summary"][step["name"]]
-        lines.append(f"| {step['name']} | V({step['upper']}) - V({step['lower']}) | {step['cause']} | "
-                     f"{sm['median_over_full']:.4g} | {sm['min_over_full']:.4g} | {sm['max_over_full']:.4g} | "
-                     f"{sm['negative_sets']} |")
-    lines += ["", "| set | " + " | ".join(lad["per_set"][0]["V"]) + " |", "|---" * (len(lad["per_set"][0]["V"]) + 1) + "|"]
-    for p in lad["per_set"]:
-        lines.append(f"| {p['set']} | " + " | ".join(f"{v:.5g}" for v in p["V"].values()) + " |")
-    return "\n".join(lines) + "\n"
+        steps.append({"step": step["name"], "V(upper) - V(lower)": f"V({step['upper']}) - V({step['lower']})",
+                      "cause": step["cause"], "median": f"{sm['median_over_full']:.4g}", "min": f"{sm['min_over_full']:.4g}",
+                      "max": f"{sm['max_over_full']:.4g}", "sets below 0": str(sm["negative_sets"])})
+    names = list(lad["per_set"][0]["V"])
+    per_set = [{"set": str(p["set"]), **{k: f"{v:.5g}" for k, v in p["V"].items()}} for p in lad["per_set"]]
+    return intro + markdown_table(steps) + "\n" + markdown_table(per_set, ["set", *names])
 
 
 def checks(rows) -> dict:

@@ -38,6 +38,7 @@ import numpy as np
 
 from dragaware.errors import InputError
 from dragaware.io import write_atomic
+from dragaware.experiments.toolkit import markdown_table
 from dragaware.ocp.transcription import FROM_OPTIMUM_OPTIONS, SUBSTEPS
 
 RHOS = tuple(10.0 ** (k / 2) for k in range(12, -1, -1))  # 1e6 down to 1, steps of sqrt(10)
@@ -237,16 +238,20 @@ def run(n: int = 10, seed: int = 3000, out="out/experiments/relaxation_limit", r
 
 
 def _table(rows) -> str:
-    head = ("| set | V_F | full OCP iterations / s | max V_G/V_F | V_G nondecreasing | gap nonincreasing | "
-            "(V_F - V_G)/V_F at rho 1e6 | slope, last decade | rho* | l1 above rho*: rel. error | min V_S/V_G | V_S/V_F at 1e6 | converged |")
-    lines = [head, "|" + "---|" * 13]
-    for r in rows:
-        f = lambda v, fmt: "-" if v is None else format(v, fmt)  # noqa: E731
-        lines.append(f"| {r['set']} | {r['V_F']:.5g} | {r['full_iterations']} / {r['full_time_s']:.1f} | {r['P1_max_VG_over_VF']:.7f} | "
-                     f"{r['P2_VG_nondecreasing']} | {r['P2_gap_nonincreasing']} | {r['P2_rel_gap_at_max_rho']:.2e} | "
-                     f"{f(r['P2_slope_last_decade'], '.2f')} | {r['rho_star']:.3g} | {f(r['l1_rel_error_above_rho_star'], '.1e')} | "
-                     f"{f(r['P4_min_VS_over_VG'], '.4f')} | {f(r['VS_over_VF_at_max_rho'], '.3g')} | {r['all_converged']} |")
-    return "\n".join(lines) + "\n"
+    f = lambda v, fmt: "-" if v is None else format(v, fmt)  # noqa: E731
+    return markdown_table([{
+        "set": str(r["set"]), "V_F": f"{r['V_F']:.5g}", "full OCP iterations / s": f"{r['full_iterations']} / {r['full_time_s']:.1f}",
+        "max V_G/V_F": f"{r['P1_max_VG_over_VF']:.7f}", "V_G nondecreasing": str(r["P2_VG_nondecreasing"]),
+        "gap nonincreasing": str(r["P2_gap_nonincreasing"]), "(V_F - V_G)/V_F at rho 1e6": f"{r['P2_rel_gap_at_max_rho']:.2e}",
+        "slope, last decade": f(r["P2_slope_last_decade"], ".2f"), "rho*": f"{r['rho_star']:.3g}",
+        "l1 above rho*: rel. error": f(r["l1_rel_error_above_rho_star"], ".1e"), "min V_S/V_G": f(r["P4_min_VS_over_VG"], ".4f"),
+        "V_S/V_F at 1e6": f(r["VS_over_VF_at_max_rho"], ".3g"), "converged": str(r["all_converged"])} for r in rows],
+        TABLE_COLUMNS)
+
+
+TABLE_COLUMNS = ["set", "V_F", "full OCP iterations / s", "max V_G/V_F", "V_G nondecreasing", "gap nonincreasing",
+                 "(V_F - V_G)/V_F at rho 1e6", "slope, last decade", "rho*", "l1 above rho*: rel. error", "min V_S/V_G",
+                 "V_S/V_F at 1e6", "converged"]
 
 
 def _figure(results, path, example: bool = True) -> None:
