@@ -26,7 +26,7 @@ from dragaware.api import load_model
 from dragaware.cluster import results_as_completed, scheduler_client
 from dragaware.errors import InputError
 from dragaware.io import save_figure, write_json
-from dragaware.planners import planning_problem, true_objective
+from dragaware.planners import plan_problem, planning_problem
 from dragaware.sim.closed_loop import ClosedLoop
 from dragaware.sim.rollout import RHO_BARS
 from dragaware.experiments.paper_setup import evaluation_sets
@@ -128,18 +128,20 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
 
 def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000, out="out/experiments/planner_evaluation"):
     """Ratio to min-snap against min-snap's own position error, for one configuration (a figure and
-    the median ratio per quartile of min-snap's error): where does the method help, where not?"""
+    the median ratio per quartile of min-snap's error): where does the method help, where not? Its
+    ``with_verify`` numbers are those of the plans verification keeps, as ``da.plan`` verifies."""
     import matplotlib.pyplot as plt
 
     out, noise, d, problem = _setup(n, seed, out)
     base_err, base_crash, base_sat = _fly(problem.c0, d, "se3", noise, seed)
-    C, _, _ = solve_configuration(planner, load_model(da.bundled_model(rho_bar, "paper")), problem, weight)
+    model = load_model(da.bundled_model(rho_bar, "paper"))
+    C, _, _ = solve_configuration(planner, model, problem, weight)
     err, _, _ = _fly(C, d, "se3", noise, seed)
     ratio = err / base_err
-    # verify-before-commit, batched: the noiseless true objective decides between candidate and min-snap
-    loop = ClosedLoop(VEHICLE, "se3")
-    keep = true_objective(problem, C, loop, rho_bar, weight)[0] < true_objective(problem, problem.c0, loop, rho_bar, weight)[0]
-    verified = np.where(keep[:, None], C, problem.c0)
+    # verify-before-commit as da.plan verifies: the pipeline's verification stage, every set in one call
+    verified, statuses, _ = plan_problem(planner, problem, model, weight, verify=True, loop=model.closed_loop(),
+                                         rho_bar=model.rho_bar)
+    keep = np.array([s["verify"]["kept"] == "candidate" for s in statuses])
     v_ratio = _fly(verified, d, "se3", noise, seed)[0] / base_err
     edges = np.quantile(base_err, [0, 0.25, 0.5, 0.75, 1.0])
     quart = np.clip(np.searchsorted(edges, base_err, side="right") - 1, 0, 3)
