@@ -39,7 +39,12 @@ def test_readme_python_example_runs(tmp_path):
     code = _blocks("python")[0]
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert (tmp_path / "plan.json").is_file() and (tmp_path / "plan.csv").is_file()
+    import dragaware as da
+
+    plan = da.Plan.load(tmp_path / "plan.json")  # a whole plan whose spline passes its own keyframes
+    header, *rows = (tmp_path / "plan.csv").read_text().splitlines()
+    assert header.startswith("Duration,x^0,") and len(rows) == len(plan.durations)
+    assert [float(r.split(",")[0]) for r in rows] == plan.durations.tolist()
 
 
 QUICK = "#   quick: "
