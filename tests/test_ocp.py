@@ -193,9 +193,16 @@ def test_ocp_comparison_experiment_runs(ocp_comparison_two_sets):
                                             "exact", "relaxed spline rho=1", "full", "relaxed grid rho=1"]
     assert len(rows) == 20 and all(np.isfinite(float(r["paper_objective"])) for r in rows)
     assert "not converged" in per_set  # 3 IPOPT iterations: reported, not hidden
-    for name in ("rows.csv", "table.md", "objective_per_set.md", "ladder.md", "objective_vs_rho.png", "config.json",
-                 "checks.json"):
-        assert (out / name).stat().st_size > 0
+    import csv
+
+    with open(out / "rows.csv") as fh:  # every row written, in order
+        written = list(csv.DictReader(fh))
+    assert [(int(r["set"]), r["method"]) for r in written] == [(r["set"], r["method"]) for r in rows]
+    table_rows = [line for line in table.splitlines()[2:] if line.startswith("| ")]
+    assert [line.split(" | ")[0][2:] for line in table_rows] == list(dict.fromkeys(r["method"] for r in rows))
+    assert (out / "table.md").read_text() == table and (out / "objective_per_set.md").read_text() == per_set
+    assert (out / "objective_vs_rho.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((out / "config.json").read_text())["n"] == 2
     by = {r["method"]: r for r in first}
     lad = json.loads((out / "checks.json").read_text())["ladder"]
     gaps = lad["per_set"][0]["gap"]  # each step's gap from the rows themselves
@@ -239,8 +246,8 @@ def test_relaxation_limit_experiment_runs(tmp_path):
     rows, table = exp.run(n=1, seed=5, out=tmp_path, rhos=(1e6, 1e5), max_iter=3, progress=False, example=False)
     assert len(rows) == 1 and rows[0]["all_converged"] is False  # 3 iterations: reported, not hidden
     assert "| 0 |" in table
-    for name in ("limit.json", "table.md", "limit.png"):
-        assert (tmp_path / name).stat().st_size > 0
+    assert (tmp_path / "table.md").read_text() == table and len(table.splitlines()) == 3  # header, rule, set 0
+    assert (tmp_path / "limit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((tmp_path / "limit.json").read_text())
     assert [g["rho"] for g in data["sets"][0]["grid"]] == [1e5, 1e6] and len(data["sets"][0]["l1"]) == 4
     assert [s["rho"] for s in data["sets"][0]["spline"]] == [1e5, 1e6]  # whole decades
