@@ -23,7 +23,8 @@ import numpy as np
 import dragaware as da
 from dragaware import spline
 from dragaware.api import load_model
-from dragaware.cluster import results_as_completed, scheduler_client
+from dragaware.cluster import scheduler_client
+from dragaware.experiments.runner import each_set
 from dragaware.errors import InputError
 from dragaware.io import save_figure, write_json
 from dragaware.planners import plan_problem, planning_problem
@@ -90,15 +91,12 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
 
             bar = tqdm(total=len(configs), desc="planner configurations", unit="config")
         args = [(n, seed, planner, models[r], w) for planner, r, w in configs]
-        if client is not None:
-            work = results_as_completed(client, configuration_flights, args, list(range(len(configs))))
-        else:
-            work = ((k, _configuration(problem, d, seed, *a[2:])) for k, a in enumerate(args))
         done = {}
-        for k, result in work:
-            done[k] = result
-            if bar is not None:
-                bar.update()
+        with each_set(configuration_flights, args, list(range(len(configs))), client) as work:
+            for k, result in work:
+                done[k] = result
+                if bar is not None:
+                    bar.update()
         if bar is not None:
             bar.close()
     for k, (planner, r, w) in enumerate(configs):  # in configuration order, wherever they ran
