@@ -86,8 +86,7 @@ def choose_weight(model, n: int = WEIGHT_SETS, seed: int = WEIGHT_SEED) -> dict:
     bundled models chose theirs), on n keyframe sets of the training distribution; the medians per
     weight."""
     from .. import spline
-    from ..planners import PGDOptions, planning_problem, solve_pgd
-    from ..planners.verdict import verified_choice
+    from ..planners import plan_problem, planning_problem
     from .sampling import SamplerConfig, sample_keyframes
 
     kf = [sample_keyframes(SamplerConfig(), seed, i) for i in range(n)]
@@ -95,12 +94,12 @@ def choose_weight(model, n: int = WEIGHT_SETS, seed: int = WEIGHT_SEED) -> dict:
     problem = planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
     loop = model.closed_loop()
     medians = {}
-    for w in WEIGHTS:
-        _, info = solve_pgd(problem, model, w, PGDOptions())
-        v = verified_choice(problem, info["path"][1:], loop, model.rho_bar, w, noise_streams=0)  # as the models were built
-        err = v["position_error"]
-        kept = np.where(v["kept"] >= 0, v["kept"], len(err) - 1)
-        medians[f"{w:g}"] = float(np.median(err[kept, np.arange(problem.B)] / err[-1]))
+    for w in WEIGHTS:  # the pipeline's verification, noiselessly (as the models were built)
+        _, statuses, _ = plan_problem("pgd", problem, model, w, verify=True, loop=loop, rho_bar=model.rho_bar, noise_streams=0)
+        kept_error = np.array([v["candidate_position_error"] if v["kept"] == "candidate" else v["minsnap_position_error"]
+                               for v in (s["verify"] for s in statuses)])
+        minsnap_error = np.array([s["verify"]["minsnap_position_error"] for s in statuses])
+        medians[f"{w:g}"] = float(np.median(kept_error / minsnap_error))
     best = min(medians, key=medians.get)
     return {"weight": float(best), "median_ratio_per_weight": medians, "sets": n, "seed": seed,
             "distribution": "training (yaw keyframes too)", "planner": "pgd, 30 iterations, verified (best iterate)"}

@@ -94,12 +94,13 @@ PLANNERS = {
 
 
 def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float, options=None, verify: bool = False,
-                 loop=None, rho_bar: float = 0.0):
+                 loop=None, rho_bar: float = 0.0, noise_streams: int | None = None):
     """The pipeline, for every set of ``problem`` at once: solve with ``planner`` against ``penalty``
     (the learned model, or the simulator for the exact planner), apply the safety rules (the result
     judged by the penalty: never worse than min-snap), and, with ``verify`` (learned planners only),
     the verification stage (:func:`~dragaware.planners.verdict.verify_stage`: flown in the closed
-    loop ``loop`` with labels cost(``rho_bar``)). Returns (C (B, n_c), statuses (list of dicts, the
+    loop ``loop`` with labels cost(``rho_bar``); ``noise_streams`` its first noise streams, None: the
+    rule's own, 0: noiseless only). Returns (C (B, n_c), statuses (list of dicts, the
     plans' ``status``), info (the solver's report))."""
     from .verdict import finalize, verify_stage
 
@@ -131,7 +132,8 @@ def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float,
         path = info.get("path")
         iterates = path is not None and len(path) > 1
         candidates = path[1:] if iterates else C[None]
-        C, statuses = verify_stage(problem, C, statuses, candidates, loop, rho_bar, weight, iterates)
+        streams = {} if noise_streams is None else {"noise_streams": noise_streams}
+        C, statuses = verify_stage(problem, C, statuses, candidates, loop, rho_bar, weight, iterates, **streams)
     return C, statuses, info
 
 

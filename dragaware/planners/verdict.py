@@ -112,13 +112,14 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
 
 
 def verify_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], candidates: np.ndarray, loop,
-                 rho_bar: float, weight: float, iterates: bool) -> tuple[np.ndarray, list[dict]]:
+                 rho_bar: float, weight: float, iterates: bool, noise_streams: int = NOISE_STREAMS) -> tuple[np.ndarray, list[dict]]:
     """Verification as a stage of the pipeline, for every set at once: judge ``candidates`` (K, B,
     n_c) (PGD's iterates, ``iterates`` true; or the planner's results) against min-snap by
     :func:`verified_choice`, and record the verdict in each set's status (``verify``, and
     ``fallback`` / ``message`` where it overrules the solver's own rule). Returns the kept plans
-    (B, n_c) and the statuses."""
-    v = verified_choice(problem, candidates, loop, rho_bar, weight)
+    (B, n_c) and the statuses. ``noise_streams`` 0: the noiseless rule alone (how the bundled models
+    chose their default weights)."""
+    v = verified_choice(problem, candidates, loop, rho_bar, weight, noise_streams=noise_streams)
     K = len(candidates)
     out = []
     for i, status in enumerate(statuses):
