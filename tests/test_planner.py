@@ -299,3 +299,14 @@ def test_the_batched_pipeline_verifies_as_plan_does_set_by_set(planner):
         np.testing.assert_allclose(C[i], one.vector(), rtol=tol, atol=tol * np.abs(C[i]).max())
         assert statuses[i]["verify"]["kept"] == one.status["verify"]["kept"]
         assert statuses[i]["fallback"] == one.status["fallback"]
+
+
+def test_the_paper_codes_planner_is_an_entry_verified_like_the_others():
+    kf = sample_keyframes(SamplerConfig.test_set(), 7322, 0)
+    unverified = da.plan(kf[0], kf[1], planner="accelerated-pgd", verify=False)
+    verified = da.plan(kf[0], kf[1], planner="accelerated-pgd")
+    assert unverified.status["picked"] >= 1 and "verify" not in unverified.status
+    assert unverified.objective["weight"] == 1.0  # the paper code's weight, not the model's own
+    assert verified.status["verify"]["candidates"] == 100  # every iterate judged, as for pgd
+    if verified.status["verify"]["kept"] == "minsnap":
+        np.testing.assert_array_equal(verified.vector(), da.plan(kf[0], kf[1]).vector())

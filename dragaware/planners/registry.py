@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-
 from .accelerated_pgd import AcceleratedPGDOptions, solve_accelerated_pgd
 from .exact import ExactOptions, solve_exact
 from .ipopt import IpoptOptions, solve_ipopt
@@ -112,15 +111,15 @@ def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float,
         statuses = [PlanStatus.of(True, False, 0, info["solve_time_s"][i], "", objective=float(snap[i]), snap=float(snap[i]),
                                   tracking_cost_predicted=None, minsnap_objective=float(snap[i])) for i in range(problem.B)]
         return C, statuses, info
+    judged_by_flight = spec.penalty == "exact"
     if spec.policy == "finite":  # as the paper's code: its result as it is, min-snap where it is not finite
         fallback = ~info["success"]
         statuses = [PlanStatus.of(info["success"][i], fallback[i], info["iterations"][i], info["solve_time_s"][i],
                                   "non-finite: min-snap" if fallback[i] else "", picked=int(info["picked"][i]))
                     for i in range(problem.B)]
-        return C, statuses, info
-    judged_by_flight = spec.penalty == "exact"
-    C, statuses = finalize(problem, penalty, weight, C, info,
-                           cost_key="tracking_cost_true" if judged_by_flight else "tracking_cost_predicted")
+    else:
+        C, statuses = finalize(problem, penalty, weight, C, info,
+                               cost_key="tracking_cost_true" if judged_by_flight else "tracking_cost_predicted")
     if verify and judged_by_flight:  # the safety rules have already compared true (noiseless, nominal) objectives
         for status in statuses:
             status["verify"] = {"candidate_true_objective": status["objective"],
