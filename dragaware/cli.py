@@ -34,26 +34,21 @@ def _finite_float(text: str) -> float:
 MAX_SEED = 2**63 - 1
 
 
-def _seed(text: str) -> int:
-    """--seed: an integer from 0 to MAX_SEED."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 0 <= n <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"must be from 0 to 2**63 - 1, got {n}")
-    return n
+def _integer_in(lo: int, hi: int, shown_hi: str | None = None):
+    """An argparse type: an integer from lo to hi (``shown_hi``: how the message writes hi)."""
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if not lo <= n <= hi:
+            raise argparse.ArgumentTypeError(f"must be from {lo} to {shown_hi or hi}, got {n}")
+        return n
+    return parse
 
 
-def _workers(text: str) -> int:
-    """--workers: an integer from 1 to MAX_WORKERS."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 1 <= n <= MAX_WORKERS:
-        raise argparse.ArgumentTypeError(f"must be from 1 to {MAX_WORKERS}, got {n}")
-    return n
+_seed = _integer_in(0, MAX_SEED, "2**63 - 1")  # --seed
+_workers = _integer_in(1, MAX_WORKERS)  # --workers: local worker processes
 
 
 def _build_parser() -> argparse.ArgumentParser:
