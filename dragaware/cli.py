@@ -319,7 +319,12 @@ def _silence_stdout() -> None:
 def main(argv=None) -> int:
     import warnings
 
-    warnings.showwarning = _warning_line  # a library warning is one line here, as an error is
+    with warnings.catch_warnings():  # restored on return, for callers of main() in the same process
+        warnings.showwarning = _warning_line  # a library warning is one line here, as an error is
+        return _main(argv)
+
+
+def _main(argv) -> int:
     try:
         args = _build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error already printed (2)

@@ -71,7 +71,7 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import save_figure, write_json
     from dragaware.learned.sampling import SamplerConfig
-    from dragaware.experiments.runner import each_set
+    from dragaware.experiments.runner import results_in_order
     from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
 
     out = Path(out)
@@ -80,13 +80,8 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     rows, ratios, rechecked = [], {}, []
     for k, dist in enumerate(DISTRIBUTIONS):
         pts, yaw, d = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
-        got = {}
-        with tqdm(total=n, desc=f"planning ({dist})", unit="set", disable=not progress) as bar, \
-                each_set(plan_set, list(zip(pts, yaw)), list(range(n)), workers=workers) as work:
-            for i, res in work:
-                got[i] = res
-                bar.update()
-        plans = [got[i] for i in range(n)]
+        with tqdm(total=n, desc=f"planning ({dist})", unit="set", disable=not progress) as bar:
+            plans = results_in_order(plan_set, list(zip(pts, yaw)), workers=workers, bar=bar)
         idx = np.arange(n)
         err, noisy = {}, {}
         for name in names:

@@ -53,20 +53,15 @@ def run(n: int = 10, seed: int = 3000, workers: int = 2, out="out/experiments/gr
         substeps: int = SUBSTEPS):
     from tqdm.auto import tqdm
 
-    from dragaware.experiments.runner import each_set
+    from dragaware.experiments.runner import results_in_order
     from dragaware.experiments.toolkit import markdown_table
     from dragaware.io import write_atomic, write_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sets = [(*s, substeps) for s in keyframe_sets(n, seed)]
-    results = {}
     with tqdm(total=len(sets), desc="full OCPs", unit="set", disable=not progress) as bar:
-        with each_set(solve_one, sets, list(range(len(sets))), workers=workers) as work:
-            for i, r in work:
-                results[i] = r
-                bar.update()
-    rows = [results[i] for i in range(len(sets))]
+        rows = results_in_order(solve_one, sets, workers=workers, bar=bar)
     summary = {
         "sets": len(rows), "converged": sum(r["success"] for r in rows),
         "max_solve_time_s": max(r["solve_time_s"] for r in rows),

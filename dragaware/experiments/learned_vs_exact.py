@@ -26,7 +26,7 @@ import numpy as np
 import dragaware as da
 from dragaware import bundled_model
 from dragaware.cluster import scheduler_client
-from dragaware.experiments.runner import each_set
+from dragaware.experiments.runner import results_in_order
 from dragaware.errors import InputError
 from dragaware.io import save_figure, write_json
 from dragaware.planners import LEARNED_DEFAULT_WEIGHT
@@ -79,13 +79,9 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
         names = [p[0] for p in planners()]
         pts, yaw, d = evaluation_sets(n, seed)
         sets = list(zip(pts, yaw))
-        got = {}  # plan_set is a pure function of the set: on the cluster, in worker processes or here alike
-        with tqdm(total=n, desc="planning", unit="set", disable=not progress) as bar, \
-                each_set(plan_set, sets, list(range(n)), client, workers) as work:
-            for i, res in work:
-                got[i] = res
-                bar.update()
-        plans = [got[i] for i in range(n)]
+        # plan_set is a pure function of the set: on the cluster, in worker processes or here alike
+        with tqdm(total=n, desc="planning", unit="set", disable=not progress) as bar:
+            plans = results_in_order(plan_set, sets, client, workers, bar)
     C = {k: np.stack([p[k][0] for p in plans]) for k in names}
     times = {k: np.array([p[k][1] for p in plans]) for k in names}
     fallback = {k: np.array([p[k][2] for p in plans]) for k in names}

@@ -5,7 +5,7 @@ let a run be resumed.
   a Dask cluster (a client from :func:`dragaware.cluster.scheduler_client`), in local worker
   processes (:func:`dragaware.processes.process_pool`, cancelled when the run is interrupted), or
   here, one after the other. ``fn`` must be a pure function of its arguments, so the three give the
-  same results.
+  same results; :func:`results_in_order` collects them in the jobs' order.
 * :class:`SetFiles`: one JSON file per finished set, ``set_NNNN.json``, holding the run's settings
   and the set's result, written as the set finishes (all or none); a resumed run keeps those of the
   same settings and refuses a folder that holds another run's.
@@ -37,6 +37,18 @@ def each_set(fn, args: list[tuple], keys: list, client=None, workers: int = 1):
             pool.shutdown(cancel_futures=True)  # an interrupted run does not wait for the queue
     else:
         yield zip(keys, (fn(*a) for a in args))
+
+
+def results_in_order(fn, args: list[tuple], client=None, workers: int = 1, bar=None) -> list:
+    """``[fn(*a) for a in args]``, computed by :func:`each_set` wherever it computes them, in the
+    order of ``args``; ``bar``: a tqdm bar advanced as each finishes."""
+    got = {}
+    with each_set(fn, args, list(range(len(args))), client, workers) as work:
+        for i, result in work:
+            got[i] = result
+            if bar is not None:
+                bar.update()
+    return [got[i] for i in range(len(args))]
 
 
 class SetFiles:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import io as _io
 import json
+import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, is_number, real_array
-from ..io import MAX_INPUT_BYTES, parse_json, read_bytes, write_files
+from ..io import parse_json, read_bytes, write_files
 from .activations import ACTIVATIONS, get_activation
 
 MODEL_FORMAT = "dragaware.model/1"
@@ -214,9 +215,9 @@ class TrackingCostModel:
         the weights' sha256 is still checked), so that it can be saved again with one."""
         folder = Path(folder)
         where = f"model folder {str(folder)!r}"
-        if not (folder / META).exists() and not (folder / META).is_symlink():
+        if not os.path.lexists(folder / META):
             raise InputError(f"{str(folder)!r} is not a model folder ({META} not found)")
-        meta = parse_json(read_bytes(folder / META, "model", MAX_INPUT_BYTES), folder / META, "model")
+        meta = parse_json(read_bytes(folder / META, "model"), folder / META, "model")
         if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
             raise InputError(f"{folder / META} is not a {MODEL_FORMAT} file")
         if meta.get("weights_file", WEIGHTS) != WEIGHTS:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import PlanningProblem
+from .problem import PlanningProblem, check_iterations
 from .verdict import new_info
 
 PICKS = ("lowest-residual", "last")
@@ -38,8 +38,7 @@ class AcceleratedPGDOptions:
     pick: str = "lowest-residual"
 
     def __post_init__(self):
-        if not (isinstance(self.iterations, int) and self.iterations >= 1):
-            raise ValueError("accelerated PGD needs a positive integer number of iterations")
+        check_iterations(self.iterations, "accelerated PGD's iterations", 1)
         if self.pick not in PICKS:
             raise ValueError(f"unknown pick {self.pick!r}; use one of {', '.join(PICKS)}")
 

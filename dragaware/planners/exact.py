@@ -41,7 +41,7 @@ from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import SAMPLE, ClosedLoop
 from .bfgs import STARTS, solve_bfgs
 from .penalty import refuse_smoothing
-from .problem import MAX_ITERATIONS, PlanningProblem
+from .problem import PlanningProblem, check_iterations
 from .verdict import USABLE_STOPS, fly_noiseless, new_info
 
 
@@ -67,8 +67,7 @@ class ExactOptions:
             raise ValueError(f"unknown optimizer {self.optimizer!r} for the exact planner; use one of {', '.join(OPTIMIZERS)}")
         if self.max_iter is None:
             object.__setattr__(self, "max_iter", DEFAULT_MAX_ITER[self.optimizer])
-        if not (isinstance(self.max_iter, int) and not isinstance(self.max_iter, bool) and 1 <= self.max_iter <= MAX_ITERATIONS):
-            raise ValueError(f"the exact planner's iteration limit must be an integer from 1 to {MAX_ITERATIONS}")
+        check_iterations(self.max_iter, "the exact planner's iteration limit", 1)
         if not (np.isfinite(self.ftol) and self.ftol >= 0):
             raise ValueError("ftol must be finite and non-negative")
         object.__setattr__(self, "starts", tuple(self.starts))

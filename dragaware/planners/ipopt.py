@@ -28,7 +28,7 @@ from .. import spline
 from ..interrupts import deferred_interrupt
 from ..sim.backends import single_threaded_blas
 from .pgd import PGDOptions, solve_pgd
-from .problem import MAX_ITERATIONS, PlanningProblem
+from .problem import PlanningProblem, check_iterations
 from .verdict import USABLE_STOPS, new_info, objective
 
 IPOPT_FORMS = ("reduced", "full")
@@ -55,8 +55,7 @@ class IpoptOptions:
             raise ValueError(f"unknown Hessian option {self.hessian!r}; available: {', '.join(HESSIANS)}")
         if self.start not in IPOPT_STARTS:
             raise ValueError(f"unknown IPOPT start {self.start!r}; available: {', '.join(IPOPT_STARTS)}")
-        if not (isinstance(self.max_iter, int) and not isinstance(self.max_iter, bool) and 1 <= self.max_iter <= MAX_ITERATIONS):
-            raise ValueError(f"IPOPT's iteration limit must be an integer from 1 to {MAX_ITERATIONS}")
+        check_iterations(self.max_iter, "IPOPT's iteration limit", 1)
         sm = self.smoothing
         if not (sm is None or sm == "default" or (isinstance(sm, (int, float)) and not isinstance(sm, bool) and sm > 0
                                                   and sm != float("inf"))):

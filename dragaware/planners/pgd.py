@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import MAX_ITERATIONS, PlanningProblem
+from .problem import PlanningProblem, check_iterations
 from .verdict import new_info
 
 
@@ -26,8 +26,7 @@ class PGDOptions:
     iterations: int = 30
 
     def __post_init__(self):
-        if not (isinstance(self.iterations, int) and not isinstance(self.iterations, bool) and 0 <= self.iterations <= MAX_ITERATIONS):
-            raise ValueError(f"PGD iterations must be an integer from 0 to {MAX_ITERATIONS}")
+        check_iterations(self.iterations, "PGD iterations", 0)
 
 
 def solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: PGDOptions = PGDOptions()):

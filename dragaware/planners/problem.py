@@ -20,6 +20,14 @@ from .minsnap import minsnap_coefficients
 MAX_ITERATIONS = 100_000  # of any planner's solver (PGD keeps every iterate: 1e5 of 96 floats a set)
 
 
+def check_iterations(value, what: str, lowest: int) -> None:
+    """Refuse (ValueError) an iteration limit that is not a Python integer from ``lowest`` (0 or 1) to
+    MAX_ITERATIONS."""
+    if not (isinstance(value, int) and not isinstance(value, bool) and lowest <= value <= MAX_ITERATIONS):
+        kind = "a positive integer" if lowest == 1 else "a non-negative integer"
+        raise ValueError(f"{what} must be {kind}, at most {MAX_ITERATIONS}")
+
+
 @dataclass
 class PlanningProblem:
     """Data of B keyframe sets (leading axis B). Units: m, rad, s; c in ascending-power coefficients."""

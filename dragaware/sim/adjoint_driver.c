@@ -47,8 +47,9 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
         res[0] = xs + (k + 1) * N_STATE; res[1] = smp;
         counted[k] = 0;
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
-        int unsafe = unsafe_sample(x, smp, N_SAMPLE, speed_limit, rate_limit);
-        if (all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE)) {
+        int finite = all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE);
+        int unsafe = !finite || beyond_limits(x, speed_limit, rate_limit);
+        if (finite) {
           last_cost = smp[IDX_TRACKING] + rho * smp[IDX_EFFORT];
           cost += last_cost;
           last_pos = smp[IDX_POSITION_ERROR];

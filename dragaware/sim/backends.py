@@ -114,8 +114,6 @@ def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Pa
         stamp.write_text(f"{len(data)} {hashlib.sha256(data).hexdigest()}\n")
         os.replace(lib, target)
         os.replace(stamp, _stamp(target))  # after the library: a stamp always describes a whole file
-    if not _intact(target):
-        raise RuntimeError(f"the compiled {stem} in {folder} does not match what was written (another process?)")
     return target
 
 

@@ -19,7 +19,3 @@ static int beyond_limits(const double* x, double speed_limit, double rate_limit)
   for (int i = 10; i < 13; ++i) beyond |= fabs(x[i]) > rate_limit;
   return beyond;
 }
-
-static int unsafe_sample(const double* x, const double* smp, int n_sample, double speed_limit, double rate_limit) {
-  return !all_finite(x, N_STATE) || !all_finite(smp, n_sample) || beyond_limits(x, speed_limit, rate_limit);
-}

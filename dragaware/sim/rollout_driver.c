@@ -42,8 +42,9 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
         res[0] = x_next; res[1] = smp;
         if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
 
-        int unsafe = unsafe_sample(x, smp, N_SAMPLE, speed_limit, rate_limit);
-        if (all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE)) {
+        int finite = all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE);
+        int unsafe = !finite || beyond_limits(x, speed_limit, rate_limit);
+        if (finite) {
           for (int r = 0; r < n_rho; ++r) {
             last_cost[r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];
             lab[r] += last_cost[r];

@@ -55,8 +55,9 @@ int dragaware_sensitivities(long long n_flights, int threads, int m, int n_coef,
         res[0] = x_next; res[1] = smp; res[2] = r; res[3] = S_next; res[4] = R;
         if (SENS_FN(arg, res, iw, w, 0)) { failed = 1; break; }
 
-        int unsafe = unsafe_sample(x, smp, N_SAMPLE, speed_limit, rate_limit);
-        if (all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE)) {
+        int finite = all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE);
+        int unsafe = !finite || beyond_limits(x, speed_limit, rate_limit);
+        if (finite) {
           last_cost = smp[IDX_TRACKING] + rho * smp[IDX_EFFORT];
           cost += last_cost;
           last_pos = smp[IDX_POSITION_ERROR];
