@@ -7,14 +7,15 @@
 """
 
 from .api import Plan, Rollout, plan, simulate
-from .control import SE3, Controller, SE3Drag, SE3Gains
+from .control import NMPC, SE3, Controller, NMPCWeights, SE3Drag, SE3Gains
 from .errors import InputError
 from .sim.closed_loop import ClosedLoop
 from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
 
 __version__ = "0.1.0"
 __all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle",
-           "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "ClosedLoop", "Controller", "SE3", "SE3Drag", "SE3Gains"]
+           "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "ClosedLoop", "Controller", "SE3", "SE3Drag", "SE3Gains",
+           "NMPC", "NMPCWeights"]
 
 
 def __getattr__(name):  # the learning parts load only when asked for

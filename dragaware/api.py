@@ -402,6 +402,7 @@ class Rollout:
         self.position_error = float(batch.position_error[0])
         self.saturated_fraction = float(batch.saturated_fraction[0])
         self.crashed = bool(batch.crashed[0])
+        self.compute_per_step = batch.step_compute() or law_compute(loop, self.states, self.samples)
 
     def cost(self, rho_bar: float) -> float:
         """Tracking cost label cost(rho_bar) (the docs' interfaces page), rho_bar in (0, 0.1, 0.5, 1)."""
@@ -431,6 +432,7 @@ class Rollout:
             "saturated_fraction": self.saturated_fraction,
             "controller": self.controller,
             "controller_parameters": self.closed_loop.controller.parameters(),
+            "compute_per_control_step": self.compute_per_step,
             "closed_loop_digest": self.closed_loop.digest(),
             "vehicle": self.vehicle.name,
             "motor_noise": self.motor_noise,
@@ -450,6 +452,29 @@ class Rollout:
         if summary is not None:
             outputs.append((summary, io.json_text(self.summary())))
         io.write_files(outputs, inputs)
+
+
+def law_compute(loop: ClosedLoop, states: np.ndarray, samples: np.ndarray, calls: int = 200) -> dict | None:
+    """Median and 99th percentile (s) of one evaluation of a symbolic law's command (CasADi's
+    evaluator, one call per state, on up to ``calls`` of the flight's states): a predictive
+    controller's solve times come from the flight itself."""
+    import time
+
+    from .control import controller_function
+
+    if len(states) == 0:
+        return None
+    f = controller_function(loop.vehicle, loop.controller)
+    refs = np.zeros((len(states), 11))
+    refs[:, 0:6] = samples[:, SAMPLE["x_ref"]:SAMPLE["vz_ref"] + 1]
+    refs[:, 9] = samples[:, SAMPLE["yaw_ref"]]
+    seconds = []
+    for k in np.linspace(0, len(states) - 1, min(calls, len(states))).astype(int):
+        t0 = time.perf_counter()
+        f(states[k], refs[k])
+        seconds.append(time.perf_counter() - t0)
+    return {"median_s": float(np.median(seconds)), "p99_s": float(np.percentile(seconds, 99)), "steps": len(seconds),
+            "measured": "the law in CasADi's evaluator"}
 
 
 def flight_loop(plan: Plan, controller=None, vehicle=None) -> ClosedLoop:

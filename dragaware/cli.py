@@ -56,6 +56,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from .ocp.guess import GUESSES
     from .ocp.layered import PENALTIES, REFERENCES
     from .control import CONTROLLER_NAMES as CONTROLLERS
+    from .control import LAW_NAMES
     from .vehicle import PRESETS
 
     p = _Parser(prog="dragaware", description="Drag-aware quadrotor trajectory planning.")
@@ -105,7 +106,7 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786): compute the shards on its workers")
     co.add_argument("--shard-size", type=int, default=5000, help="flights per shard")
     co.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
-    co.add_argument("--controller", choices=CONTROLLERS, default="se3")
+    co.add_argument("--controller", choices=LAW_NAMES, default="se3", help="the loop whose labels are collected (a law)")
     co.add_argument("--references", choices=("paper", "planner-aware"), default="paper",
                     help="min-snap references only (the paper's) or also where the planners look (ours)")
     co.add_argument("--gradients", action="store_true",
@@ -201,7 +202,9 @@ def _simulate(args) -> None:
     plan = api.Plan.load(args.plan)
     run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle)
     run.save_log(args.out, summary=args.summary, inputs=[args.plan])
-    print(f"{run.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed} -> {args.out}")
+    compute = run.compute_per_step
+    per_step = f", {compute['median_s'] * 1e3:.2f} ms per control step (p99 {compute['p99_s'] * 1e3:.2f})" if compute else ""
+    print(f"{run.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed}{per_step} -> {args.out}")
 
 
 def _collect(args) -> None:

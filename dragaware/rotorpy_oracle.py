@@ -96,13 +96,15 @@ class SplineTrajectory:
 
 
 def fly_rotorpy(vehicle: Vehicle, coefficients, t_knots, n_samples: int, drag_compensation=False,
-                integrator_kwargs=None, x0=None):
+                integrator_kwargs=None, x0=None, controller=None):
     """RotorPy's closed loop, sample by sample as its simulate() does; stops at its safety exit.
+    ``controller``: any object with RotorPy's ``update(t, state, flat_output)`` in place of the
+    paper's SE(3) law.
 
     Returns (states (n, 17), commands list) up to and including the first unsafe sample.
     """
     quad = multirotor(vehicle, integrator_kwargs)
-    ctrl = PaperSE3(rotorpy_params(vehicle), drag_compensation)
+    ctrl = PaperSE3(rotorpy_params(vehicle), drag_compensation) if controller is None else controller
     traj = SplineTrajectory(coefficients, t_knots)
     state = to_rotorpy_state(x0)
     states, controls = [], []

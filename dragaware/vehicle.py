@@ -148,6 +148,15 @@ HUMMINGBIRD = Vehicle(
 PRESETS: dict[str, Vehicle] = {v.name: v for v in (CRAZYFLIE_PAPER, HUMMINGBIRD)}
 
 
+def vehicle_from_dict(d: dict) -> Vehicle:
+    """The Vehicle of :meth:`Vehicle.to_dict` (JSON's lists back to tuples)."""
+    v = dict(d)
+    for key in ("inertia_kgm2", "rotor_directions", "parasitic_drag"):
+        v[key] = tuple(v[key])
+    v["rotor_positions_m"] = tuple(tuple(p) for p in v["rotor_positions_m"])
+    return Vehicle(**v)
+
+
 def get_vehicle(name: str | Vehicle) -> Vehicle:
     """A preset by name (``crazyflie-paper``, ``hummingbird``), or the vehicle itself."""
     if isinstance(name, Vehicle):

@@ -64,21 +64,26 @@ PAPER_GAINS = SE3Gains()
 
 @dataclass(frozen=True)
 class SE3:
-    """The paper's SE(3) controller (module doc) with the given gains."""
+    """The paper's SE(3) controller (module doc) with the given gains; ``model``: the vehicle its law
+    assumes (mass, inertia, allocation, drag) where that differs from the vehicle flown."""
 
     gains: SE3Gains = field(default_factory=SE3Gains)
+    model: Vehicle | None = None  # the vehicle the law believes it flies (mass, inertia, drag); None: the real one
     name = "se3"
     drag_compensation = False
 
     def __post_init__(self):
         if not isinstance(self.gains, SE3Gains):
             raise InputError(f"gains must be an SE3Gains, got {type(self.gains).__name__}")
+        if self.model is not None and not isinstance(self.model, Vehicle):
+            raise InputError(f"model must be a Vehicle or None, got {type(self.model).__name__}")
 
     def parameters(self) -> dict:
-        return {"gains": self.gains.to_dict()}
+        # the model only where one is given, so every closed loop recorded before it keeps its digest
+        return {"gains": self.gains.to_dict(), **({"model": self.model.to_dict()} if self.model is not None else {})}
 
     def command(self, vehicle: Vehicle, x, ref) -> dict:
-        return se3_command(vehicle, x, ref, self.gains, self.drag_compensation)
+        return se3_command(vehicle if self.model is None else self.model, x, ref, self.gains, self.drag_compensation)
 
 
 @dataclass(frozen=True)

@@ -46,10 +46,11 @@ import numpy as np
 from .. import dynamics, spline
 from ..control import SE3, SHORTHANDS, Controller, SE3Gains, describe, get_controller
 from ..control.base import checked_command
+from ..control.nmpc import is_predictive, nmpc_from_parameters
 from ..dynamics import P, V
 from ..errors import InputError, finite_real, is_seed
 from ..geometry import hopf_yaw, quat_to_rotmat, wrap_angle
-from ..vehicle import CRAZYFLIE_PAPER, Vehicle, get_vehicle
+from ..vehicle import CRAZYFLIE_PAPER, Vehicle, get_vehicle, vehicle_from_dict
 
 SAMPLE_FIELDS = (
     "x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "yaw_ref",
@@ -61,6 +62,7 @@ N_SAMPLE = len(SAMPLE_FIELDS)
 SAMPLE = {name: i for i, name in enumerate(SAMPLE_FIELDS)}
 # tracking = sum of the squares of the first seven, effort = of the last four (m, m/s, rad, N, N m)
 UNFLOWN_SAMPLE_COST = 1e6  # per sample (m^2; every label and the position error) of a flight crashed at once
+HELD_SATURATION_MARGIN = 1e-3  # rad/s: a bounded command this close to a bound counts as saturated
 MAX_SUBSTEPS = 64  # RK4 sub-steps per 10 ms sample
 RESIDUAL_FIELDS = ("ex", "ey", "ez", "evx", "evy", "evz", "eyaw", "thrust", "mx", "my", "mz")
 N_RESIDUAL = len(RESIDUAL_FIELDS)
@@ -79,15 +81,18 @@ YAW_ERRORS = ("wrapped", "unwrapped")
 @dataclass(frozen=True)
 class Schedule:
     """Where every sample of B flights lies: ``segment`` (B, K) int, ``tau`` (B, K) local time (s),
-    ``n_samples`` (B,) each flight's own count (entries past it repeat its last sample)."""
+    ``n_samples`` (B,) each flight's own count (entries past it repeat its last sample), ``knots``
+    (B, m+1) the splines' knot times (s)."""
 
     segment: np.ndarray
     tau: np.ndarray
     n_samples: np.ndarray
+    knots: np.ndarray | None = None  # (B, m+1) segment start times and the end, s (a predictive controller previews)
 
     def rows(self, flights: slice) -> "Schedule":
         """The schedule of the flights in ``flights`` (same sample count K)."""
-        return Schedule(self.segment[flights], self.tau[flights], self.n_samples[flights])
+        return Schedule(self.segment[flights], self.tau[flights], self.n_samples[flights],
+                        None if self.knots is None else self.knots[flights])
 
     def driver_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(segment int32, tau float64, n_samples int64), C-contiguous: what the compiled drivers take."""
@@ -141,8 +146,8 @@ class ClosedLoop:
         seg = (t[:, :, None] >= knots[:, None, 1:-1]).sum(axis=2)
         tau = t - np.take_along_axis(knots, seg, axis=1)
         if d.ndim == 1:
-            return Schedule(seg[0], tau[0], n[:1])
-        return Schedule(seg, tau, n)
+            return Schedule(seg[0], tau[0], n[:1], knots[:1])
+        return Schedule(seg, tau, n, knots)
 
     def sample_times(self, n: int) -> np.ndarray:
         """t_k = k dt, k = 0..n-1, s."""
@@ -208,16 +213,16 @@ PAPER_CODE_CLOSED_LOOP = ClosedLoop(start_yaw="zero", yaw_error="unwrapped")  # 
 def closed_loop_from_dict(d: dict) -> ClosedLoop:
     """The :class:`ClosedLoop` of :meth:`ClosedLoop.to_dict` (built-in controllers only: a controller
     class of the user's is not known by name here; pass the object instead)."""
-    v = dict(d["vehicle"])
-    for key in ("inertia_kgm2", "rotor_directions", "parasitic_drag"):
-        v[key] = tuple(v[key])
-    v["rotor_positions_m"] = tuple(tuple(p) for p in v["rotor_positions_m"])
     name, params = d["controller"]["name"], d["controller"]["parameters"]
     if name not in SHORTHANDS:
         raise ValueError(f"controller {name!r} is not built in")
-    controller = SHORTHANDS[name](gains=SE3Gains(**params["gains"]))
+    if name in ("nmpc", "nmpc-drag"):
+        controller = nmpc_from_parameters(params)
+    else:
+        model = vehicle_from_dict(params["model"]) if "model" in params else None
+        controller = SHORTHANDS[name](gains=SE3Gains(**params["gains"]), model=model)
     start_yaw = {rule: name for name, rule in START_YAWS.items()}.get(d.get("start"), "keyframe")
-    loop = ClosedLoop(Vehicle(**v), controller, d["integrator"], int(d["substeps"]), float(d["dt"]),
+    loop = ClosedLoop(vehicle_from_dict(d["vehicle"]), controller, d["integrator"], int(d["substeps"]), float(d["dt"]),
                       float(d["crash"]["speed_limit_m_s"]), float(d["crash"]["rate_limit_rad_s"]), start_yaw,
                       d.get("yaw_error", "wrapped"))
     if json.loads(json.dumps(loop.to_dict())) != json.loads(json.dumps(d)):
@@ -250,8 +255,13 @@ def reference_from_segment(coef, tau, degree: int):
 def core_expressions(loop: ClosedLoop, x, ref, noise, dt: float):
     """(x_next, sample, residual) of one sample as CasADi expressions of x, ref and noise (see
     :meth:`ClosedLoop.core_function`)."""
+    return expressions_of_command(loop, x, ref, checked_command(loop.controller, loop.vehicle, x, ref), noise, dt)
+
+
+def expressions_of_command(loop: ClosedLoop, x, ref, cmd: dict, noise, dt: float):
+    """(x_next, sample, residual) of one sample whose command ``cmd`` (the controller interface's dict)
+    is given: the vehicle, the noise and the sample record of :func:`core_expressions`."""
     vehicle = loop.vehicle
-    cmd = checked_command(loop.controller, vehicle, x, ref)
     x_next = dynamics.integrate_held_command(vehicle, x, cmd["eta_cmd"], dt, loop.substeps, loop.integrator)
     eta_next = dynamics.clip_rotor_command(vehicle, x_next[13:17] + noise)
     x_next = ca.vertcat(x_next[0:13], eta_next)
@@ -272,8 +282,38 @@ def core_expressions(loop: ClosedLoop, x, ref, noise, dt: float):
     return x_next, sample, residual
 
 
+def rotor_command_expressions(vehicle: Vehicle, eta_cmd, yaw_cmd) -> dict:
+    """The controller interface's dict for a controller that commands rotor speeds eta_cmd (4, rad/s)
+    directly (a predictive one): thrust and moment are those the commanded speeds would give."""
+    wrench = ca.DM(vehicle.allocation) @ (vehicle.k_eta * ca.sign(eta_cmd) * eta_cmd**2)
+    return {"eta_cmd": eta_cmd, "thrust": wrench[0], "moment": wrench[1:4], "yaw_cmd": yaw_cmd}
+
+
+@functools.lru_cache(maxsize=32)
+def held_command_function(loop: ClosedLoop, dt: float | None = None) -> ca.Function:
+    """``held(x[17], ref[11], eta_cmd[4], noise[4]) -> (x_next, sample)``: one sample of the closed
+    loop with the rotor command given (a predictive controller's), the reference's yaw commanded;
+    ``saturated`` is 1 where a command is within HELD_SATURATION_MARGIN (rad/s) of a bound."""
+    x, ref = ca.SX.sym("x", dynamics.N_STATE), ca.SX.sym("ref", 11)
+    eta_cmd, noise = ca.SX.sym("eta_cmd", 4), ca.SX.sym("noise", 4)
+    cmd = rotor_command_expressions(loop.vehicle, eta_cmd, ref[9])
+    x_next, sample, _ = expressions_of_command(loop, x, ref, cmd, noise, loop.dt if dt is None else float(dt))
+    # its commands are bounded by construction: saturated where one sits at a bound
+    v, at = loop.vehicle, HELD_SATURATION_MARGIN
+    sample[SAMPLE["saturated"]] = ca.logic_or(ca.mmax(eta_cmd) >= v.rotor_speed_max - at, ca.mmin(eta_cmd) <= v.rotor_speed_min + at)
+    return ca.Function("closed_loop_held", [x, ref, eta_cmd, noise], [x_next, sample],
+                       ["x", "ref", "eta_cmd", "noise"], ["x_next", "sample"])
+
+
+def _symbolic_law(loop: ClosedLoop) -> None:
+    if is_predictive(loop.controller):
+        raise InputError(f"the {loop.controller.name} controller predicts: it has no symbolic law to inline here "
+                         "(fly it with simulate; planners and labels need a law such as se3)")
+
+
 @functools.lru_cache(maxsize=32)
 def _core_function(loop: ClosedLoop, dt: float) -> ca.Function:
+    _symbolic_law(loop)
     x = ca.SX.sym("x", dynamics.N_STATE)
     ref = ca.SX.sym("ref", 11)
     noise = ca.SX.sym("noise", 4)
@@ -285,6 +325,7 @@ def _core_function(loop: ClosedLoop, dt: float) -> ca.Function:
 
 @functools.lru_cache(maxsize=32)
 def _step_function(loop: ClosedLoop, degree: int, dt: float) -> ca.Function:
+    _symbolic_law(loop)
     x = ca.SX.sym("x", dynamics.N_STATE)
     coef = ca.SX.sym("coef", 4 * (degree + 1))
     tau = ca.SX.sym("tau")

@@ -7,6 +7,8 @@
 * :class:`PythonFlyer`: the same bookkeeping in NumPy, one batched evaluation of the step per time
   step through CasADi's evaluator. It needs no compiler and is the reference the C driver is
   tested against.
+* :class:`~dragaware.sim.predictive.PredictiveFlyer`: the PythonFlyer's bookkeeping with the
+  command of a predictive controller (NMPC) solved per flight and step.
 
 Both take the flights' schedule (:class:`~dragaware.sim.closed_loop.Schedule`) from the closed
 loop and fill the same output arrays (see :func:`dragaware.sim.rollout.rollout`).
@@ -20,6 +22,7 @@ import warnings
 
 import numpy as np
 
+from ..control.nmpc import is_predictive
 from ..dynamics import N_STATE
 from .backends import BACKENDS, EvaluatorBatch, compile_driver, driver_threads
 from .closed_loop import N_SAMPLE, SAMPLE, UNFLOWN_SAMPLE_COST, ClosedLoop, Schedule
@@ -33,6 +36,10 @@ def flyer(loop: ClosedLoop, degree: int, backend: str = "auto", threads: int | N
     """The flyer for this closed loop and spline degree, built (and compiled) once per process."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    if is_predictive(loop.controller):
+        from .predictive import PredictiveFlyer
+
+        return PredictiveFlyer(loop, degree, backend)
     f = loop.step_function(degree)
     if backend == "casadi":
         return PythonFlyer(f, loop)
@@ -87,7 +94,15 @@ class PythonFlyer:
         self.step = EvaluatorBatch(f)
         self.speed_limit, self.rate_limit = loop.speed_limit, loop.rate_limit
 
+    def begin(self, coef, schedule: Schedule, x0) -> None:
+        """Called before the first sample of a batch (the predictive flyer sets its runs up here)."""
+
+    def advance(self, k, x, coef, tau, noise, live):
+        """(x_next, sample) of every flight at sample k (``live``: those still flying)."""
+        return self.step(x, coef, tau, noise)
+
     def __call__(self, coef, schedule: Schedule, x0, noise, rho, out):
+        self.begin(coef, schedule, x0)
         B = coef.shape[0]
         rows = np.arange(B)
         n_total = schedule.n_samples
@@ -106,7 +121,7 @@ class PythonFlyer:
             if not live.any():
                 break
             seg = schedule.segment[:, k]
-            x_next, smp = self.step(x, coef[rows, seg], schedule.tau[:, k], zero if noise is None else noise[:, k])
+            x_next, smp = self.advance(k, x, coef[rows, seg], schedule.tau[:, k], zero if noise is None else noise[:, k], live)
 
             counted = live & np.isfinite(x).all(axis=1) & np.isfinite(smp).all(axis=1)
             unsafe = (~counted | (np.abs(x[:, 3:6]) > self.speed_limit).any(axis=1)

@@ -93,6 +93,16 @@ class FlightBatch:
     states: np.ndarray | None = None
     samples: np.ndarray | None = None
     rho_bars: tuple = RHO_BARS
+    compute: dict | None = None  # a predictive controller's: step_seconds (all steps, s), qp_failures, iterations
+
+    def step_compute(self) -> dict | None:
+        """Median and 99th percentile of a predictive controller's solve per control step (s), None
+        for a symbolic law (its command is a few hundred flops inside the compiled step)."""
+        if self.compute is None or len(self.compute["step_seconds"]) == 0:
+            return None
+        s = self.compute["step_seconds"]
+        return {"median_s": float(np.median(s)), "p99_s": float(np.percentile(s, 99)), "steps": int(len(s)),
+                "qp_failures": int(self.compute["qp_failures"])}
 
     def cost(self, rho_bar: float) -> np.ndarray:
         return self.labels[:, rho_index(self.rho_bars, rho_bar)]
@@ -154,9 +164,12 @@ def rollout(
         from tqdm import tqdm
 
         bar = tqdm(total=B, desc="flying", unit="flight", leave=False)
+    computes = []
     for s in range(0, B, FLIGHT_CHUNK):
         sl = slice(s, min(s + FLIGHT_CHUNK, B))
         fly(coef[sl], schedule.rows(sl), x0[sl], noise.draw(B, K, sl), rho, {k: (v[sl] if v is not None else None) for k, v in out.items()})
+        if hasattr(fly, "take_compute"):
+            computes.append(fly.take_compute())
         if bar is not None:
             bar.update(sl.stop - sl.start)
     if bar is not None:
@@ -172,6 +185,9 @@ def rollout(
         states=out["states"],
         samples=out["samples"],
         rho_bars=tuple(float(r) for r in rho),
+        compute=None if not computes else {
+            "step_seconds": np.concatenate([c["step_seconds"] for c in computes]),
+            "qp_failures": sum(c["qp_failures"] for c in computes), "iterations": sum(c["iterations"] for c in computes)},
     )
 
 

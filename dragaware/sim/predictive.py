@@ -1,0 +1,75 @@
+"""Flying a predictive controller (NMPC) in the closed loop.
+
+The same vehicle, integrator, motor noise, crash rule and 100 Hz schedule as every other flight
+(:class:`~dragaware.sim.flyers.PythonFlyer`'s bookkeeping, inherited): only the command differs. At
+each sample the controller's solver (:mod:`dragaware.sim.nmpc_solver`) takes the state and the
+reference previewed over its horizon (the spline at t + i h, held after its end like the reference
+itself) and returns the rotor commands, which the closed loop's held-command step
+(:func:`~dragaware.sim.closed_loop.held_command_function`) flies, all flights of the batch in one
+evaluation. The solve is timed: :meth:`PredictiveFlyer.take_compute` hands the per-step times (s,
+one core: the solver is single-threaded) to the flight batch.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import spline
+from .backends import EvaluatorBatch
+from .closed_loop import ClosedLoop, Schedule, held_command_function
+from .flyers import PythonFlyer
+from .nmpc_solver import nmpc_problem
+
+_COMPILED = {"auto": "auto", "compiled": True, "casadi": False}
+
+
+class PredictiveFlyer(PythonFlyer):
+    """A batch of flights with a predictive controller (module doc)."""
+
+    def __init__(self, loop: ClosedLoop, degree: int, backend: str = "auto"):
+        self.loop, self.degree = loop, degree
+        self.step = EvaluatorBatch(held_command_function(loop))
+        self.speed_limit, self.rate_limit = loop.speed_limit, loop.rate_limit
+        self.problem = nmpc_problem(loop.controller, loop.controller.believed_vehicle(loop.vehicle), _COMPILED[backend])
+        self._seconds: list[float] = []
+        self._runs: list = []
+
+    def begin(self, coef, schedule: Schedule, x0) -> None:
+        B, m, n_coef = coef.shape
+        C = coef.reshape(B, m, 4, n_coef // 4)
+        K = schedule.tau.shape[1]
+        t = np.arange(K) * self.loop.dt
+        self._refs, self._previews, self._runs = [], [], []
+        for b in range(B):
+            knots = schedule.knots[b]
+            times = np.minimum(t, knots[-1])[:, None] + self.problem.offsets[None, :]  # (K, N+1)
+            values = [spline.evaluate(C[b], knots, times.ravel(), order).reshape(times.shape + (4,)) for order in (0, 1, 2)]
+            p, v, a = values[0][..., :3], values[1][..., :3], values[2][..., :3]
+            yaw, yaw_rate = values[0][..., 3], values[1][..., 3]
+            self._previews.append(self.problem.preview(p, v, a, yaw))  # (K, N+1, N_PREVIEW)
+            self._refs.append(np.concatenate([p[:, 0], v[:, 0], a[:, 0], yaw[:, 0, None], yaw_rate[:, 0, None]], axis=1))
+            self._runs.append(self.problem.start(x0[b], self._previews[b][0]))
+
+    def advance(self, k, x, coef, tau, noise, live):
+        B = x.shape[0]
+        commands = np.full((B, 4), np.nan)
+        refs = np.stack([r[k] for r in self._refs])
+        for b in np.flatnonzero(live):
+            if not np.isfinite(x[b]).all():
+                continue  # the crash rule stops this flight at this sample
+            t0 = time.perf_counter()
+            commands[b] = self._runs[b].command(x[b], self._previews[b][k])
+            self._runs[b].shift(self.loop.dt)
+            self._seconds.append(time.perf_counter() - t0)
+        return self.step(x, refs, commands, noise)
+
+    def take_compute(self) -> dict:
+        """Per-step solve times (s) and the solver's counts since the last call."""
+        out = {"step_seconds": np.asarray(self._seconds), "qp_failures": sum(r.qp_failures for r in self._runs),
+               "iterations": sum(r.iterations for r in self._runs)}
+        self._seconds = []
+        for r in self._runs:
+            r.qp_failures = r.iterations = 0
+        return out
