@@ -18,6 +18,7 @@ nav:
       - 4. Data and the learned penalty: tutorials/04_learned_penalty.py
       - 5. Drag-aware planning: tutorials/05_drag_aware_planning.py
       - 6. Relaxations: tutorials/06_relaxations.py
+      - 7. Change your controller or your planner?: tutorials/07_controller_or_planner.py
   - Results:
       - The paper reproduced: results/paper/index.md
       - Learned penalties, exact planner, relaxation limit: results/experiments/index.md

@@ -19,7 +19,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
     summary = reproduce(tmp_path, size=TINY, progress=False)
-    assert set(summary["experiments"]) == set(EXPERIMENTS) == {"fig1a", "fig1b", "fig2a", "fig2b", "tables"}
+    assert set(summary["experiments"]) == set(EXPERIMENTS) == {"fig1a", "fig1b", "fig2a", "fig2b", "tables",
+                                                               "controller_vs_planner"}
+    with open(tmp_path / "controller_vs_planner" / "rows.csv") as fh:
+        head_to_head = list(csv.DictReader(fh))
+    assert len(head_to_head) == 2 * 2 * 9  # vehicles x distributions x methods
+    assert {float(r["median_ratio"]) for r in head_to_head if r["method"] == "min-snap + SE(3)"} == {1.0}
+    assert all(r["step_median_ms"] for r in head_to_head if "NMPC" in r["method"])
+    assert (tmp_path / "controller_vs_planner" / "ratios.png").stat().st_size > 0
     for stem in ("fig1a", "fig1b", "fig2a", "fig2b"):
         for ext in ("png", "pdf", "json"):
             assert (tmp_path / f"{stem}.{ext}").stat().st_size > 0

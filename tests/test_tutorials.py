@@ -13,8 +13,8 @@ LIMIT_S = 120  # each tutorial's budget on the project's machine, asserted
 TIMEOUT_S = 1.5 * LIMIT_S  # the hard stop, past which the run is killed rather than waited for
 
 
-def test_there_are_six_tutorials_in_order():
-    assert [p.name[:3] for p in TUTORIALS] == ["01_", "02_", "03_", "04_", "05_", "06_"]
+def test_there_are_seven_tutorials_in_order():
+    assert [p.name[:3] for p in TUTORIALS] == ["01_", "02_", "03_", "04_", "05_", "06_", "07_"]
 
 
 # Tutorial 6 solves the full OCP and a dozen relaxations (about 2 minutes on 2 cores): it runs with

@@ -9,7 +9,9 @@ networks from scratch (full: 200,000 flights and 1000 epochs, as ``make models``
 flights and 100 epochs) into DIR/models and use them instead of the bundled ones.
 ``--profile code``: the paper as its code has it where the code differs from the text (see
 :class:`.paper_setup.Profile`: its test sets, bounded min-snap, the paper-code models, accelerated
-PGD at w = 1); its tables leave the OCPs out (they are ours, the same in both profiles).
+PGD at w = 1); its tables leave the OCPs out (they are ours, the same in both profiles), and it
+leaves out the head-to-head of changed controllers and planners
+(:mod:`.controller_vs_planner`, ours too: full 200 sets per distribution, quick 10, tiny 1).
 Writes every figure as PNG and PDF, every table as markdown and CSV, and summary.json.
 """
 
@@ -21,10 +23,12 @@ from pathlib import Path
 from ..cluster import scheduler_client
 from ..errors import InputError
 from ..io import read_json, write_json
-from . import fig1a, fig1b, fig2a, fig2b, tables
+from . import controller_vs_planner, fig1a, fig1b, fig2a, fig2b, tables
 from .paper_setup import FULL, PROFILES, QUICK, RHO_BARS, TEXT, Profile, RunSize
 
-EXPERIMENTS = {"fig1a": fig1a.run, "fig1b": fig1b.run, "fig2a": fig2a.run, "fig2b": fig2b.run, "tables": tables.run}
+EXPERIMENTS = {"fig1a": fig1a.run, "fig1b": fig1b.run, "fig2a": fig2a.run, "fig2b": fig2b.run, "tables": tables.run,
+               "controller_vs_planner": controller_vs_planner.reproduce_run}
+OURS_ONLY = ("controller_vs_planner",)  # beyond the paper: left out of the code profile, like the OCPs
 RETRAIN = {"full": (200_000, 1000), "quick": (4_000, 100), "tiny": (200, 2)}  # (flights, epochs)
 
 
@@ -54,6 +58,8 @@ def _headline(name: str, res: dict) -> str:
         return ("median ours/min-snap cost: " + ", ".join(f"rho_bar {k}: {v['median_ratio']:.3f}" for k, v in res["per_rho_bar"].items())
                 + "; the paper code's metric (position error, own noise, IQR rule): "
                 + ", ".join(f"{v['paper_code_metric']['median_ratio']:.3f}" for v in res["per_rho_bar"].values()))
+    if name == "controller_vs_planner":
+        return controller_vs_planner.headline(res["rows"])
     rows = res["rows"]
     return "median ratio to min-snap: " + ", ".join(f"{r['method']} {r['median_ratio_to_minsnap']:.3f}" for r in rows)
 
@@ -70,7 +76,7 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
         if profile not in PROFILES:
             raise InputError(f"unknown profile {profile!r}; choose from {', '.join(PROFILES)}")
         profile = PROFILES[profile]
-    only = list(EXPERIMENTS) if not only else list(only)
+    only = [n for n in EXPERIMENTS if profile is TEXT or n not in OURS_ONLY] if not only else list(only)
     unknown = [n for n in only if n not in EXPERIMENTS]
     if unknown:
         raise InputError(f"unknown experiment(s) {', '.join(unknown)}; choose from {', '.join(EXPERIMENTS)}")
@@ -109,6 +115,8 @@ def reproduce(out="out/reproduce", quick: bool = False, retrain: bool = False, p
         run = EXPERIMENTS[name]
         t0 = time.perf_counter()
         kwargs = {"progress": progress, "profile": profile} if name in ("fig2b", "tables") else {"profile": profile}
+        if name in OURS_ONLY:
+            kwargs = {"progress": progress, "workers": workers}
         if name == "tables":
             kwargs.update(scheduler=scheduler, resume=resume, workers=workers)  # the OCP comparison's sets
         res = run(out=out, size=size, models=models, **kwargs)

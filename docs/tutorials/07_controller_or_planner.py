@@ -1,0 +1,107 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+# ---
+
+# %% [markdown]
+# # 7. Change your controller or your planner?
+#
+# The paper keeps the SE(3) controller and changes the planner: the reference is shaped so that the
+# fixed loop can follow it. The other way is to keep min-snap and change the controller. The weakest
+# such change is the drag-compensated SE(3) law (``se3-drag``); the cheapest is retuning the SE(3)
+# gains; the strongest is **nonlinear model-predictive control** (NMPC) with the drag model in its
+# prediction. This tutorial flies all of them through the same closed loop (vehicle, motor lag,
+# rotor saturation, noise, crash rule, 100 Hz) and reads the head-to-head experiment that does the
+# same on 1,600 flights per method.
+#
+# **The NMPC** (``da.NMPC``) solves, at every 10 ms control step, from the measured state x,
+#
+# $$\min_{X, U}\; \sum_{i=0}^{N-1} \lVert r(X_i, U_i, \mathrm{ref}(t + i h)) \rVert^2 + \lVert r_N(X_N, \mathrm{ref}(t + N h)) \rVert^2
+# \quad \text{s.t.} \quad X_0 = x,\; X_{i+1} = F(X_i, U_i),\; \eta_{\min} \le U_i \le \eta_{\max},$$
+#
+# with F one 20 ms interval of the project's own quadrotor model (``prediction="drag"``: the
+# vehicle's parasitic and rotor drag and motor lag; ``"nominal"``: neither), U the four rotor-speed
+# commands and r weighted errors in position, velocity, heading and body rate plus the rotor speeds'
+# distance from the reference's hover feed-forward. It previews the reference over its horizon
+# (N = 20 intervals, 0.4 s), which the SE(3) law never sees. One Gauss-Newton SQP iteration per step
+# (the real-time iteration), warm-started from the previous step, its QP solved by HPIPM's Riccati
+# recursion, the QP data compiled to C once per machine.
+
+# %%
+import dataclasses
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import dragaware as da
+from dragaware import io
+from dragaware.demo import example_keyframes_path
+
+kf = io.read_keyframes(example_keyframes_path())
+minsnap = da.plan(kf.points, kf.yaw)
+learned = da.plan(kf.points, kf.yaw, planner="pgd")  # the default learned planner (verified)
+retuned = da.SE3(gains=da.SE3Gains(kp_pos=(10, 10, 20), kd_pos=(6, 6, 10)))
+combos = {  # (reference, controller)
+    "min-snap + SE(3)": (minsnap, "se3"),
+    "min-snap + SE(3)-drag": (minsnap, "se3-drag"),
+    "min-snap + SE(3) retuned": (minsnap, retuned),
+    "min-snap + NMPC nominal": (minsnap, "nmpc"),
+    "min-snap + NMPC drag": (minsnap, "nmpc-drag"),
+    "learned + SE(3)": (learned, "se3"),
+    "learned + NMPC drag": (learned, "nmpc-drag"),
+}
+runs = {}
+for name, (plan, controller) in combos.items():
+    runs[name] = run = da.simulate(plan, controller=controller, seed=1)  # the preset's motor noise, one stream
+    c = run.compute_per_step
+    print(f"{name:26s} position error {run.position_error:7.3f} m^2  saturated {run.saturated_fraction:5.1%}  "
+          f"{c['median_s'] * 1e3:6.3f} ms per step (p99 {c['p99_s'] * 1e3:.3f})")
+
+# %% [markdown]
+# On these keyframes the drag-model NMPC tracks the plain min-snap reference far better than any
+# change of the reference does under SE(3); the drag-compensated law is *worse* than plain SE(3)
+# here (the paper's figure 1b: tilting against the drag without more thrust costs altitude). The
+# SE(3) laws' times are one evaluation of the law in CasADi's evaluator; inside the compiled
+# simulator they cost a few hundred floating-point operations.
+
+# %%
+from dragaware.experiments.controller_vs_planner import METHODS  # the experiment's order: the same colours
+
+colours = {name: plt.get_cmap("tab10")(i) for i, (name, _, _) in enumerate(METHODS)}
+fig, ax = plt.subplots(figsize=(9, 4.2))
+for name, run in runs.items():
+    ax.semilogy(run.t, np.sqrt(run.sample("position_error")), color=colours[name], label=name, lw=1.4)
+for tk in minsnap.t_keyframes[1:-1]:
+    ax.axvline(tk, color="gray", lw=0.7, ls=":")
+ax.set(xlabel="time, s (dotted: keyframe times)", ylabel="distance to the reference, m", ylim=(1e-3, 1),
+       title="The example keyframes, one noise stream")
+ax.legend(fontsize=9, ncol=2)
+plt.show()
+
+# %% [markdown]
+# **The vehicle you fly is not the one you modelled.** Every controller and planner above knew the
+# vehicle exactly. Fly a vehicle with 1.5 times the drag and 10% more mass, and let every method keep
+# its nominal knowledge (``model=`` tells a controller which vehicle it believes it flies; the
+# planners plan on the nominal model, so the plans are the same):
+
+# %%
+V = da.CRAZYFLIE_PAPER
+real = dataclasses.replace(V, name="heavier, draggier", mass_kg=V.mass_kg * 1.1, k_d=V.k_d * 1.5, k_z=V.k_z * 1.5,
+                           parasitic_drag=tuple(1.5 * c for c in V.parasitic_drag))
+believing = {"se3": da.SE3(model=V), "nmpc-drag": da.NMPC("drag", model=V)}
+base = da.simulate(minsnap, controller=believing["se3"], vehicle=real, seed=1).position_error
+for name, plan, controller in (("min-snap + NMPC drag", minsnap, "nmpc-drag"), ("learned + SE(3)", learned, "se3"),
+                               ("learned + NMPC drag", learned, "nmpc-drag")):
+    run = da.simulate(plan, controller=believing[controller], vehicle=real, seed=1)
+    print(f"{name:22s} on the real vehicle: {run.position_error / base:.3f} of min-snap + SE(3)'s error")
+
+# %% [markdown]
+# **What the full experiment finds** (`experiments/controller_vs_planner.py`; 200 keyframe sets per
+# distribution that no other run draws, every method on the same noise streams; its table and
+# figure are on the results page):
+#
+# RESULTS_PLACEHOLDER
