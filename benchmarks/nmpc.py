@@ -1,14 +1,14 @@
 """The NMPC's horizon and solver, side by side: tracking and compute per control step.
 
 On keyframe sets of the shifted distribution (consecutive keyframes 1-3 m apart along uniformly
-random directions, 2 m/s; sets the project's other runs do not draw), min-snap references flown
+random directions, 2 m/s unless ``--v-avg``; sets the project's other runs do not draw), min-snap references flown
 noiselessly with the drag-model NMPC at several horizons (intervals of 20 ms) and with its two
 solvers (one real-time iteration per step, or SQP iterated to convergence), the SE(3) loop beside
 them. Per variant: median position error relative to SE(3)'s (per set), median and worst absolute
 error (m^2, summed over samples), and the solve time per control step (median, 99th percentile,
 on one core). Prints one JSON line.
 
-    .venv/bin/python benchmarks/nmpc.py [--n 20] [--seed 3601] [--quick]
+    .venv/bin/python benchmarks/nmpc.py [--n 20] [--seed 3601] [--v-avg 2] [--only "rti N=20"] [--quick]
 """
 
 from __future__ import annotations
@@ -35,10 +35,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=20, help="keyframe sets")
     ap.add_argument("--seed", type=int, default=3601)
+    ap.add_argument("--v-avg", type=float, default=2.0, help="average speed of the time allocation, m/s")
+    ap.add_argument("--only", default=None, help="comma-separated variant names (default: all)")
     ap.add_argument("--quick", action="store_true", help="one set, two variants (seconds: the test suite runs it)")
     args = ap.parse_args()
     os.environ.setdefault("DRAGAWARE_THREADS", "1")
 
+    from dragaware import spline
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.learned.sampling import SamplerConfig
     from dragaware.planners.minsnap import minsnap_coefficients
@@ -46,14 +49,18 @@ def main():
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
 
     n = 1 if args.quick else args.n
-    pts, yaw, d = evaluation_sets(n, args.seed, SamplerConfig.test_set(steps="sphere", spacing_m=(1.0, 3.0)))
+    pts, yaw, _ = evaluation_sets(n, args.seed, SamplerConfig.test_set(steps="sphere", spacing_m=(1.0, 3.0)))
+    d = spline.time_allocation(pts, args.v_avg)
     C = np.stack([minsnap_coefficients(p, y, dd) for p, y, dd in zip(pts, yaw, d)])
     if args.quick:
         C, d = C[:, :1], d[:, :1]  # one segment: a second or so of flight
     se3 = rollout(C, d, ClosedLoop(), options=SUMMARY_ONLY).position_error
-    out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores", "sets": n, "seed": args.seed,
+    out = {"machine": f"{platform.machine()}, {os.cpu_count()} cores", "sets": n, "seed": args.seed, "v_avg": args.v_avg,
            "se3_median_error_m2": float(np.median(se3)), "variants": {}}
-    for name, nmpc in variants(args.quick).items():
+    chosen = variants(args.quick)
+    if args.only:
+        chosen = {k: chosen[k] for k in args.only.split(",")}
+    for name, nmpc in chosen.items():
         batch = rollout(C, d, ClosedLoop(controller=nmpc), options=SUMMARY_ONLY)
         step = batch.step_compute()
         out["variants"][name] = {

@@ -95,6 +95,30 @@ class SplineTrajectory:
                 "x_ddddot": vals[4][:3], "yaw": vals[0][3], "yaw_dot": vals[1][3], "yaw_ddot": vals[2][3]}
 
 
+class RotorPyNMPC:
+    """The project's NMPC (its compiled solver) behind RotorPy's controller interface
+    (``update(t, state, flat_output)``), previewing our spline over its horizon as our loop does."""
+
+    def __init__(self, nmpc, vehicle: Vehicle, coefficients, t_knots, x0, dt: float = 0.01):
+        from dragaware.sim.nmpc_solver import nmpc_problem
+
+        self.problem = nmpc_problem(nmpc, nmpc.believed_vehicle(vehicle))
+        self.C, self.t_knots, self.dt = np.asarray(coefficients), np.asarray(t_knots), dt
+        self.run = self.problem.start(np.asarray(x0), self.preview(0.0))
+
+    def preview(self, t):
+        from dragaware import spline
+
+        times = np.minimum(t, self.t_knots[-1]) + self.problem.offsets
+        p, v, a = (spline.evaluate(self.C, self.t_knots, times, r) for r in (0, 1, 2))
+        return self.problem.preview(p[:, :3], v[:, :3], a[:, :3], p[:, 3])
+
+    def update(self, t, state, flat_output):
+        u = self.run.command(from_rotorpy_state(state), self.preview(t))
+        self.run.shift(self.dt)
+        return {"cmd_motor_speeds": u}
+
+
 def fly_rotorpy(vehicle: Vehicle, coefficients, t_knots, n_samples: int, drag_compensation=False,
                 integrator_kwargs=None, x0=None, controller=None):
     """RotorPy's closed loop, sample by sample as its simulate() does; stops at its safety exit.

@@ -12,9 +12,8 @@ import dragaware as da
 from dragaware import dynamics, spline
 from dragaware.control.nmpc import NMPC, NMPCWeights
 from dragaware.errors import InputError
-from dragaware.rotorpy_oracle import fly_rotorpy, from_rotorpy_state
+from dragaware.rotorpy_oracle import RotorPyNMPC, fly_rotorpy
 from dragaware.sim.closed_loop import ClosedLoop, closed_loop_from_dict
-from dragaware.sim.nmpc_solver import nmpc_problem
 from dragaware.sim.predictive import PredictiveFlyer
 from dragaware.sim.rollout import MotorNoise, rollout
 from dragaware.vehicle import CRAZYFLIE_PAPER
@@ -65,25 +64,6 @@ def test_prediction_equals_the_simulators_flight_of_its_commands(short_plan):
     assert checked == 2
 
 
-class RotorPyNMPC:
-    """The same compiled NMPC solver behind RotorPy's controller interface (update(t, state, flat))."""
-
-    def __init__(self, nmpc, coefficients, t_knots, x0):
-        self.problem = nmpc_problem(nmpc, CRAZYFLIE_PAPER)
-        self.C, self.t_knots = coefficients, t_knots
-        self.run = self.problem.start(x0, self.preview(0.0))
-
-    def preview(self, t):
-        times = np.minimum(t, self.t_knots[-1]) + self.problem.offsets
-        p, v, a = (spline.evaluate(self.C, self.t_knots, times, r) for r in (0, 1, 2))
-        return self.problem.preview(p[:, :3], v[:, :3], a[:, :3], p[:, 3])
-
-    def update(self, t, state, flat_output):
-        u = self.run.command(from_rotorpy_state(state), self.preview(t))
-        self.run.shift(0.01)
-        return {"cmd_motor_speeds": u}
-
-
 def test_nmpc_flown_in_rotorpy_agrees_with_our_flight(short_plan):
     nmpc = NMPC("drag")
     C, d = short_plan.coefficients, short_plan.durations
@@ -91,7 +71,7 @@ def test_nmpc_flown_in_rotorpy_agrees_with_our_flight(short_plan):
     n = int(ours.n_total[0])
     x0 = ClosedLoop().start_state(C)
     X, _ = fly_rotorpy(CRAZYFLIE_PAPER, C, spline.knot_times(d), n, x0=x0,
-                       controller=RotorPyNMPC(nmpc, C, spline.knot_times(d), x0))
+                       controller=RotorPyNMPC(nmpc, CRAZYFLIE_PAPER, C, spline.knot_times(d), x0))
     assert len(X) == n and not ours.crashed[0]
     assert np.abs(X[:, 0:3] - ours.states[0, :n, 0:3]).max() < 1e-3
 

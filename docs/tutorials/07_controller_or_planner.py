@@ -16,7 +16,7 @@
 # gains; the strongest is **nonlinear model-predictive control** (NMPC) with the drag model in its
 # prediction. This tutorial flies all of them through the same closed loop (vehicle, motor lag,
 # rotor saturation, noise, crash rule, 100 Hz) and reads the head-to-head experiment that does the
-# same on 1,600 flights per method.
+# same on 1,600 flights per method (800 keyframe sets, two vehicles).
 #
 # **The NMPC** (``da.NMPC``) solves, at every 10 ms control step, from the measured state x,
 #
@@ -104,4 +104,35 @@ for name, plan, controller in (("min-snap + NMPC drag", minsnap, "nmpc-drag"), (
 # distribution that no other run draws, every method on the same noise streams; its table and
 # figure are on the results page):
 #
-# RESULTS_PLACEHOLDER
+# | median position error / min-snap + SE(3)'s (90th percentile) | paper sets, 2 m/s | shifted sets, 2 m/s | paper sets, 2 m/s, vehicle mismatched |
+# | --- | --- | --- | --- |
+# | min-snap + SE(3)-drag | 1.19 (4.02) | 1.49 (6.36) | 0.98 (2.66) |
+# | min-snap + SE(3), gains retuned on training sets | 0.065 (7.38) | 0.155 (24.2) | 1.32 (27.9) |
+# | min-snap + NMPC, nominal model | 0.545 (0.879) | 0.513 (0.868) | 0.370 (0.627) |
+# | min-snap + NMPC, drag model | 0.022 (0.088) | 0.032 (0.118) | 0.105 (0.300) |
+# | learned planner + SE(3) | 0.519 (0.835) | 0.542 (0.862) | 0.571 (0.886) |
+# | exact planner + SE(3) | 0.483 (0.753) | 0.455 (0.739) | 0.554 (0.857) |
+# | exact planner for the retuned loop + it | 0.042 (0.093) | 0.054 (1.34) | 0.194 (14.1) |
+# | learned planner + NMPC, drag model | 0.014 (0.042) | 0.019 (0.063) | 0.052 (0.147) |
+#
+# Read plainly:
+#
+# * **Where drag is the problem and the vehicle can fly the reference (2 m/s), change the
+#   controller.** Flying min-snap, the drag-model NMPC leaves a median 2-3% of the SE(3) loop's
+#   error; the best planner under SE(3) leaves about half. It holds when the vehicle differs from its
+#   model: 10% against 49-57%.
+# * **The planner still helps the NMPC**: its reference lowers the NMPC's error by a third to a half.
+# * **Retuned gains are a gamble**: a median close to the NMPC's, a 90th percentile seven to
+#   twenty-four times min-snap's, and worse than the paper's gains in median on the mismatched vehicle.
+# * **Past what the rotors can do (4-6 m/s on these keyframes) nothing tracks**: every method
+#   saturates in 80-100% of the samples; the nominal-model NMPC loses least (0.125 and 0.45), the
+#   exact planner next among the planners (0.355 and 0.865), and the learned planner hands out
+#   min-snap (its verification finds nothing better).
+# * **The cost moves from the plan to every step**: the planners spend 0.05-0.8 s once per plan, off
+#   the vehicle; the NMPC 1.5 ms of every 10 ms control period (median, one core; 3.2 ms at the
+#   99th percentile at 2 m/s, 5.7 ms at 4 m/s), on the vehicle, with the reference previewed 0.4 s
+#   ahead. Its horizon: 10 intervals track three times worse, 30 halve the error again at 1.4 times
+#   the solve (`benchmarks/README.md`).
+#
+# All of it is in the project's simulator, which is also the judge; ten of the sets flown in
+# RotorPy agree (the results page says how closely). None of it is evidence about a real vehicle.

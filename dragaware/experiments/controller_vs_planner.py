@@ -25,7 +25,7 @@ min-snap + SE(3) on the same vehicle (per set), the median RMSE (m), crashes, th
 rotor-saturated fraction, the compute per control step (median and 99th percentile over every
 step's solve, pooled from each flight's percentiles; for the SE(3) laws a few microseconds, not
 measured per flight) and per plan (median, s, one core per worker). Writes table.md, rows.csv,
-results.json, ratios.png (and .pdf), one file per set in sets/ (``resume`` keeps them).
+results.json, ratios.png, one file per set in sets/ (``resume`` keeps them).
 
     .venv/bin/python experiments/controller_vs_planner.py [--n 200] [--seed 3600] [--workers 2]
 """
@@ -244,7 +244,7 @@ def run(n: int = 200, seed: int = 3600, workers: int = 2, out="out/experiments/c
 
 def figure(rows: list[dict], dists: list[str], path: Path) -> None:
     """Median ratio to min-snap + SE(3) per method and distribution (nominal and mismatched vehicle,
-    bars to the 90th percentile), and each method's compute per control step and per plan."""
+    lines to the 90th percentile) above each method's compute per control step and per plan."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -254,9 +254,11 @@ def figure(rows: list[dict], dists: list[str], path: Path) -> None:
 
     names = [m[0] for m in METHODS]
     colours = plt.get_cmap("tab10")(np.arange(len(names)))
-    fig, axes = plt.subplots(1, 3, figsize=(17, 5.6), gridspec_kw={"width_ratios": [1, 1, 0.8]})
+    fig = plt.figure(figsize=(16, 11))
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.25, 1], hspace=0.35, wspace=0.12)
     width = 0.8 / len(names)
-    for ax, vname in zip(axes[:2], ("nominal", "mismatched")):
+    top = [fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])]
+    for ax, vname in zip(top, ("nominal", "mismatched")):
         for j, name in enumerate(names):
             r = [next(x for x in rows if x["vehicle"] == vname and x["distribution"] == d and x["method"] == name) for d in dists]
             med = np.array([x["median_ratio"] for x in r])
@@ -266,32 +268,96 @@ def figure(rows: list[dict], dists: list[str], path: Path) -> None:
             ax.errorbar(xs, med, yerr=[np.zeros_like(med), p90 - med], fmt="none", ecolor="black", elinewidth=0.8, capsize=1.5)
         ax.axhline(1.0, color="gray", lw=0.8)
         ax.set_yscale("log")
-        ax.set_xticks(range(len(dists)), dists, fontsize=11)
-        ax.set_title({"nominal": "vehicle as modelled", "mismatched": "vehicle: drag x1.5, mass +10% (models nominal)"}[vname],
-                     fontsize=12)
-        ax.tick_params(labelsize=11)
-    axes[0].set_ylabel("position error / min-snap + SE(3)'s (bar: median, line: to 90th pct.)", fontsize=11)
-    axes[0].legend(fontsize=9, loc="lower left")
-    ax = axes[2]
+        ax.set_xticks(range(len(dists)), dists, fontsize=12)
+        ax.set_title({"nominal": "(a) the vehicle as modelled",
+                      "mismatched": "(b) drag x1.5, mass +10%; every model nominal"}[vname], fontsize=13)
+        ax.tick_params(labelsize=12)
+        ax.grid(True, axis="y", which="major", alpha=0.3)
+    top[0].set_ylabel("position error / min-snap + SE(3)'s\n(bar: median; line: to the 90th percentile)", fontsize=12)
+    fig.legend(*top[0].get_legend_handles_labels(), loc="upper center", ncol=5, fontsize=12, frameon=False,
+               bbox_to_anchor=(0.5, 0.965))
+    plan_ax = fig.add_subplot(grid[1, 0])
+    step_ax = fig.add_subplot(grid[1, 1], sharey=plan_ax)
     nominal = [x for x in rows if x["vehicle"] == "nominal"]
     for j, name in enumerate(names):
         rs = [x for x in nominal if x["method"] == name]
+        y = len(names) - 1 - j
+        plan_ax.scatter(float(np.median([x["plan_median_s"] for x in rs])) * 1e3, y, color=colours[j], marker="s", s=90, zorder=3)
         step = [x["step_median_ms"] for x in rs if x["step_median_ms"] is not None]
-        plan = np.median([x["plan_median_s"] for x in rs]) * 1e3
-        ax.scatter(plan, np.median(step) if step else 0.003, color=colours[j], s=70, zorder=3,
-                   marker="o" if step else "s")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("compute per plan, ms (median, one core)", fontsize=11)
-    ax.set_ylabel("compute per control step, ms (median; squares: SE(3) laws, a few us)", fontsize=11)
-    ax.set_title("what each change costs", fontsize=12)
-    ax.tick_params(labelsize=11)
-    ax.grid(True, which="major", alpha=0.3)
-    fig.suptitle("Change your controller or your planner? (noise: the preset's 100 rad/s; "
-                 f"{sum(1 for x in rows if x['method'] == BASELINE and x['vehicle'] == 'nominal')} distributions)", fontsize=13)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=130)
+        if step:
+            step_ax.scatter(np.median(step), y, color=colours[j], s=90, zorder=3)
+            step_ax.plot([np.median(step), max(x["step_p99_ms"] for x in rs)], [y, y], color=colours[j], lw=2)
+        else:
+            step_ax.annotate("SE(3) law: microseconds", (0, y), xycoords=("axes fraction", "data"), xytext=(8, -5),
+                             textcoords="offset points", fontsize=11, color=colours[j])
+    plan_ax.set_yticks(range(len(names)), names[::-1], fontsize=12)
+    plt.setp(step_ax.get_yticklabels(), visible=False)
+    for ax, label, title in ((plan_ax, "median plan time, ms (one core)", "(c) compute per plan"),
+                             (step_ax, "solve per control step, ms: median (dot) to the largest 99th percentile",
+                              "(d) compute per control step")):
+        ax.set_xscale("log")
+        ax.set_xlabel(label, fontsize=12)
+        ax.set_title(title + " (nominal vehicle, all distributions)", fontsize=13)
+        ax.tick_params(axis="x", labelsize=12)
+        ax.grid(True, axis="x", which="both", alpha=0.3)
+    step_ax.set_xlim(0.5, 20)
+    fig.subplots_adjust(left=0.2, right=0.98, top=0.86, bottom=0.07)
+    fig.suptitle("Change your controller or your planner? The same sets, the same noise streams (100 rad/s)", fontsize=15, y=0.995)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
+
+
+ROTORPY_METHODS = (("min-snap + SE(3)", "minsnap", "se3"), ("min-snap + NMPC drag", "minsnap", "nmpc-drag"),
+                   ("learned + SE(3)", "learned", "se3"), ("learned + NMPC drag", "learned", "nmpc-drag"))
+
+
+def rotorpy_check(n: int = 10, seed: int = 3600, out="out/experiments/controller_vs_planner") -> dict:
+    """The first ``n`` sets of the first distribution flown noiselessly in RotorPy 3.0.0 (its own
+    integrator and vehicle; the paper's SE(3) law written in the oracle, our NMPC's compiled solver
+    behind RotorPy's controller interface) and in our simulator, on both vehicles with the nominal
+    knowledge: each method's median ratio to min-snap + SE(3) in each simulator, and the largest
+    relative difference of a flight's position error between them. Writes rotorpy_check.json."""
+    import dragaware as da
+    from dragaware import spline
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.io import write_json
+    from dragaware.learned.sampling import SamplerConfig
+    from dragaware.rotorpy_oracle import PaperSE3, RotorPyNMPC, fly_rotorpy, rotorpy_params
+    from dragaware.sim.closed_loop import ClosedLoop
+    from dragaware.sim.rollout import SUMMARY_ONLY, rollout
+    from dragaware.vehicle import CRAZYFLIE_PAPER
+
+    dist = next(iter(DISTRIBUTIONS))
+    kw, v = DISTRIBUTIONS[dist]
+    pts, yaw, _ = evaluation_sets(n, seed, SamplerConfig.test_set(**kw))
+    err = {}
+    for i in range(n):
+        plans = {"minsnap": da.plan(pts[i], yaw[i], v_avg=v), "learned": da.plan(pts[i], yaw[i], v_avg=v, planner="pgd")}
+        for vname, vehicle in vehicles().items():
+            believed = None if vname == "nominal" else CRAZYFLIE_PAPER
+            for name, plan_key, ctrl_key in ROTORPY_METHODS:
+                plan = plans[plan_key]
+                C, knots = plan.coefficients, spline.knot_times(plan.durations)
+                loop = ClosedLoop(vehicle, controller(ctrl_key, {}, believed))
+                ours = rollout(C, plan.durations, loop, options=SUMMARY_ONLY)
+                x0 = loop.start_state(C)
+                ctrl = (PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)) if ctrl_key == "se3" else
+                        RotorPyNMPC(loop.controller, vehicle, C, knots, x0))
+                X, _ = fly_rotorpy(vehicle, C, knots, int(ours.n_total[0]), x0=x0, controller=ctrl)
+                t = np.minimum(np.arange(len(X)) * loop.dt, knots[-1])
+                theirs = float(np.sum((X[:, 0:3] - spline.evaluate(C, knots, t)[:, 0:3]) ** 2))
+                err.setdefault((vname, name), []).append((float(ours.position_error[0]), theirs))
+    rows = []
+    for vname in vehicles():
+        base = np.array(err[(vname, BASELINE)])
+        for name, _, _ in ROTORPY_METHODS:
+            e = np.array(err[(vname, name)])
+            rows.append({"vehicle": vname, "method": name, "median_ratio_ours": float(np.median(e[:, 0] / base[:, 0])),
+                         "median_ratio_rotorpy": float(np.median(e[:, 1] / base[:, 1])),
+                         "max_relative_difference": float(np.max(np.abs(e[:, 0] - e[:, 1]) / e[:, 1]))})
+    result = {"sets": n, "seed": seed, "distribution": dist, "noise": "none", "rows": rows}
+    write_json(Path(out) / "rotorpy_check.json", result)
+    return result
 
 
 REPRODUCE_SIZES = {"full": (200, 100, None), "quick": (10, 10, None), "tiny": (1, 1, ("paper 2 m/s", "paper 6 m/s"))}
@@ -328,7 +394,14 @@ def main():
     ap.add_argument("--retune-sets", type=int, default=100, help="training sets per speed for the retuned gains")
     ap.add_argument("--out", default="out/experiments/controller_vs_planner")
     ap.add_argument("--resume", action="store_true", help="keep the sets an interrupted run into --out finished")
+    ap.add_argument("--rotorpy", type=int, default=0, metavar="N",
+                    help="only fly the first N sets of the first distribution in RotorPy beside our simulator")
     args = ap.parse_args()
+    if args.rotorpy:
+        from dragaware.experiments.toolkit import markdown_table
+
+        print(markdown_table(rotorpy_check(args.rotorpy, args.seed, args.out)["rows"]))
+        return
     print(run(args.n, args.seed, args.workers, args.out, args.resume, retune_sets=args.retune_sets)["table"])
 
 
