@@ -2,9 +2,9 @@
 
 On keyframe sets of the shifted distribution (consecutive keyframes 1-3 m apart along uniformly
 random directions, 2 m/s unless ``--v-avg``; sets the project's other runs do not draw), min-snap references flown
-noiselessly with the drag-model NMPC at several horizons (intervals of 20 ms) and with its two
-solvers (one real-time iteration per step, or SQP iterated to convergence), the SE(3) loop beside
-them. Per variant: median position error relative to SE(3)'s (per set), median and worst absolute
+noiselessly with the drag-model NMPC at several horizons (intervals of 20 ms) and with three
+solvers (one real-time iteration per step; SQP iterated to convergence; fatrop, CasADi's
+structure-exploiting interior point method, to convergence), the SE(3) loop beside them. Per variant: median position error relative to SE(3)'s (per set), median and worst absolute
 error (m^2, summed over samples), and the solve time per control step (median, 99th percentile,
 on one core). Prints one JSON line.
 
@@ -28,6 +28,7 @@ def variants(quick: bool):
         return {"rti N=5": NMPC("drag", horizon=5), "sqp N=5": NMPC("drag", horizon=5, solver="sqp")}
     out = {f"rti N={n}": NMPC("drag", horizon=n) for n in (5, 10, 20, 30, 40)}
     out["sqp N=20"] = NMPC("drag", horizon=20, solver="sqp")
+    out["fatrop N=20"] = NMPC("drag", horizon=20, solver="fatrop", max_iterations=50)
     return out
 
 

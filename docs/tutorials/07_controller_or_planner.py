@@ -134,5 +134,6 @@ for name, plan, controller in (("min-snap + NMPC drag", minsnap, "nmpc-drag"), (
 #   ahead. Its horizon: 10 intervals track three times worse, 30 halve the error again at 1.4 times
 #   the solve (`benchmarks/README.md`).
 #
-# All of it is in the project's simulator, which is also the judge; ten of the sets flown in
-# RotorPy agree (the results page says how closely). None of it is evidence about a real vehicle.
+# All of it is in the project's simulator, which is also the judge. Ten of the sets flown again in
+# RotorPy 3.0.0 without noise (min-snap and the learned plan, under SE(3) and the drag NMPC, both
+# vehicles) give the same ratios to four digits. None of it is evidence about a real vehicle.

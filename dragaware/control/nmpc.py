@@ -37,7 +37,7 @@ from ..geometry import quat_to_rotmat
 from ..vehicle import Vehicle
 
 PREDICTION_MODELS = ("nominal", "drag")
-SOLVERS = ("rti", "sqp")  # one Gauss-Newton SQP iteration per step (real-time iteration), or iterated
+SOLVERS = ("rti", "sqp", "fatrop")  # one Gauss-Newton SQP iteration per step, iterated, or fatrop's interior point
 ROTOR_SCALE = 1000.0  # rad/s per solver unit of rotor speed
 N_PREVIEW = 11  # per previewed point: p (3), v (3), yaw, feed-forward rotor speed (4, solver units)
 MAX_HORIZON = 200
@@ -77,9 +77,10 @@ class NMPC:
         substeps: RK4 sub-steps of the prediction per interval.
         weights: the residual's scales (:class:`NMPCWeights`).
         solver: ``"rti"`` (one Gauss-Newton SQP iteration per control step, warm-started from the last
-            step's solution shifted by one control period) or ``"sqp"`` (iterated until the step is
-            below 1e-6 or ``max_iterations``).
-        max_iterations: SQP iterations per step for ``"sqp"``.
+            step's solution shifted by one control period), ``"sqp"`` (iterated until the step is
+            below 1e-6 or ``max_iterations``) or ``"fatrop"`` (CasADi's structure-exploiting interior
+            point method on the same problem with its exact Hessian, to convergence: the comparison).
+        max_iterations: iterations per step for ``"sqp"`` and ``"fatrop"``.
         model: the vehicle the prediction assumes (its rotor limits included); None: the vehicle flown.
     """
 

@@ -23,7 +23,10 @@ that flies a spline or reasons about its flight takes its facts from here:
   its remaining samples are charged the last counted sample's cost, or :data:`UNFLOWN_SAMPLE_COST`
   each where none was counted (a controller whose first command is not finite);
 * the **identity** (:meth:`ClosedLoop.to_dict`, :meth:`ClosedLoop.digest`): datasets and models
-  record it, and a model refuses a closed loop other than the one it was trained on.
+  record it, and a model refuses a closed loop other than the one it was trained on;
+* a **predictive** controller (``controller.predictive``, the NMPC) has no law to inline in the
+  step: it flies through :func:`held_command_function`, the same sample with the rotor command an
+  input (:mod:`dragaware.sim.predictive`), and the step functions refuse it.
 
 Per-sample cost pieces (the labels of the project's interfaces page): ``tracking = |p - p_ref|^2 +
 |v - v_ref|^2 + wrap(yaw - yaw_cmd)^2`` with yaw read from the attitude by the Hopf decomposition

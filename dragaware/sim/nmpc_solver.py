@@ -11,6 +11,8 @@ horizon) and assembles the QP; CasADi's evaluator runs the same function where t
 A control step (:meth:`NMPCRun.command`): the QP in the step dw from the current iterate w, with
 X_0 fixed to the measured state and the rotor commands boxed to the motors' range, solved once
 (``rti``: the real-time iteration) or until the step is below 1e-6 (``sqp``); U_0 is the command.
+``fatrop`` instead solves the problem to convergence with fatrop (the comparison of
+``benchmarks/nmpc.py``).
 Between steps the iterate is shifted by one control period along the horizon (linear interpolation
 of the stage values, the last stage held), the usual warm start.
 """
@@ -73,6 +75,20 @@ def qp_data_function(nmpc: NMPC, vehicle: Vehicle) -> ca.Function:
     return ca.Function("nmpc_qp", [w, p], [H, g, A, b], ["w", "p"], ["H", "g", "A", "b"])
 
 
+def fatrop_solver(nmpc: NMPC, vehicle: Vehicle) -> ca.Function:
+    """fatrop on the NMPC's problem (module doc) with the exact Hessian: X_0 = x and the gap-closing
+    constraints X_{i+1} - F(X_i, U_i) = 0 in stage order, as its structure detection reads them."""
+    from ..control.nmpc import multiple_shooting
+
+    w, p, residual, defects = multiple_shooting(nmpc, vehicle)
+    nx = N_STATE
+    g = [w[0:nx] - p[0:nx]] + [-defects[i * nx:(i + 1) * nx] for i in range(nmpc.horizon)]
+    g = ca.vertcat(*g)
+    return ca.nlpsol("nmpc_fatrop", "fatrop", {"x": w, "p": p, "f": 0.5 * ca.sumsqr(residual), "g": g},
+                     {"structure_detection": "auto", "expand": True, "equality": [True] * g.numel(), "print_time": False,
+                      "fatrop": {"print_level": 0, "max_iter": nmpc.max_iterations, "tol": 1e-6, "mu_init": 1e-2}})
+
+
 @functools.lru_cache(maxsize=8)
 def nmpc_problem(nmpc: NMPC, vehicle: Vehicle, compiled: bool | str = "auto") -> "NMPCProblem":
     """The solver pieces for this NMPC and vehicle, built (and compiled) once per process."""
@@ -111,6 +127,7 @@ class NMPCProblem:
             self.upper[sl] = vehicle.rotor_speed_max / ROTOR_SCALE
         self.offsets = horizon_times(nmpc)
         self._shifts: dict[float, np.ndarray] = {}
+        self.nlp = fatrop_solver(nmpc, vehicle) if nmpc.solver == "fatrop" else None
 
     def shift_matrix(self, dt: float) -> np.ndarray:
         """M (N+1, N+1): the stage values at t_i + dt (held after the last) by linear interpolation, M @ X."""
@@ -159,6 +176,15 @@ class NMPCRun:
         xs = to_solver_units(x)
         p = np.concatenate([xs, preview.ravel()])
         lower, upper = pb.lower - self.w, pb.upper - self.w
+        if pb.nlp is not None:
+            sol = pb.nlp(x0=self.w, p=p, lbx=pb.lower, ubx=pb.upper, lbg=0, ubg=0)
+            stats = pb.nlp.stats()
+            self.iterations += int(stats.get("iter_count", 0))
+            self.qp_failures += 0 if stats.get("success") else 1
+            w = np.asarray(sol["x"]).ravel()
+            if np.isfinite(w).all():
+                self.w = w
+            return self.w[nx:nx + NU] * ROTOR_SCALE
         iterations = 1 if pb.nmpc.solver == "rti" else pb.nmpc.max_iterations
         for _ in range(iterations):
             lower[:nx] = upper[:nx] = xs - self.w[:nx]

@@ -64,7 +64,8 @@ class MotorNoise:
 class RolloutOptions:
     """How to fly (not what): ``record`` the full state and sample histories (B x K x 38 doubles);
     ``backend`` ``auto`` (compiled C where a compiler works), ``compiled`` or ``casadi``;
-    ``threads`` of the compiled driver (default: all cores); ``progress``: a tqdm bar over flights."""
+    ``threads`` of the compiled driver (default: all cores; a predictive controller's flights run one
+    after the other on one core); ``progress``: a tqdm bar over flights."""
 
     record: bool = True
     backend: str = "auto"
