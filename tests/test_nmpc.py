@@ -134,3 +134,16 @@ def test_a_controller_that_believes_another_vehicle_records_it_and_flies_on_it(s
     knowing = rollout(C, d, ClosedLoop(heavy, da.SE3()))
     assert believing.position_error[0] != knowing.position_error[0]
     assert ClosedLoop().to_dict()["controller"]["parameters"] == {"gains": da.SE3Gains().to_dict()}
+
+
+def test_the_three_solvers_fly_the_same_problem(short_plan):
+    """RTI, SQP and fatrop solve the same NMPC problem: on a short flight their tracking agrees to
+    within 5% (the RTI is one iteration of the others' converged solve), and fatrop reports its steps."""
+    C, d = short_plan.coefficients[:1], short_plan.durations[:1]
+    errors = {}
+    for solver in ("rti", "sqp", "fatrop"):
+        batch = rollout(C, d, ClosedLoop(controller=NMPC("drag", horizon=8, solver=solver)))
+        assert not batch.crashed[0] and batch.step_compute()["steps"] == int(batch.n_flown[0])
+        errors[solver] = float(batch.position_error[0])
+    assert errors["sqp"] == pytest.approx(errors["fatrop"], rel=0.05)
+    assert errors["rti"] == pytest.approx(errors["sqp"], rel=0.05)

@@ -20,8 +20,9 @@
 #
 # **The NMPC** (``da.NMPC``) solves, at every 10 ms control step, from the measured state x,
 #
-# $$\min_{X, U}\; \sum_{i=0}^{N-1} \lVert r(X_i, U_i, \mathrm{ref}(t + i h)) \rVert^2 + \lVert r_N(X_N, \mathrm{ref}(t + N h)) \rVert^2
-# \quad \text{s.t.} \quad X_0 = x,\; X_{i+1} = F(X_i, U_i),\; \eta_{\min} \le U_i \le \eta_{\max},$$
+# $$\min_{X, U}\; \sum_{i=0}^{N-1} \lVert r(X_i, U_i, \mathrm{ref}(t + i h)) \rVert^2 + \lVert r_N(X_N, \mathrm{ref}(t + N h)) \rVert^2$$
+#
+# $$\text{subject to} \quad X_0 = x,\quad X_{i+1} = F(X_i, U_i),\quad \eta_{\min} \le U_i \le \eta_{\max},$$
 #
 # with F one 20 ms interval of the project's own quadrotor model (``prediction="drag"``: the
 # vehicle's parasitic and rotor drag and motor lag; ``"nominal"``: neither), U the four rotor-speed
@@ -55,11 +56,12 @@ combos = {  # (reference, controller)
     "learned + NMPC drag": (learned, "nmpc-drag"),
 }
 runs = {}
+print(f"{'':25s} {'error m^2':>9s} {'saturated':>9s} {'ms/step':>7s} {'p99':>6s}")
 for name, (plan, controller) in combos.items():
     runs[name] = run = da.simulate(plan, controller=controller, seed=1)  # the preset's motor noise, one stream
     c = run.compute_per_step
-    print(f"{name:26s} position error {run.position_error:7.3f} m^2  saturated {run.saturated_fraction:5.1%}  "
-          f"{c['median_s'] * 1e3:6.3f} ms per step (p99 {c['p99_s'] * 1e3:.3f})")
+    print(f"{name:25s} {run.position_error:9.3f} {run.saturated_fraction:9.1%} {c['median_s'] * 1e3:7.3f} "
+          f"{c['p99_s'] * 1e3:6.3f}")
 
 # %% [markdown]
 # On these keyframes the drag-model NMPC tracks the plain min-snap reference far better than any
@@ -94,10 +96,11 @@ real = dataclasses.replace(V, name="heavier, draggier", mass_kg=V.mass_kg * 1.1,
                            parasitic_drag=tuple(1.5 * c for c in V.parasitic_drag))
 believing = {"se3": da.SE3(model=V), "nmpc-drag": da.NMPC("drag", model=V)}
 base = da.simulate(minsnap, controller=believing["se3"], vehicle=real, seed=1).position_error
+print("on the heavier, draggier vehicle, error / min-snap + SE(3)'s there:")
 for name, plan, controller in (("min-snap + NMPC drag", minsnap, "nmpc-drag"), ("learned + SE(3)", learned, "se3"),
                                ("learned + NMPC drag", learned, "nmpc-drag")):
     run = da.simulate(plan, controller=believing[controller], vehicle=real, seed=1)
-    print(f"{name:22s} on the real vehicle: {run.position_error / base:.3f} of min-snap + SE(3)'s error")
+    print(f"  {name:20s} {run.position_error / base:.3f}")
 
 # %% [markdown]
 # **What the full experiment finds** (`experiments/controller_vs_planner.py`; 200 keyframe sets per

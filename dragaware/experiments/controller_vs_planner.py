@@ -243,8 +243,9 @@ def run(n: int = 200, seed: int = 3600, workers: int = 2, out="out/experiments/c
 
 
 def figure(rows: list[dict], dists: list[str], path: Path) -> None:
-    """Median ratio to min-snap + SE(3) per method and distribution (nominal and mismatched vehicle,
-    lines to the 90th percentile) above each method's compute per control step and per plan."""
+    """Three panels stacked to be read at page width: the median ratio to min-snap + SE(3) per method
+    and distribution on the nominal (a) and the mismatched vehicle (b), lines to the 90th percentile;
+    (c) each method's compute per plan and per control step (nominal vehicle, all distributions)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -254,11 +255,12 @@ def figure(rows: list[dict], dists: list[str], path: Path) -> None:
 
     names = [m[0] for m in METHODS]
     colours = plt.get_cmap("tab10")(np.arange(len(names)))
-    fig = plt.figure(figsize=(16, 11))
-    grid = fig.add_gridspec(2, 2, height_ratios=[1.25, 1], hspace=0.35, wspace=0.12)
+    fig = plt.figure(figsize=(9.5, 14.5))
+    # placed by hand: panel (c)'s method names need a left margin that (a) and (b) do not
+    axes = [fig.add_axes((0.1, 0.62, 0.87, 0.22)), fig.add_axes((0.1, 0.34, 0.87, 0.22)), fig.add_axes((0.37, 0.07, 0.6, 0.2))]
     width = 0.8 / len(names)
-    top = [fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])]
-    for ax, vname in zip(top, ("nominal", "mismatched")):
+    for ax, vname, title in zip(axes[:2], ("nominal", "mismatched"),
+                                ("(a) the vehicle as modelled", "(b) drag x1.5, mass +10%; every model nominal")):
         for j, name in enumerate(names):
             r = [next(x for x in rows if x["vehicle"] == vname and x["distribution"] == d and x["method"] == name) for d in dists]
             med = np.array([x["median_ratio"] for x in r])
@@ -268,42 +270,33 @@ def figure(rows: list[dict], dists: list[str], path: Path) -> None:
             ax.errorbar(xs, med, yerr=[np.zeros_like(med), p90 - med], fmt="none", ecolor="black", elinewidth=0.8, capsize=1.5)
         ax.axhline(1.0, color="gray", lw=0.8)
         ax.set_yscale("log")
-        ax.set_xticks(range(len(dists)), dists, fontsize=12)
-        ax.set_title({"nominal": "(a) the vehicle as modelled",
-                      "mismatched": "(b) drag x1.5, mass +10%; every model nominal"}[vname], fontsize=13)
+        ax.set_xticks(range(len(dists)), dists, fontsize=13)
+        ax.set_title(title, fontsize=14)
+        ax.set_ylabel("error / min-snap + SE(3)'s", fontsize=13)
         ax.tick_params(labelsize=12)
         ax.grid(True, axis="y", which="major", alpha=0.3)
-    top[0].set_ylabel("position error / min-snap + SE(3)'s\n(bar: median; line: to the 90th percentile)", fontsize=12)
-    fig.legend(*top[0].get_legend_handles_labels(), loc="upper center", ncol=5, fontsize=12, frameon=False,
-               bbox_to_anchor=(0.5, 0.965))
-    plan_ax = fig.add_subplot(grid[1, 0])
-    step_ax = fig.add_subplot(grid[1, 1], sharey=plan_ax)
+    axes[0].legend(fontsize=11, ncol=3, loc="lower center", bbox_to_anchor=(0.45, 1.1), frameon=False)
+    ax = axes[2]
     nominal = [x for x in rows if x["vehicle"] == "nominal"]
     for j, name in enumerate(names):
         rs = [x for x in nominal if x["method"] == name]
         y = len(names) - 1 - j
-        plan_ax.scatter(float(np.median([x["plan_median_s"] for x in rs])) * 1e3, y, color=colours[j], marker="s", s=90, zorder=3)
+        ax.scatter(float(np.median([x["plan_median_s"] for x in rs])) * 1e3, y, color=colours[j], marker="s", s=80, zorder=3,
+                   label="median plan time" if j == 0 else None)
         step = [x["step_median_ms"] for x in rs if x["step_median_ms"] is not None]
         if step:
-            step_ax.scatter(np.median(step), y, color=colours[j], s=90, zorder=3)
-            step_ax.plot([np.median(step), max(x["step_p99_ms"] for x in rs)], [y, y], color=colours[j], lw=2)
-        else:
-            step_ax.annotate("SE(3) law: microseconds", (0, y), xycoords=("axes fraction", "data"), xytext=(8, -5),
-                             textcoords="offset points", fontsize=11, color=colours[j])
-    plan_ax.set_yticks(range(len(names)), names[::-1], fontsize=12)
-    plt.setp(step_ax.get_yticklabels(), visible=False)
-    for ax, label, title in ((plan_ax, "median plan time, ms (one core)", "(c) compute per plan"),
-                             (step_ax, "solve per control step, ms: median (dot) to the largest 99th percentile",
-                              "(d) compute per control step")):
-        ax.set_xscale("log")
-        ax.set_xlabel(label, fontsize=12)
-        ax.set_title(title + " (nominal vehicle, all distributions)", fontsize=13)
-        ax.tick_params(axis="x", labelsize=12)
-        ax.grid(True, axis="x", which="both", alpha=0.3)
-    step_ax.set_xlim(0.5, 20)
-    fig.subplots_adjust(left=0.2, right=0.98, top=0.86, bottom=0.07)
-    fig.suptitle("Change your controller or your planner? The same sets, the same noise streams (100 rad/s)", fontsize=15, y=0.995)
-    save_figure(fig, path, dpi=110)
+            ax.scatter(np.median(step), y, color=colours[j], s=80, zorder=3, label="solve per control step" if j == 3 else None)
+            ax.plot([np.median(step), max(x["step_p99_ms"] for x in rs)], [y, y], color=colours[j], lw=2)
+    ax.set_yticks(range(len(names)), names[::-1], fontsize=12)
+    ax.set_xscale("log")
+    ax.set_xlabel("ms, one core; dot: median solve per step, line to the largest p99\n"
+                  "(SE(3) laws: microseconds per step, not drawn)", fontsize=12)
+    ax.set_title("(c) what each change costs", fontsize=14)
+    ax.tick_params(axis="x", labelsize=12)
+    ax.grid(True, axis="x", which="both", alpha=0.3)
+    ax.legend(fontsize=11, loc="upper right")
+    fig.suptitle("Change your controller or your planner?\nThe same sets, the same noise streams (100 rad/s)", fontsize=15, y=0.985)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 
