@@ -10,10 +10,10 @@ Input: commanded rotor speeds (4, rad/s), clipped to the vehicle's [min, max] be
     w' = J^-1 (sum_i r_i x (T_i + H_i) + sum_i dir_i k_m eta_i^2 e3 - w x J w)
     eta' = (clip(eta_cmd) - eta) / tau_m
 
-with body airspeed v_b = R'v, hub airspeed v_i = v_b + w x r_i, thrust T_i = (k_eta eta_i^2 +
+with body airspeed v_b = R'(v - v_wind) (v_wind the wind, world frame, m/s; none by default), hub airspeed v_i = v_b + w x r_i, thrust T_i = (k_eta eta_i^2 +
 k_h |v_i,xy|^2) e3, rotor drag H_i = -eta_i diag(k_d, k_d, k_z) v_i at hub i, and parasitic drag
-D = -|v_b| diag(c_D) v_b at the centre of mass. This is RotorPy's multirotor model without wind,
-flapping moments or ground contact. The simulator, its gradients and the OCP all use these
+D = -|v_b| diag(c_D) v_b at the centre of mass. This is RotorPy's multirotor model without
+flapping moments or ground contact (its wind as a given constant ``wind``). The simulator, its gradients and the OCP all use these
 functions; nothing else in the package writes the equations of motion.
 """
 
@@ -46,9 +46,10 @@ def clip_rotor_command(vehicle: Vehicle, eta_cmd):
     return ca.fmin(ca.fmax(eta_cmd, vehicle.rotor_speed_min), vehicle.rotor_speed_max)
 
 
-def body_wrench(vehicle: Vehicle, R, v, w, eta):
-    """Force and moment on the body (body frame, N and N m) at rotor speeds eta (rad/s)."""
-    v_body = R.T @ v
+def body_wrench(vehicle: Vehicle, R, v, w, eta, wind=None):
+    """Force and moment on the body (body frame, N and N m) at rotor speeds eta (rad/s); ``wind``
+    (3, m/s, world frame) or None for still air (the expressions then hold no wind term at all)."""
+    v_body = R.T @ (v if wind is None else v - wind)
     drag_c = ca.DM(vehicle.parasitic_drag)
     force = -norm_with_zero_derivative_at_zero(v_body) * (drag_c * v_body)
     moment = ca.DM.zeros(3)
@@ -63,27 +64,37 @@ def body_wrench(vehicle: Vehicle, R, v, w, eta):
     return force, moment
 
 
-def rigid_body_derivative(vehicle: Vehicle, x, eta):
-    """Derivative of (p, v, q, w), the first 13 states, at rotor speeds eta (rad/s)."""
+def rigid_body_derivative(vehicle: Vehicle, x, eta, wind=None):
+    """Derivative of (p, v, q, w), the first 13 states, at rotor speeds eta (rad/s) in ``wind``."""
     v, q, w = x[V], x[Q], x[W]
     R = quat_to_rotmat(q)
-    force, moment = body_wrench(vehicle, R, v, w, eta)
+    force, moment = body_wrench(vehicle, R, v, w, eta, wind)
     J = ca.DM(vehicle.inertia_kgm2)
     v_dot = R @ force / vehicle.mass_kg - ca.vertcat(0, 0, vehicle.gravity)
     w_dot = (moment - ca.cross(w, J * w)) / J
     return ca.vertcat(v, v_dot, quat_derivative(q, w), w_dot)
 
 
-def state_derivative(vehicle: Vehicle, x, eta_cmd, clip: bool = True):
+def state_derivative(vehicle: Vehicle, x, eta_cmd, clip: bool = True, wind=None):
     """Full 17-state derivative with first-order motor lag towards the (clipped) command."""
     motor = ((clip_rotor_command(vehicle, eta_cmd) if clip else eta_cmd) - x[ETA]) / vehicle.tau_m_s
-    return ca.vertcat(rigid_body_derivative(vehicle, x, x[ETA]), motor)
+    return ca.vertcat(rigid_body_derivative(vehicle, x, x[ETA], wind), motor)
 
 
-def ode_function(vehicle: Vehicle) -> ca.Function:
-    """``ode(x[17], eta_cmd[4]) -> x_dot[17]`` as a CasADi SX function."""
+def ode_function(vehicle: Vehicle, wind=None) -> ca.Function:
+    """``ode(x[17], eta_cmd[4]) -> x_dot[17]`` as a CasADi SX function (``wind``: a constant, m/s)."""
     x, u = ca.SX.sym("x", N_STATE), ca.SX.sym("eta_cmd", 4)
-    return ca.Function("ode", [x, u], [state_derivative(vehicle, x, u)], ["x", "eta_cmd"], ["x_dot"])
+    return ca.Function("ode", [x, u], [state_derivative(vehicle, x, u, wind=_wind(wind))], ["x", "eta_cmd"], ["x_dot"])
+
+
+def _wind(wind):
+    """None for still air (None or all zeros), else the wind as a CasADi column (m/s, world frame)."""
+    if wind is None:
+        return None
+    if isinstance(wind, (ca.SX, ca.MX)):
+        return wind
+    w = np.asarray(wind, dtype=float).ravel()
+    return None if not w.any() else ca.DM(w)
 
 
 def _rk4(f, x, h):
@@ -95,11 +106,12 @@ def _rk4(f, x, h):
 
 
 def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: int = 2, method: str = "rk4-exact-motor",
-                           clip: bool = True):
+                           clip: bool = True, wind=None):
     """State after ``dt`` seconds with the rotor command held, then the quaternion renormalised.
 
     ``clip=False`` leaves out the motors' clipping of the command, for callers (the OCP) that bound
-    the command themselves and want derivatives without the kinks of min/max.
+    the command themselves and want derivatives without the kinks of min/max. ``wind``: a constant
+    wind over the interval (3, m/s, world frame; None or zeros: still air, no wind term).
 
     Methods:
         ``rk4-exact-motor``: the motor lag is linear with a constant input, so the rotor speeds are
@@ -111,10 +123,11 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
     if substeps < 1:
         raise ValueError("substeps must be >= 1")
     h = dt / substeps
+    wind = _wind(wind)
     exp = math.exp if isinstance(dt, (int, float)) else ca.exp  # dt may be symbolic (the OCP's interval length)
     if method == "rk4":
         for _ in range(substeps):
-            x = _rk4(lambda s, _t: state_derivative(vehicle, s, eta_cmd, clip), x, h)
+            x = _rk4(lambda s, _t: state_derivative(vehicle, s, eta_cmd, clip, wind), x, h)
     elif method == "rk4-exact-motor":
         target = clip_rotor_command(vehicle, eta_cmd) if clip else eta_cmd
         body, eta0 = x[0:13], x[ETA]
@@ -123,7 +136,7 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
 
             def f(s, t, t0=t0):
                 decay = exp(-(t0 + t) / vehicle.tau_m_s)
-                return rigid_body_derivative(vehicle, s, target + (eta0 - target) * decay)
+                return rigid_body_derivative(vehicle, s, target + (eta0 - target) * decay, wind)
 
             body = _rk4(f, body, h)
         eta_end = target + (eta0 - target) * exp(-dt / vehicle.tau_m_s)
@@ -135,10 +148,10 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
 
 
 def step_function(vehicle: Vehicle, dt: float = 0.01, substeps: int = 2, method: str = "rk4-exact-motor",
-                  clip: bool = True) -> ca.Function:
+                  clip: bool = True, wind=None) -> ca.Function:
     """``step(x[17], eta_cmd[4]) -> x_next[17]``: one held-command interval as a CasADi function."""
     x, u = ca.SX.sym("x", N_STATE), ca.SX.sym("eta_cmd", 4)
-    x_next = integrate_held_command(vehicle, x, u, dt, substeps, method, clip)
+    x_next = integrate_held_command(vehicle, x, u, dt, substeps, method, clip, wind)
     return ca.Function("step", [x, u], [x_next], ["x", "eta_cmd"], ["x_next"])
 
 

@@ -34,9 +34,9 @@ def multirotor(vehicle: Vehicle, integrator_kwargs=None) -> Multirotor:
     return Multirotor(rotorpy_params(vehicle), aero=True, integrator_kwargs=integrator_kwargs or TIGHT)
 
 
-def to_rotorpy_state(x: np.ndarray) -> dict:
+def to_rotorpy_state(x: np.ndarray, wind=(0.0, 0.0, 0.0)) -> dict:
     return {"x": x[0:3].copy(), "v": x[3:6].copy(), "q": x[6:10].copy(), "w": x[10:13].copy(),
-            "wind": np.zeros(3), "rotor_speeds": x[13:17].copy()}
+            "wind": np.array(wind, dtype=float), "rotor_speeds": x[13:17].copy()}
 
 
 def from_rotorpy_state(s: dict) -> np.ndarray:
@@ -120,17 +120,17 @@ class RotorPyNMPC:
 
 
 def fly_rotorpy(vehicle: Vehicle, coefficients, t_knots, n_samples: int, drag_compensation=False,
-                integrator_kwargs=None, x0=None, controller=None):
+                integrator_kwargs=None, x0=None, controller=None, wind=(0.0, 0.0, 0.0)):
     """RotorPy's closed loop, sample by sample as its simulate() does; stops at its safety exit.
     ``controller``: any object with RotorPy's ``update(t, state, flat_output)`` in place of the
-    paper's SE(3) law.
+    paper's SE(3) law; ``wind``: a constant wind (m/s, world), kept in RotorPy's state.
 
     Returns (states (n, 17), commands list) up to and including the first unsafe sample.
     """
     quad = multirotor(vehicle, integrator_kwargs)
     ctrl = PaperSE3(rotorpy_params(vehicle), drag_compensation) if controller is None else controller
     traj = SplineTrajectory(coefficients, t_knots)
-    state = to_rotorpy_state(x0)
+    state = to_rotorpy_state(x0, wind)
     states, controls = [], []
     for k in range(n_samples):
         flat = traj.update(k * 0.01)

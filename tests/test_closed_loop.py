@@ -6,7 +6,7 @@ import pytest
 from dragaware.rotorpy_oracle import fly_rotorpy
 from dragaware import dynamics, spline
 from dragaware.sim.closed_loop import SAMPLE
-from dragaware.sim.closed_loop import ClosedLoop
+from dragaware.sim.closed_loop import ClosedLoop, closed_loop_from_dict
 from dragaware.sim.rollout import RHO_BARS, SUMMARY_ONLY, MotorNoise, RolloutOptions, rollout
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
@@ -181,3 +181,31 @@ def test_the_paper_code_s_start_yaw_and_unwrapped_yaw_error():
     assert closed_loop_from_dict(PAPER_CLOSED_LOOP.to_dict()) == PAPER_CLOSED_LOOP
     with pytest.raises(ValueError, match="unwrapped"):
         ClosedLoop(yaw_error="modulo")
+
+
+def test_a_loop_in_wind_flies_as_rotorpy_in_that_wind(flight_pool):
+    """A constant 3 m/s wind (and one along two axes): our closed loop against RotorPy's flight with the
+    wind in its state, the paper's law in both; still air records nothing and rebuilds the same loop."""
+    pts, yaw, dur, C = flight_pool
+    calm, _ = _picks(flight_pool)
+    i = calm[0]
+    tk = spline.knot_times(dur[i])
+    for wind in ((3.0, 0.0, 0.0), (-1.0, 2.0, 0.0)):
+        loop = ClosedLoop(wind=wind)
+        ours = rollout(C[i], dur[i], loop, options=RolloutOptions(backend="compiled"))
+        still = rollout(C[i], dur[i], ClosedLoop(), options=RolloutOptions(backend="compiled"))
+        n = int(ours.n_total[0])
+        X, _ = fly_rotorpy(CRAZYFLIE_PAPER, C[i], tk, n, x0=loop.start_state(C[i]), wind=wind)
+        assert len(X) == n and not ours.crashed[0]
+        assert np.abs(ours.states[0, :n, 0:3] - X[:, 0:3]).max() < 1e-3
+        assert np.abs(ours.states[0, :n, 0:3] - still.states[0, :n, 0:3]).max() > 1e-2  # the wind is felt
+        assert closed_loop_from_dict(loop.to_dict()) == loop and loop.digest() != ClosedLoop().digest()
+    assert "wind_m_s" not in ClosedLoop(wind=(0, 0, 0)).to_dict() and ClosedLoop(wind=[0, 0, 0]) == ClosedLoop()
+
+
+@pytest.mark.parametrize("wind", [(float("nan"), 0, 0), (1.0, 2.0), "abc", 3.0, (0, float("inf"), 0), (True, 0, 0)])
+def test_a_bad_wind_is_refused(wind):
+    from dragaware.errors import InputError
+
+    with pytest.raises(InputError):
+        ClosedLoop(wind=wind)

@@ -83,3 +83,24 @@ def test_jacobians_are_finite_at_hover():
         f = controller_function(vehicle, get_controller("se3-drag"))
         Jc = ca.Function("Jc", [x, ref], [ca.jacobian(f(x, ref)[0], x)])
         assert np.isfinite(np.array(Jc(x0, np.zeros(11)))).all()
+
+
+def test_wind_enters_as_rotorpy_s_airspeed():
+    """With a constant wind the derivative equals RotorPy's with that wind in its state (its drag,
+    rotor drag and lift all see the airspeed R'(v - wind)); zero wind writes no wind term at all."""
+    vehicle = CRAZYFLIE_PAPER
+    quad = multirotor(vehicle)
+    rng = np.random.default_rng(3)
+    for wind in ((3.0, 0.0, 0.0), (-1.5, 2.0, 0.5)):
+        f = dynamics.ode_function(vehicle, wind)
+        for _ in range(20):
+            x = _random_state(rng, vehicle)
+            cmd = rng.uniform(0, vehicle.rotor_speed_max, 4)
+            ref = quad._s_dot_fn(0.0, np.concatenate([x[:13], wind, x[13:]]), cmd)
+            ref = np.concatenate([ref[:13], ref[16:]])
+            np.testing.assert_allclose(np.array(f(x, cmd)).ravel(), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    still = dynamics.step_function(vehicle, wind=(0.0, 0.0, 0.0))
+    assert str(still) == str(dynamics.step_function(vehicle)) and still.n_instructions() == dynamics.step_function(vehicle).n_instructions()
+    x = _random_state(rng, vehicle)
+    windy = np.array(dynamics.step_function(vehicle, wind=(2.0, 0, 0))(x, np.full(4, 1800.0))).ravel()
+    assert not np.allclose(windy, np.array(dynamics.step_function(vehicle)(x, np.full(4, 1800.0))).ravel())

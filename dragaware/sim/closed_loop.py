@@ -8,6 +8,8 @@ that flies a spline or reasons about its flight takes its facts from here:
   k = 0..K-1 with K = ceil(T / dt) + 1, T the spline's duration (after T the reference holds its
   final value); sample k lies in segment seg_k (the last one whose start is <= t_k) at local time
   tau_k = t_k - t_seg_k;
+* the **air**: still by default; ``wind`` (m/s, world frame), a constant wind that every drag
+  term sees as airspeed R'(v - wind) (:mod:`dragaware.dynamics`, as RotorPy);
 * the **start state** (:meth:`ClosedLoop.start_state`): hovering at the first keyframe, heading
   its yaw (``start_yaw="zero"``: yaw 0, as the paper's code), rotors at hover speed;
 * the **step** (:meth:`ClosedLoop.step_function`): one sample as one CasADi function
@@ -116,6 +118,7 @@ class ClosedLoop:
     rate_limit: float = 100.0  # rad/s per body axis (RotorPy's OVER_SPIN)
     start_yaw: str = "keyframe"  # or "zero", the paper's code (START_YAWS)
     yaw_error: str = "wrapped"  # or "unwrapped", the paper's code (YAW_ERRORS)
+    wind: tuple = (0.0, 0.0, 0.0)  # constant wind, m/s, world frame (the drag terms see the airspeed)
 
     def __post_init__(self):
         object.__setattr__(self, "vehicle", get_vehicle(self.vehicle))
@@ -130,6 +133,13 @@ class ClosedLoop:
             raise InputError(f"unknown yaw_error {self.yaw_error!r}; use one of {', '.join(YAW_ERRORS)}")
         for name in ("dt", "speed_limit", "rate_limit"):
             finite_real(getattr(self, name), name, positive=True)
+        try:
+            wind = [] if isinstance(self.wind, (str, bytes)) else list(self.wind)
+        except TypeError:
+            wind = []
+        if len(wind) != 3:
+            raise InputError("wind needs 3 components (x, y, z), m/s")
+        object.__setattr__(self, "wind", tuple(finite_real(w, "wind component") for w in wind))
 
     # -- time ------------------------------------------------------------------------------------
 
@@ -202,6 +212,7 @@ class ClosedLoop:
             "start": START_YAWS[self.start_yaw],
             # only where it is not ours, so the identities recorded before the option stay valid
             **({"yaw_error": self.yaw_error} if self.yaw_error != "wrapped" else {}),
+            **({"wind_m_s": list(self.wind)} if any(self.wind) else {}),  # likewise: still air records nothing
         }
 
     def digest(self) -> str:
@@ -227,7 +238,7 @@ def closed_loop_from_dict(d: dict) -> ClosedLoop:
     start_yaw = {rule: name for name, rule in START_YAWS.items()}.get(d.get("start"), "keyframe")
     loop = ClosedLoop(vehicle_from_dict(d["vehicle"]), controller, d["integrator"], int(d["substeps"]), float(d["dt"]),
                       float(d["crash"]["speed_limit_m_s"]), float(d["crash"]["rate_limit_rad_s"]), start_yaw,
-                      d.get("yaw_error", "wrapped"))
+                      d.get("yaw_error", "wrapped"), tuple(d.get("wind_m_s", (0.0, 0.0, 0.0))))
     if json.loads(json.dumps(loop.to_dict())) != json.loads(json.dumps(d)):
         raise ValueError("the recorded closed loop does not round-trip")
     return loop
@@ -265,7 +276,7 @@ def expressions_of_command(loop: ClosedLoop, x, ref, cmd: dict, noise, dt: float
     """(x_next, sample, residual) of one sample whose command ``cmd`` (the controller interface's dict)
     is given: the vehicle, the noise and the sample record of :func:`core_expressions`."""
     vehicle = loop.vehicle
-    x_next = dynamics.integrate_held_command(vehicle, x, cmd["eta_cmd"], dt, loop.substeps, loop.integrator)
+    x_next = dynamics.integrate_held_command(vehicle, x, cmd["eta_cmd"], dt, loop.substeps, loop.integrator, wind=loop.wind)
     eta_next = dynamics.clip_rotor_command(vehicle, x_next[13:17] + noise)
     x_next = ca.vertcat(x_next[0:13], eta_next)
 

@@ -7,7 +7,8 @@ reference previewed over its horizon (the spline at t + i h, held after its end 
 itself) and returns the rotor commands, which the closed loop's held-command step
 (:func:`~dragaware.sim.closed_loop.held_command_function`) flies, all flights of the batch in one
 evaluation. The solve is timed: :meth:`PredictiveFlyer.take_compute` hands the per-step times (s,
-one core: the solver is single-threaded) to the flight batch.
+one core: the solver is single-threaded) to the flight batch. Each flight's previews are computed
+when the batch starts, K (N+1) 11 doubles per flight (about 1 MB for a 6 s flight at N = 20).
 """
 
 from __future__ import annotations
