@@ -74,14 +74,18 @@ for name, (plan, controller) in combos.items():
 from dragaware.experiments.controller_vs_planner import METHODS  # the experiment's order: the same colours
 
 colours = {name: plt.get_cmap("tab10")(i) for i, (name, _, _) in enumerate(METHODS)}
-fig, ax = plt.subplots(figsize=(9, 4.2))
+fig, ax = plt.subplots(figsize=(9, 5.6))
 for name, run in runs.items():
     ax.semilogy(run.t, np.sqrt(run.sample("position_error")), color=colours[name], label=name, lw=1.4)
 for tk in minsnap.t_keyframes[1:-1]:
     ax.axvline(tk, color="gray", lw=0.7, ls=":")
-ax.set(xlabel="time, s (dotted: keyframe times)", ylabel="distance to the reference, m", ylim=(1e-3, 1),
-       title="The example keyframes, one noise stream")
-ax.legend(fontsize=9, ncol=2)
+ax.set_ylim(1e-3, 1)
+ax.set_xlabel("time, s (dotted: keyframe times)", fontsize=12)
+ax.set_ylabel("distance to the reference, m", fontsize=12)
+ax.set_title("The example keyframes, one noise stream", fontsize=13)
+ax.tick_params(labelsize=11)
+ax.legend(fontsize=11, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.15), frameon=False)
+fig.tight_layout()
 plt.show()
 
 # %% [markdown]
