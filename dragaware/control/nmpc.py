@@ -20,7 +20,8 @@ integrator, clipping left out: the bounds hold the command inside the motors' ra
   speeds follow the command at once), the textbook rigid-body model.
 
 The states are scaled for the solver: rotor speeds in krad/s (:data:`ROTOR_SCALE`), all else SI.
-The numeric solver lives in :mod:`dragaware.sim.predictive`; this module only writes the problem.
+The numeric solver lives in :mod:`dragaware.sim.nmpc_solver` and the flight in
+:mod:`dragaware.sim.predictive`; this module only writes the problem.
 """
 
 from __future__ import annotations
@@ -215,10 +216,6 @@ def hover_feedforward(vehicle: Vehicle, accel) -> np.ndarray:
 def horizon_times(nmpc: NMPC) -> np.ndarray:
     """Offsets i h, i = 0..N, of the previewed points from the current time, s."""
     return np.arange(nmpc.horizon + 1) * nmpc.interval_s
-
-
-def horizon_length_s(nmpc: NMPC) -> float:
-    return nmpc.horizon * nmpc.interval_s
 
 
 __all__ = ["NMPC", "NMPCWeights", "PREDICTION_MODELS", "SOLVERS", "is_predictive", "nmpc_from_parameters"]
