@@ -107,11 +107,7 @@ class RotorPyNMPC:
         self.run = self.problem.start(np.asarray(x0), self.preview(0.0))
 
     def preview(self, t):
-        from dragaware import spline
-
-        times = np.minimum(t, self.t_knots[-1]) + self.problem.offsets
-        p, v, a = (spline.evaluate(self.C, self.t_knots, times, r) for r in (0, 1, 2))
-        return self.problem.preview(p[:, :3], v[:, :3], a[:, :3], p[:, 3])
+        return self.problem.spline_preview(self.C, self.t_knots, [t])[0][0]
 
     def update(self, t, state, flat_output):
         u = self.run.command(from_rotorpy_state(state), self.preview(t))

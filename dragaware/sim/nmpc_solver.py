@@ -27,6 +27,7 @@ import numpy as np
 
 from ..control.nmpc import (N_PREVIEW, NMPC, ROTOR_SCALE, hover_feedforward, horizon_times, prediction_step,
                             stage_residual)
+from .. import spline
 from ..dynamics import N_STATE
 from ..vehicle import Vehicle
 from .backends import compiled_path, generated_source
@@ -146,6 +147,15 @@ class NMPCProblem:
         """Previewed points (..., N+1, N_PREVIEW) from the reference at the horizon's times."""
         ff = hover_feedforward(self.vehicle, a_ref)
         return np.concatenate([p_ref, v_ref, yaw_ref[..., None], np.repeat(ff[..., None], NU, axis=-1)], axis=-1)
+
+    def spline_preview(self, C: np.ndarray, knots: np.ndarray, t) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The previews (K, N+1, N_PREVIEW) of a spline (coefficients C (m, 4, n+1), knot times (m+1,)
+        s) at control times t (K,) s, each held after the spline's end like the reference, and the
+        spline's values, rates and accelerations at those points ((K, N+1, 4) each)."""
+        times = np.minimum(np.asarray(t, float), knots[-1])[:, None] + self.offsets[None, :]
+        values = [spline.evaluate(C, knots, times.ravel(), order).reshape(times.shape + (4,)) for order in (0, 1, 2)]
+        p, v, a = (x[..., :3] for x in values)
+        return self.preview(p, v, a, values[0][..., 3]), values
 
     def start(self, x0: np.ndarray, preview: np.ndarray) -> "NMPCRun":
         """A run from state x0 (17, SI) with the first preview (N+1, N_PREVIEW)."""

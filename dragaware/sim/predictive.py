@@ -17,7 +17,6 @@ import time
 
 import numpy as np
 
-from .. import spline
 from .backends import EvaluatorBatch
 from .closed_loop import ClosedLoop, Schedule, held_command_function
 from .flyers import PythonFlyer
@@ -44,14 +43,11 @@ class PredictiveFlyer(PythonFlyer):
         t = np.arange(K) * self.loop.dt
         self._refs, self._previews, self._runs = [], [], []
         for b in range(B):
-            knots = schedule.knots[b]
-            times = np.minimum(t, knots[-1])[:, None] + self.problem.offsets[None, :]  # (K, N+1)
-            values = [spline.evaluate(C[b], knots, times.ravel(), order).reshape(times.shape + (4,)) for order in (0, 1, 2)]
-            p, v, a = values[0][..., :3], values[1][..., :3], values[2][..., :3]
-            yaw, yaw_rate = values[0][..., 3], values[1][..., 3]
-            self._previews.append(self.problem.preview(p, v, a, yaw))  # (K, N+1, N_PREVIEW)
-            self._refs.append(np.concatenate([p[:, 0], v[:, 0], a[:, 0], yaw[:, 0, None], yaw_rate[:, 0, None]], axis=1))
-            self._runs.append(self.problem.start(x0[b], self._previews[b][0]))
+            preview, (value, rate, accel) = self.problem.spline_preview(C[b], schedule.knots[b], t)
+            self._previews.append(preview)  # (K, N+1, N_PREVIEW)
+            now = (value[:, 0], rate[:, 0], accel[:, 0])  # the reference at each sample (offset 0)
+            self._refs.append(np.concatenate([now[0][:, :3], now[1][:, :3], now[2][:, :3], now[0][:, 3:], now[1][:, 3:]], axis=1))
+            self._runs.append(self.problem.start(x0[b], preview[0]))
 
     def advance(self, k, x, coef, tau, noise, live):
         B = x.shape[0]
