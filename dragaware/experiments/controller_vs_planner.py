@@ -94,7 +94,7 @@ def retune(n: int = 100, seed: int = 3650, speeds=RETUNE_SPEEDS, noise_seed: int
     """The retuned SE(3) gains: USER_GAINS scaled by every pair of RETUNE_SCALES, flown on ``n``
     training sets (the training distribution, yaw keyframes included) at each speed with the preset's
     motor noise; the pair with the lowest geometric mean over the speeds of the median position error
-    (each speed counts alike, though errors at 6 m/s are a hundred times those at 2) among those with
+    (each speed counts alike, though the errors grow by orders of magnitude with speed) among those with
     no crash. Returns (gains dict, rows of every candidate)."""
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.learned.sampling import SamplerConfig
