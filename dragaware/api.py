@@ -178,7 +178,7 @@ def _loop_from_json(obj: dict, source: str):
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool | None = None,
          controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
          start: str | None = None, smoothing="default", optimizer: str | None = None, v_max: float | None = None,
-         yaw_rate_max: float | None = None) -> Plan:
+         yaw_rate_max: float | None = None, uncertainty=None, vehicle=None) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
@@ -213,7 +213,17 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     3.0.0's ``MinSnap`` does (:mod:`dragaware.planners.bounded_minsnap`), is the plan (min-snap)
     or the start and the baseline the plan must beat (the drag-aware planners, as in the paper's
     code); either one given, the other takes RotorPy's default (3 m/s, 2 pi rad/s);
-    ``status["bounds"]`` says which are active in that min-snap.
+    ``status["bounds"]`` says which are active in that min-snap. ``uncertainty``: how far the vehicle
+    flown may differ from the model, a named set of :mod:`dragaware.uncertainty` (None: the default,
+    ``crazyflie``: drag x0.5 to x2, mass and thrust coefficient +-10% and +-5%, inertia +-20%, motor
+    time constant x0.5 to x3; ``nominal``: the model alone; ``crazyflie-wind``: with wind up to 3
+    m/s); a verified plan and the exact planner's must also track no worse than min-snap,
+    noiselessly, on every corner of the set, or the nearest plan between it and min-snap that does
+    is returned (:func:`~dragaware.planners.verdict.ensemble_choice`; ``status["verify"]["uncertainty"]``).
+    ``vehicle``: the vehicle the closed loop planned for flies (a preset name or a Vehicle, such as
+    :func:`dragaware.calibration.calibrate` fits; default the paper's Crazyflie); the controller
+    believes it unless it names a ``model=`` of its own. A learned model refuses a loop it was not
+    trained on, so this is for the exact planner.
     """
     try:
         spec = get_planner(planner)
@@ -228,6 +238,12 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         raise InputError(f"verify must be True, False or None, got {verify!r}")
     if verify is None:
         verify = spec.penalty == "learned"
+    if uncertainty is not None and (spec.penalty == "none" or (spec.penalty == "learned" and not verify)):
+        raise InputError("an uncertainty set is what a plan is verified on: min-snap and unverified plans take none")
+    if spec.penalty != "none":
+        from .uncertainty import DEFAULT_UNCERTAINTY, get_uncertainty
+
+        uncertainty = get_uncertainty(DEFAULT_UNCERTAINTY if uncertainty is None else uncertainty)
     given = {name: value for name, value in (("iterations", iterations), ("form", form), ("hessian", hessian),
                                               ("start", start), ("optimizer", optimizer)) if value is not None}
     if smoothing != "default":
@@ -239,14 +255,14 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     t0 = time.perf_counter()
     problem = planning_problem(kf.points[None], kf.yaw[None], d[None],
                                bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
-    loop, penalty, model_info = _penalty(spec, model, controller, len(d))
+    loop, penalty, model_info = _penalty(spec, model, controller, len(d), vehicle)
     default = spec.default_weight
     if spec.model_weight and isinstance(penalty.meta.get("default_weight"), dict):
         default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
     w = _weight(weight, default) if spec.penalty != "none" else 0.0
     try:
         C, statuses, _ = plan_problem(planner, problem, penalty, w, options, verify=bool(verify), loop=loop,
-                                      rho_bar=getattr(penalty, "rho_bar", 0.0))
+                                      rho_bar=getattr(penalty, "rho_bar", 0.0), uncertainty=uncertainty)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     status, chosen = statuses[0], C[0]
@@ -292,29 +308,33 @@ def _check_plan_flyable(plan: Plan, points: np.ndarray) -> None:
         raise InputError(f"{exc}{hint}") from None
 
 
-def _penalty(spec, model, controller, segments: int):
+def _penalty(spec, model, controller, segments: int, vehicle=None):
     """(closed loop, penalty, the plan's ``model`` entry) for a planner spec: the API is where models
     are loaded and handed to the planners."""
     if spec.penalty == "none":
+        if vehicle is not None:
+            raise InputError("min-snap plans for no vehicle: vehicle= is for the drag-aware planners")
         return None, ZeroPenalty(), None
     if spec.penalty == "exact":
         learned = None if model is None else load_model(model)
         rho_bar = 0.0 if learned is None else learned.rho_bar
-        loop = learned.closed_loop() if learned is not None and controller is None else _closed_loop(controller)
+        loop = (learned.closed_loop() if learned is not None and controller is None and vehicle is None
+                else _closed_loop(controller, vehicle))
         return loop, ExactPenalty(loop, rho_bar), {
             "path": None, "sha256": None, "rho_bar": rho_bar, "exact": True, "vehicle": loop.vehicle.name,
             "controller": loop.controller.name, "closed_loop_digest": loop.digest()}
     learned = load_model(model)
     learned.check_fits(segments=segments, degree=7)
-    loop = learned.closed_loop() if controller is None else _closed_loop(controller)
+    loop = learned.closed_loop() if controller is None and vehicle is None else _closed_loop(controller, vehicle)
     learned.check_closed_loop(loop)
     meta = learned.meta
     return loop, learned, {"path": meta.get("path"), "sha256": meta.get("weights_sha256"), "rho_bar": learned.rho_bar}
 
 
-def _closed_loop(controller) -> ClosedLoop:
+def _closed_loop(controller, vehicle=None) -> ClosedLoop:
     try:
-        return ClosedLoop(controller=get_controller("se3" if controller is None else controller))
+        ctrl = get_controller("se3" if controller is None else controller)
+        return ClosedLoop(controller=ctrl) if vehicle is None else ClosedLoop(vehicle=get_vehicle(vehicle), controller=ctrl)
     except ValueError as exc:
         raise InputError(str(exc)) from None
 
@@ -443,7 +463,8 @@ class Rollout:
         """Rows of LOG.csv (see io.LOG_COLUMNS)."""
         s = self.samples
         cols = [self.t[:, None], self.states,
-                s[:, SAMPLE["x_ref"]:SAMPLE["yaw_ref"] + 1], s[:, SAMPLE["yaw"]:SAMPLE["mz_cmd"] + 1]]
+                s[:, SAMPLE["x_ref"]:SAMPLE["yaw_ref"] + 1], s[:, SAMPLE["yaw"]:SAMPLE["mz_cmd"] + 1],
+                s[:, SAMPLE["eta_cmd1"]:SAMPLE["eta_cmd4"] + 1]]
         return np.hstack(cols)
 
     def save_log(self, path, summary=None, inputs=()) -> None:
@@ -513,16 +534,30 @@ def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
 
 
 def simulate(plan: Plan, controller=None, motor_noise: float | None = None, seed: int = 0,
-             vehicle=None, backend: str = "auto") -> Rollout:
+             vehicle=None, backend: str = "auto", perturbation=None) -> Rollout:
     """Fly a plan closed-loop at 100 Hz, by default in the closed loop it was planned for
     (``plan.closed_loop``; the paper's SE(3) loop for a plan made for none, such as min-snap).
     ``controller``: a Controller (``da.SE3(gains=...)``) or ``se3`` / ``se3-drag`` in its place;
     ``vehicle``: a preset name or a Vehicle in place of the loop's; ``motor_noise`` in rad/s, by
     default (None) the vehicle's value (crazyflie-paper: 100 rad/s), as ``dragaware simulate`` and
-    the demo; 0 flies noiselessly. ``seed`` chooses the noise stream, so every run is reproducible."""
+    the demo; 0 flies noiselessly. ``seed`` chooses the noise stream, so every run is reproducible.
+    ``perturbation``: a :class:`~dragaware.uncertainty.Perturbation` (or its keywords as a dict): the
+    vehicle flown differs from the loop's by its factors and flies in its wind, while the controller
+    still believes the loop's vehicle (the vehicle as it really is, against its model)."""
     if not isinstance(plan, Plan):
         raise InputError(f"simulate flies a Plan (from da.plan or da.Plan.load), got {type(plan).__name__}")
     loop = flight_loop(plan, controller, vehicle)
+    if perturbation is not None:
+        from .uncertainty import Perturbation
+
+        if isinstance(perturbation, dict):
+            unknown = sorted(set(perturbation) - set(Perturbation.__dataclass_fields__))
+            if unknown:
+                raise InputError(f"a perturbation has no {', '.join(unknown)} (it has {', '.join(Perturbation.__dataclass_fields__)})")
+            perturbation = Perturbation(**perturbation)
+        if not isinstance(perturbation, Perturbation):
+            raise InputError(f"perturbation must be a Perturbation or a dict of its factors, got {type(perturbation).__name__}")
+        loop = perturbation.loop(loop)
     noise = loop.vehicle.motor_noise_std if motor_noise is None else finite_real(motor_noise, "motor noise")
     if noise < 0:
         raise InputError(f"motor noise must be finite and non-negative, got {motor_noise}")

@@ -57,6 +57,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from .ocp.layered import PENALTIES, REFERENCES
     from .control import CONTROLLER_NAMES as CONTROLLERS
     from .control import LAW_NAMES
+    from .uncertainty import UNCERTAINTY_SETS as UNCERTAINTY_NAMES
     from .vehicle import PRESETS
 
     p = _Parser(prog="dragaware", description="Drag-aware quadrotor trajectory planning.")
@@ -72,6 +73,12 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--verify", action="store_true", default=None,
                     help="fly candidate and min-snap; keep the better (the default for pgd and ipopt)")
     pl.add_argument("--no-verify", dest="verify", action="store_false", help="skip the verification of pgd and ipopt plans")
+    pl.add_argument("--uncertainty", choices=tuple(UNCERTAINTY_NAMES), default=None,
+                    help="how far the vehicle may differ from the model: the plan must also fly no worse than min-snap "
+                         "on the set's corners (default crazyflie; nominal: the model alone; crazyflie-wind: with wind)")
+    pl.add_argument("--vehicle", default=None, metavar="PRESET|CALIBRATION.json",
+                    help="the exact planner plans for this vehicle, the controller keeping its nominal model: a preset "
+                         "or the fitted vehicle of dragaware calibrate")
     pl.add_argument("--optimizer", choices=("bfgs", "ipopt"), default=None,
                     help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
@@ -91,6 +98,10 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="fly this vehicle (default: the plan's, else crazyflie-paper)")
     si.add_argument("--motor-noise", type=_finite_float, default=None, help="rotor-speed noise std, rad/s (default: the preset's)")
     si.add_argument("--seed", type=_seed, default=0)
+    si.add_argument("--perturb", default=None, metavar="FACTOR=X,...",
+                    help="fly a vehicle that differs from the controller's model, e.g. drag=1.5,mass=1.1 (factors: "
+                         "drag, mass, inertia, motor_time_constant, thrust_coefficient)")
+    si.add_argument("--wind", default=None, metavar="X,Y,Z", help="a constant wind, m/s, world frame (e.g. 3,0,0)")
     si.add_argument("--out", required=True, help="LOG.csv to write")
     si.add_argument("--summary", default=None, help="SUMMARY.json to write")
 
@@ -145,6 +156,12 @@ def _build_parser() -> argparse.ArgumentParser:
     oc.add_argument("--quiet", action="store_true", help="no IPOPT iteration log")
     oc.add_argument("--out", required=True, help="OCP.json to write")
 
+    ca_ = sub.add_parser("calibrate", help="fit the vehicle's drag, mass and motor lag to flight logs (LOG.csv)")
+    ca_.add_argument("logs", nargs="+", help="LOG.csv files of flights of one vehicle")
+    ca_.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper", help="the model to start from")
+    ca_.add_argument("--wind", default=None, metavar="X,Y,Z", help="the constant wind the logs were flown in, m/s")
+    ca_.add_argument("--out", required=True, help="CALIBRATION.json to write (the fitted vehicle; plan --vehicle reads it)")
+
     de = sub.add_parser("demo", help="plan the bundled keyframes with min-snap, PGD and IPOPT, fly them, write a report")
     de.add_argument("--out", default="out/demo")
 
@@ -179,13 +196,20 @@ def _plan(args) -> None:
     v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
     extra = {"v_max": args.v_max, "yaw_rate_max": args.yaw_rate_max}
     if args.planner != "minsnap":
-        extra.update(model=args.model, weight=args.weight, verify=args.verify)
-    elif args.model or args.weight is not None or args.verify is not None:
-        raise InputError("--model, --weight and --verify need a drag-aware planner (pgd, ipopt or exact)")
+        extra.update(model=args.model, weight=args.weight, verify=args.verify, uncertainty=args.uncertainty)
+    elif args.model or args.weight is not None or args.verify is not None or args.uncertainty is not None:
+        raise InputError("--model, --weight, --verify and --uncertainty need a drag-aware planner (pgd, ipopt or exact)")
     if args.optimizer is not None:
         if args.planner != "exact":
             raise InputError("--optimizer needs --planner exact")
         extra["optimizer"] = args.optimizer
+    if args.vehicle is not None:
+        if args.planner != "exact":
+            raise InputError("--vehicle needs --planner exact (a learned model plans for the loop it was trained on)")
+        from .control import SE3
+
+        extra["vehicle"], believed = _vehicle_argument(args.vehicle)
+        extra["controller"] = SE3(model=believed)
     result = api.plan(kf.points, kf.yaw, planner=args.planner, v_avg=v_avg, **extra)
     result.save(args.out, crazyflie_csv=args.crazyflie_csv, inputs=[args.keyframes])
     note = " (fallback: min-snap)" if result.status.get("fallback") else ""
@@ -200,11 +224,72 @@ def _simulate(args) -> None:
         if target is not None:
             io.check_output(target, [args.plan])
     plan = api.Plan.load(args.plan)
-    run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle)
+    perturbation = _perturbation(args.perturb, args.wind)
+    run = api.simulate(plan, controller=args.controller, motor_noise=args.motor_noise, seed=args.seed, vehicle=args.vehicle,
+                       perturbation=perturbation)
     run.save_log(args.out, summary=args.summary, inputs=[args.plan])
     compute = run.compute_per_step
     per_step = f", {compute['median_s'] * 1e3:.2f} ms per control step (p99 {compute['p99_s'] * 1e3:.2f})" if compute else ""
     print(f"{run.controller}: position_error {run.position_error:.4g} m^2, saturated {run.saturated_fraction:.1%}, crashed {run.crashed}{per_step} -> {args.out}")
+
+
+def _vehicle_argument(text: str):
+    """(vehicle, the controller's model): a preset and itself, or a CALIBRATION.json's fitted vehicle
+    and the preset it was fitted from."""
+    from . import io
+    from .vehicle import PRESETS, get_vehicle, vehicle_from_dict
+
+    if text in PRESETS:
+        return PRESETS[text], PRESETS[text]
+    doc = io.read_json(text, "calibration")
+    try:
+        return vehicle_from_dict(doc["vehicle"]), get_vehicle(doc["start_vehicle"])
+    except (KeyError, TypeError, ValueError, InputError) as exc:
+        raise InputError(f"{text}: not a CALIBRATION.json of dragaware calibrate ({type(exc).__name__}: {exc})") from None
+
+
+def _calibrate(args) -> None:
+    from . import io
+    from .calibration import calibrate
+    from .vehicle import get_vehicle
+
+    io.check_output(args.out, args.logs)
+    wind = _perturbation(None, args.wind).wind_m_s if args.wind is not None else None
+    result = calibrate(args.logs, get_vehicle(args.vehicle), wind=wind)
+    io.write_json(args.out, {**result.to_dict(), "start_vehicle": args.vehicle, "logs_read": list(args.logs)}, inputs=args.logs)
+    print(f"calibrated on {result.steps} steps of {result.logs} logs: "
+          + ", ".join(f"{k} x{v:.4g}" for k, v in result.factors.items())
+          + f"; weighted residual rms {result.residual_rms[0]:.3g} -> {result.residual_rms[1]:.3g} -> {args.out}")
+
+
+def _perturbation(perturb: str | None, wind: str | None):
+    """The Perturbation of ``--perturb drag=1.5,mass=1.1`` and ``--wind 3,0,0`` (None for neither)."""
+    from .uncertainty import FACTORS, Perturbation
+
+    if perturb is None and wind is None:
+        return None
+    factors = {}
+    for item in (perturb or "").split(","):
+        if not item.strip():
+            continue
+        name, eq, value = item.partition("=")
+        name = name.strip().replace("-", "_")
+        if not eq or name not in FACTORS:
+            raise InputError(f"--perturb takes FACTOR=X items, factors {', '.join(FACTORS)}; got {item.strip()!r}")
+        factors[name] = _option_number(value, "--perturb")
+    if wind is not None:
+        parts = wind.split(",")
+        if len(parts) != 3:
+            raise InputError(f"--wind takes three components X,Y,Z in m/s, got {wind!r}")
+        factors["wind_m_s"] = tuple(_option_number(p, "--wind") for p in parts)
+    return Perturbation(**factors)
+
+
+def _option_number(text: str, option: str) -> float:
+    try:
+        return _finite_float(text.strip())
+    except argparse.ArgumentTypeError as exc:
+        raise InputError(f"{option}: {exc}") from None
 
 
 def _collect(args) -> None:
@@ -364,6 +449,8 @@ def _run(args) -> None:
         _train(args)
     elif args.command == "ocp":
         _ocp(args)
+    elif args.command == "calibrate":
+        _calibrate(args)
     elif args.command == "demo":
         from .demo import run_demo
 

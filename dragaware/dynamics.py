@@ -50,7 +50,7 @@ def body_wrench(vehicle: Vehicle, R, v, w, eta, wind=None):
     """Force and moment on the body (body frame, N and N m) at rotor speeds eta (rad/s); ``wind``
     (3, m/s, world frame) or None for still air (the expressions then hold no wind term at all)."""
     v_body = R.T @ (v if wind is None else v - wind)
-    drag_c = ca.DM(vehicle.parasitic_drag)
+    drag_c = ca.vertcat(*vehicle.parasitic_drag)  # numbers, or symbols where a vehicle is being fitted (calibration)
     force = -norm_with_zero_derivative_at_zero(v_body) * (drag_c * v_body)
     moment = ca.DM.zeros(3)
     for i, (r_i, direction) in enumerate(zip(vehicle.rotor_positions_m, vehicle.rotor_directions)):
@@ -69,7 +69,7 @@ def rigid_body_derivative(vehicle: Vehicle, x, eta, wind=None):
     v, q, w = x[V], x[Q], x[W]
     R = quat_to_rotmat(q)
     force, moment = body_wrench(vehicle, R, v, w, eta, wind)
-    J = ca.DM(vehicle.inertia_kgm2)
+    J = ca.vertcat(*vehicle.inertia_kgm2)  # numbers, or symbols where a vehicle is being fitted
     v_dot = R @ force / vehicle.mass_kg - ca.vertcat(0, 0, vehicle.gravity)
     w_dot = (moment - ca.cross(w, J * w)) / J
     return ca.vertcat(v, v_dot, quat_derivative(q, w), w_dot)
@@ -124,7 +124,8 @@ def integrate_held_command(vehicle: Vehicle, x, eta_cmd, dt: float, substeps: in
         raise ValueError("substeps must be >= 1")
     h = dt / substeps
     wind = _wind(wind)
-    exp = math.exp if isinstance(dt, (int, float)) else ca.exp  # dt may be symbolic (the OCP's interval length)
+    # dt may be symbolic (the OCP's interval length), and so may the motor time constant (calibration)
+    exp = math.exp if isinstance(dt, (int, float)) and isinstance(vehicle.tau_m_s, (int, float)) else ca.exp
     if method == "rk4":
         for _ in range(substeps):
             x = _rk4(lambda s, _t: state_derivative(vehicle, s, eta_cmd, clip, wind), x, h)

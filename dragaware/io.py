@@ -34,8 +34,8 @@ PLAN_FORMAT = "dragaware.plan/1"
 OCP_FORMAT = "dragaware.ocp/1"
 LOG_COLUMNS = (
     "t,x,y,z,vx,vy,vz,qx,qy,qz,qw,wx,wy,wz,eta1,eta2,eta3,eta4,x_ref,y_ref,z_ref,vx_ref,vy_ref,vz_ref,"
-    "yaw_ref,yaw,yaw_cmd,thrust_cmd,mx_cmd,my_cmd,mz_cmd"
-).split(",")
+    "yaw_ref,yaw,yaw_cmd,thrust_cmd,mx_cmd,my_cmd,mz_cmd,eta_cmd1,eta_cmd2,eta_cmd3,eta_cmd4"
+).split(",")  # the rotor commands (rad/s, before the motors clip them) last: what calibration from a log needs
 
 
 MAX_INPUT_BYTES = 64 * 2**20  # a keyframe, plan or model.json file is far smaller

@@ -104,7 +104,8 @@ def test_plan_then_simulate_exit_cleanly(capfd, doc, target, opts):
         err = capfd.readouterr().err
         event(f"plan exit {rc}, planner {opts.get('--planner', 'minsnap')}")
         _check(rc, err, argv)
-        outputs = {"plan.json", *(p for k, p in opts.items() if k == "--crazyflie-csv")} if rc == 0 else set()
+        written = [t for t in (target, opts.get("--crazyflie-csv")) if t]  # with the folders write_files makes for them
+        outputs = {str(Path(*Path(t).parts[:k + 1])) for t in written for k in range(len(Path(t).parts))} if rc == 0 else set()
         assert _tree(root) - before <= outputs, (argv, _tree(root) - before)
         if rc != 0 or target != "plan.json":
             assert _tree(root) == before or rc == 0, argv

@@ -49,13 +49,14 @@ def test_plan_and_simulate_roundtrip(tmp_path, capsys):
     assert header == io.LOG_COLUMNS
     data = np.loadtxt(log, delimiter=",", skiprows=1)
     run = da.simulate(plan, motor_noise=0.0)
-    assert data.shape == (len(run.t), 31) and data[0, 0] == 0.0
+    assert data.shape == (len(run.t), len(io.LOG_COLUMNS)) and len(io.LOG_COLUMNS) == 35 and data[0, 0] == 0.0
     s = json.loads(summ.read_text())
     assert set(s["cost"]) == {"0", "0.1", "0.5", "1"} and not s["crashed"]
     assert s["position_error"] == pytest.approx(run.position_error, rel=1e-12)
     assert s["cost"]["0.1"] == pytest.approx(run.cost(0.1), rel=1e-12)
     # the position error column agrees with the log
     assert run.position_error == pytest.approx(np.sum((data[:, 1:4] - data[:, 18:21]) ** 2), rel=1e-6)
+    np.testing.assert_allclose(data[:, 31:35], np.stack([run.sample(f"eta_cmd{i}") for i in range(1, 5)], axis=1), rtol=1e-9)
 
 
 def test_default_noise_is_the_presets_and_seeded(tmp_path):

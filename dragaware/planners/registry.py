@@ -93,17 +93,23 @@ PLANNERS = {
 
 
 def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float, options=None, verify: bool = False,
-                 loop=None, rho_bar: float = 0.0, noise_streams: int | None = None):
+                 loop=None, rho_bar: float = 0.0, noise_streams: int | None = None, uncertainty=None):
     """The pipeline, for every set of ``problem`` at once: solve with ``planner`` against ``penalty``
     (the learned model, or the simulator for the exact planner), apply the safety rules (the result
     judged by the penalty: never worse than min-snap), and, with ``verify`` (learned planners only),
     the verification stage (:func:`~dragaware.planners.verdict.verify_stage`: flown in the closed
     loop ``loop`` with labels cost(``rho_bar``); ``noise_streams`` its first noise streams, None: the
-    rule's own, 0: noiseless only). Returns (C (B, n_c), statuses (list of dicts, the
+    rule's own, 0: noiseless only; ``uncertainty``: an uncertainty set, or its name, whose corners the
+    verified plans, and the exact planner's, must also pass, None or ``nominal``: the model alone;
+    :mod:`dragaware.uncertainty`). Returns (C (B, n_c), statuses (list of dicts, the
     plans' ``status``), info (the solver's report))."""
-    from .verdict import finalize, verify_stage
+    from ..uncertainty import get_uncertainty
+    from .verdict import finalize, robust_exact_stage, verify_stage
 
     spec = get_planner(planner)
+    uncertainty = None if uncertainty is None else get_uncertainty(uncertainty)
+    if uncertainty is not None and uncertainty.is_nominal:
+        uncertainty = None
     options = spec.options() if options is None else options
     C, info = spec.solve(problem, penalty, weight, options)
     if spec.policy == "reference":  # min-snap is the reference the safety rules compare against
@@ -125,14 +131,19 @@ def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float,
             status["verify"] = {"candidate_true_objective": status["objective"],
                                 "minsnap_true_objective": status["minsnap_objective"],
                                 "kept": "minsnap" if status["fallback"] else "candidate"}
-    elif verify:
+    if judged_by_flight and uncertainty is not None:
+        if loop is None:
+            raise ValueError("the exact planner's judgement on an uncertainty set needs its closed loop")
+        C, statuses = robust_exact_stage(problem, C, statuses, loop, rho_bar, weight, uncertainty)
+    elif verify and not judged_by_flight:
         if loop is None:
             raise ValueError("verification needs the closed loop the plans are flown in")
         path = info.get("path")
         iterates = path is not None and len(path) > 1
         candidates = path[1:] if iterates else C[None]
         streams = {} if noise_streams is None else {"noise_streams": noise_streams}
-        C, statuses = verify_stage(problem, C, statuses, candidates, loop, rho_bar, weight, iterates, **streams)
+        C, statuses = verify_stage(problem, C, statuses, candidates, loop, rho_bar, weight, iterates, **streams,
+                                   uncertainty=uncertainty)
     return C, statuses, info
 
 

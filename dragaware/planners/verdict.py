@@ -10,7 +10,9 @@ planner's judge and every evaluation use.
 lowest true objective among those that beat min-snap's and drift no further from their reference,
 provided that under the vehicle's motor noise (paired streams from ``NOISE_SEED``, the same for
 both) it also drifts no further on average (else min-snap): the rule behind verify-before-commit.
-The noise check is sequential: it starts from ``NOISE_STREAMS`` streams (``NOISE_STREAMS_AT_LIMITS``
+Where an uncertainty set is given (:mod:`dragaware.uncertainty`), the candidate kept on the model
+must also track no worse than min-snap on every vehicle of the set's corners, or a plan between it
+and min-snap that does (:func:`ensemble_choice`), before the noise check. The noise check is sequential: it starts from ``NOISE_STREAMS`` streams (``NOISE_STREAMS_AT_LIMITS``
 where the candidate's noiseless flight saturates a rotor) and doubles them while the mean paired
 difference lies within ``NOISE_Z`` standard errors of 0, up to ``NOISE_STREAMS_MAX``, where the sign
 of the mean decides.
@@ -34,6 +36,9 @@ from .status import PlanStatus
 # the paired errors are heavy-tailed and 64 streams can still point the wrong way, so an
 # inconclusive mean (within NOISE_Z standard errors of 0) is measured again on twice the streams.
 NOISE_STREAMS, NOISE_STREAMS_AT_LIMITS, NOISE_STREAMS_MAX, NOISE_Z, NOISE_SEED = 8, 64, 1024, 2.0, 917_503
+# where the nominal choice tracks worse than min-snap on a vehicle of the uncertainty set, plans
+# between it and min-snap (c0 + alpha (c - c0), feasible for every alpha) are tried, nearest it first
+BLENDS = (1.0, 0.8, 0.6, 0.4, 0.2)
 # IPOPT stops after which the reduced (unconstrained) form's iterate is still a feasible plan, usable
 # when it lowers the objective (finalize checks that)
 USABLE_STOPS = ("Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
@@ -68,7 +73,7 @@ def fly_noiseless(C: np.ndarray, durations: np.ndarray, loop, rho_bar: float):
 
 def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_bar: float, weight: float,
                     noise_streams: int = NOISE_STREAMS, noise_streams_at_limits: int = NOISE_STREAMS_AT_LIMITS,
-                    noise_streams_max: int = NOISE_STREAMS_MAX) -> dict:
+                    noise_streams_max: int = NOISE_STREAMS_MAX, ensemble=()) -> dict:
     """Judge candidates (K, B, n_c), K per set, against min-snap by flights (module doc).
 
     Per set, the kept candidate has the lowest true objective among those with a true objective
@@ -78,7 +83,9 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     only if its mean position error is no larger (0 streams or a noiseless vehicle: no such check):
     ``noise_streams`` streams first (``noise_streams_at_limits`` where its noiseless flight saturates
     a rotor), doubled while the mean paired difference is within ``NOISE_Z`` standard errors of 0,
-    up to ``noise_streams_max``. Where no candidate passes, min-snap is kept. Returns a dict of arrays:
+    up to ``noise_streams_max``. Where no candidate passes, min-snap is kept. ``ensemble``: closed
+    loops of vehicles that differ from the loop's (an uncertainty set's corners); the nominal choice
+    must also track no worse than min-snap on each (:func:`ensemble_choice`), before the noise check. Returns a dict of arrays:
     ``C`` (B, n_c) the kept plans, ``kept`` (B,) the candidate's index or -1 for min-snap, ``best``
     (B,) the best candidate before the noise check (or -1), ``noise_rejected`` (B,) where the noise
     check turned the best candidate down, ``noisy_position_error`` (2, B) the best candidate's and
@@ -95,6 +102,9 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     better = (J[:K] < J[K]) & (err[:K] <= err[K])
     kept = best = np.where(better.any(axis=0), np.where(better, J[:K], np.inf).argmin(axis=0), -1)
     C = np.where((kept >= 0)[:, None], candidates[np.maximum(kept, 0), np.arange(B)], problem.c0)
+    robust = None
+    if ensemble:
+        C, kept, robust = ensemble_choice(problem, candidates, C, kept, J, err, loop, ensemble, rho_bar, weight)
     noisy = np.full((2, B), np.nan)
     rejected = np.zeros(B, bool)
     streams = np.zeros(B, int)
@@ -108,18 +118,75 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
         kept = np.where(rejected, -1, kept)
         C = np.where(rejected[:, None], problem.c0, C)
     return {"C": C, "kept": kept, "best": best, "noise_rejected": rejected, "noisy_position_error": noisy,
-            "noise_streams": streams, "true_objective": J, "true_cost": cost, "position_error": err}
+            "noise_streams": streams, "true_objective": J, "true_cost": cost, "position_error": err, "ensemble": robust}
+
+
+def ensemble_choice(problem: PlanningProblem, candidates: np.ndarray, C: np.ndarray, kept: np.ndarray, J: np.ndarray,
+                    err: np.ndarray, loop, ensemble, rho_bar: float, weight: float):
+    """The nominal choice judged on the vehicles of an uncertainty set (module doc): (C, kept, record).
+
+    ``ensemble``: closed loops, each the loop's controller flying another vehicle or in wind
+    (:meth:`dragaware.uncertainty.Perturbation.loop`). Where set i kept candidate ``kept[i]`` on the
+    nominal vehicle, the plans ``c0 + alpha (c - c0)`` for ``alpha`` in :data:`BLENDS` (1: the
+    candidate itself; nearer min-snap as alpha falls) are tried in that order, and the first is kept
+    that, noiselessly, tracks no worse than min-snap on every vehicle of the ensemble and, for alpha
+    < 1, also passes the nominal rule (a true objective below min-snap's, a position error no
+    larger); where none does, min-snap. The candidate itself is flown first, the blends only where it
+    fails. ``record`` (dict of (B,) arrays): ``alpha`` (NaN: min-snap), ``worst_ratio`` the largest
+    ratio over the ensemble of the kept plan's position error to min-snap's (NaN: min-snap kept),
+    ``rejected`` where the nominal choice was given up, and ``vehicles`` the ensemble's size."""
+    B, E = problem.B, len(ensemble)
+    alpha = np.where(kept >= 0, 1.0, np.nan)
+    worst = np.full(B, np.nan)
+    judged = np.flatnonzero(kept >= 0)
+    if judged.size == 0:
+        return C, kept, {"alpha": alpha, "worst_ratio": worst, "rejected": np.zeros(B, bool), "vehicles": E}
+    n = judged.size
+    both = _ensemble_errors(problem.take(np.concatenate([judged, judged])), np.concatenate([C[judged], problem.c0[judged]]),
+                            ensemble, rho_bar)  # (E, 2n): the plans', then min-snap's, on every vehicle (one call each)
+    base = both[:, n:]
+    ratio = (both[:, :n] / base).max(axis=0)
+    ok = ratio <= 1.0
+    worst[judged[ok]] = ratio[ok]
+    failed = judged[~ok]
+    if failed.size:
+        fsub, fbase = problem.take(failed), base[:, ~ok]
+        n, A = failed.size, len(BLENDS) - 1
+        blends = np.stack([fsub.c0 + a * (C[failed] - fsub.c0) for a in BLENDS[1:]])  # (A, n, n_c)
+        rows = blends.reshape(A * n, -1)
+        many = fsub.take(np.tile(np.arange(n), A))
+        nominal_J, _, flights = true_objective(many, rows, loop, rho_bar, weight)
+        nominal_ok = ((nominal_J.reshape(A, n) < J[-1, failed]) & (flights.position_error.reshape(A, n) <= err[-1, failed]))
+        r = (_ensemble_errors(many, rows, ensemble, rho_bar).reshape(E, A, n) / fbase[:, None]).max(axis=0)
+        passing = nominal_ok & (r <= 1.0)
+        first = np.where(passing.any(axis=0), passing.argmax(axis=0), -1)
+        for j, i in enumerate(failed):
+            if first[j] >= 0:
+                C[i], alpha[i], worst[i] = blends[first[j], j], BLENDS[1 + first[j]], r[first[j], j]
+            else:
+                C[i], alpha[i], kept[i] = problem.c0[i], np.nan, -1
+    rejected = np.zeros(B, bool)
+    rejected[failed] = True
+    return C, kept, {"alpha": alpha, "worst_ratio": worst, "rejected": rejected, "vehicles": E}
+
+
+def _ensemble_errors(problem: PlanningProblem, C: np.ndarray, ensemble, rho_bar: float) -> np.ndarray:
+    """Position errors (E, B), m^2, of plans C (B, n_c) flown noiselessly in each closed loop of the ensemble."""
+    return np.stack([fly_noiseless(C, problem.durations, e, rho_bar).position_error for e in ensemble])
 
 
 def verify_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], candidates: np.ndarray, loop,
-                 rho_bar: float, weight: float, iterates: bool, noise_streams: int = NOISE_STREAMS) -> tuple[np.ndarray, list[dict]]:
+                 rho_bar: float, weight: float, iterates: bool, noise_streams: int = NOISE_STREAMS,
+                 uncertainty=None) -> tuple[np.ndarray, list[dict]]:
     """Verification as a stage of the pipeline, for every set at once: judge ``candidates`` (K, B,
     n_c) (PGD's iterates, ``iterates`` true; or the planner's results) against min-snap by
     :func:`verified_choice`, and record the verdict in each set's status (``verify``, and
     ``fallback`` / ``message`` where it overrules the solver's own rule). Returns the kept plans
     (B, n_c) and the statuses. ``noise_streams`` 0: the noiseless rule alone (how the bundled models
-    chose their default weights)."""
-    v = verified_choice(problem, candidates, loop, rho_bar, weight, noise_streams=noise_streams)
+    chose their default weights). ``uncertainty``: an :class:`~dragaware.uncertainty.UncertaintySet`
+    (None: the nominal one) whose corners the kept plan must also pass (``verify["uncertainty"]``)."""
+    ensemble = uncertainty_loops(loop, uncertainty)
+    v = verified_choice(problem, candidates, loop, rho_bar, weight, noise_streams=noise_streams, ensemble=ensemble)
     K = len(candidates)
     out = []
     for i, status in enumerate(statuses):
@@ -142,16 +209,66 @@ def verify_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], 
                                               "minsnap": float(v["noisy_position_error"][1, i]),
                                               "streams": int(v["noise_streams"][i]), "motor_noise": loop.vehicle.motor_noise_std}
             record["noise_rejected"] = bool(v["noise_rejected"][i])
+        if uncertainty is not None:
+            record["uncertainty"] = uncertainty_record(uncertainty, v["ensemble"], i)
         status["verify"] = record
+        robust_rejected = v["ensemble"] is not None and bool(v["ensemble"]["rejected"][i]) and kept < 0
         if kept < 0 and not status["fallback"]:
             status["fallback"] = True
-            status["message"] = ("verification: min-snap flies with a lower true objective or position error "
+            status["message"] = (f"verification: the plan and every plan between it and min-snap track worse than "
+                                 f"min-snap on a vehicle of the uncertainty set {uncertainty.name!r}; returned min-snap"
+                                 if robust_rejected else
+                                 "verification: min-snap flies with a lower true objective or position error "
                                  "(noiselessly, or on average under motor noise); returned min-snap")
         elif kept >= 0 and status["fallback"]:  # the network judged the plan no better; the simulator did
             status["fallback"], status["success"] = False, True
             status["message"] = "verification: an iterate flies with a lower true objective than min-snap"
         out.append(status)
     return v["C"], out
+
+
+def robust_exact_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], loop, rho_bar: float, weight: float,
+                       uncertainty) -> tuple[np.ndarray, list[dict]]:
+    """The exact planner's acceptance judged on an uncertainty set's corners too: each set's result
+    that beat min-snap on the model (its safety rule) is kept where it tracks no worse than min-snap
+    on every corner, else the nearest blend that does (:func:`ensemble_choice`), else min-snap; the
+    verdict in ``status["verify"]["uncertainty"]``."""
+    kept = np.array([-1 if s["fallback"] else 0 for s in statuses])
+    J = np.array([[s["objective"] for s in statuses], [s["minsnap_objective"] for s in statuses]])
+    err = np.stack([np.full(problem.B, np.nan), fly_noiseless(problem.c0, problem.durations, loop, rho_bar).position_error])
+    C, kept, robust = ensemble_choice(problem, C[None], C.copy(), kept, J, err, loop, uncertainty_loops(loop, uncertainty),
+                                      rho_bar, weight)
+    out = []
+    for i, status in enumerate(statuses):
+        status = PlanStatus(status)
+        status.setdefault("verify", {})["uncertainty"] = uncertainty_record(uncertainty, robust, i)
+        if robust["rejected"][i]:
+            snap = float(problem.snap(C[i][None])[0])
+            if kept[i] < 0:
+                status.update(fallback=True, success=False, objective=status["minsnap_objective"], snap=snap,
+                              tracking_cost_true=(status["minsnap_objective"] - snap) / weight if weight else 0.0,
+                              message=f"the result and every plan between it and min-snap track worse than min-snap on "
+                                      f"a vehicle of the uncertainty set {uncertainty.name!r}; returned min-snap")
+            else:  # a blend: its own true objective on the model
+                true, _, flights = true_objective(problem.take([i]), C[i][None], loop, rho_bar, weight)
+                status.update(objective=float(true[0]), snap=snap, tracking_cost_true=float(flights.labels[0, 0]))
+        out.append(status)
+    return C, out
+
+
+def uncertainty_loops(loop, uncertainty) -> tuple:
+    """The closed loops of an uncertainty set's corners flown with ``loop``'s controller (none for None)."""
+    return () if uncertainty is None else tuple(p.loop(loop) for p in uncertainty.ensemble())
+
+
+def uncertainty_record(uncertainty, robust: dict | None, i: int) -> dict:
+    """What the plan status records of set i's judgement on the uncertainty set's corners."""
+    out = {"set": uncertainty.name, "vehicles": len(uncertainty.ensemble())}
+    if robust is not None:
+        alpha, worst = float(robust["alpha"][i]), float(robust["worst_ratio"][i])
+        out.update(alpha=None if np.isnan(alpha) else alpha, worst_ratio=None if np.isnan(worst) else worst,
+                   nominal_choice_rejected=bool(robust["rejected"][i]))
+    return out
 
 
 def _sequential_noise_check(problem: PlanningProblem, C: np.ndarray, loop, std: float, first: np.ndarray, most: int):

@@ -31,7 +31,7 @@ _P = ctypes.c_void_p
 MAX_RHO = 16  # rho_bar values labelled in one flight
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=512)  # an uncertainty set's corners and the conditions of an experiment: dozens of loops
 def flyer(loop: ClosedLoop, degree: int, backend: str = "auto", threads: int | None = None):
     """The flyer for this closed loop and spline degree, built (and compiled) once per process."""
     if backend not in BACKENDS:
