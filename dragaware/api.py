@@ -216,8 +216,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     ``status["bounds"]`` says which are active in that min-snap. ``uncertainty``: how far the vehicle
     flown may differ from the model, a named set of :mod:`dragaware.uncertainty` (None: the default,
     ``crazyflie``: drag x0.5 to x2, mass and thrust coefficient +-10% and +-5%, inertia +-20%, motor
-    time constant x0.5 to x3; ``nominal``: the model alone; ``crazyflie-wind``: with wind up to 3
-    m/s); a verified plan and the exact planner's must also track no worse than min-snap,
+    time constant x0.5 to x3, each at each end of its range; ``nominal``: the model alone;
+    ``crazyflie-joint``: paired corners too; ``crazyflie-wind``: with wind up to 3 m/s); a verified plan and the exact planner's must also track no worse than min-snap,
     noiselessly, on every corner of the set, or the nearest plan between it and min-snap that does
     is returned (:func:`~dragaware.planners.verdict.ensemble_choice`; ``status["verify"]["uncertainty"]``).
     ``vehicle``: the vehicle the closed loop planned for flies (a preset name or a Vehicle, such as

@@ -1,7 +1,8 @@
 """``make demo``: plan the bundled keyframes with min-snap and with both drag-aware planners, PGD (the
-paper's) and IPOPT (ours), on the bundled rho_bar = 0 model; fly the three plans with ``se3`` (and
-min-snap once more with ``se3-drag``, the controller-side fix), print a comparison table and write
-figures and a report to the output folder.
+paper's) and IPOPT (ours), on the bundled rho_bar = 0 model, and with PGD verified on the model alone;
+fly the plans with ``se3`` (and min-snap once more with ``se3-drag``, the controller-side fix), print
+a comparison table and what verification decided, and write figures and a report to the output
+folder.
 
 The bundled keyframes (``data/example_keyframes.json``) climb and dive 2 m between keyframes 1.5
 to 3 m apart at 2 m/s: the paper's Crazyflie saturates its rotors on the min-snap reference.
@@ -44,12 +45,16 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     plans = {"minsnap": api.plan(kf.points, kf.yaw, v_avg=kf.v_avg)}
     for name in DRAG_AWARE:
         plans[name] = api.plan(kf.points, kf.yaw, planner=name, v_avg=kf.v_avg)
+    # verified on the model alone: what the default's uncertainty set gives up where it hands out min-snap
+    plans["pgd-model-only"] = api.plan(kf.points, kf.yaw, planner="pgd", v_avg=kf.v_avg, uncertainty="nominal")
     for name, p in plans.items():
         p.save(out / f"plan_{name}.json", crazyflie_csv=out / f"plan_{name}_crazyflie.csv")
     plan = plans["minsnap"]
     runs = {f"min-snap + {c}": api.simulate(plan, controller=c, motor_noise=None, seed=seed) for c in ("se3", "se3-drag")}
     for name in DRAG_AWARE:
         runs[f"{name} (drag-aware) + se3"] = api.simulate(plans[name], controller="se3", motor_noise=None, seed=seed)
+    runs["pgd verified on the model only + se3"] = api.simulate(plans["pgd-model-only"], controller="se3", motor_noise=None,
+                                                                seed=seed)
     summaries = {c: r.summary() for c, r in runs.items()}
     for name, p in plans.items():
         summaries.setdefault("plans", {})[name] = {k: p.status.get(k) for k in ("objective", "minsnap_objective", "fallback",
@@ -66,16 +71,20 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     print(f"min-snap, PGD and IPOPT (bundled rho_bar = 0 model, w = {weight:g}) through {len(kf.points)} keyframes, "
           f"{plan.duration:.2f} s, vehicle crazyflie-paper, motor noise {runs['min-snap + se3'].motor_noise:g} rad/s, seed {seed}")
     print(table)
+    verdicts = [f"{name}: {plans[name].status['message'] or 'its own plan kept'}" for name in DRAG_AWARE]
+    print("verification (the default: the model and the corners of the uncertainty set crazyflie): " + "; ".join(verdicts))
 
     # path_3d.png: each plan's reference dotted and its flights solid in the plan's colour; min-snap's
     # two controllers in two shades; keyframes numbered in black; equal axes; the legend below
     colours = {"min-snap + se3": "tab:blue", "min-snap + se3-drag": "tab:cyan"}
     colours.update({f"{name} (drag-aware) + se3": c for name, c in zip(DRAG_AWARE, ("tab:green", "tab:orange"))})
+    colours["pgd verified on the model only + se3"] = "tab:purple"
     fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(projection="3d")
     for name, p in plans.items():
         r = p.evaluate(np.arange(0, p.duration + 1e-9, SAMPLE_PERIOD_S))[:, :3]
-        key = "min-snap + se3" if name == "minsnap" else f"{name} (drag-aware) + se3"
+        key = ("min-snap + se3" if name == "minsnap" else "pgd verified on the model only + se3" if name == "pgd-model-only"
+               else f"{name} (drag-aware) + se3")
         ax.plot(*r.T, ":", color=colours[key], lw=1.6, label=f"reference: {'min-snap' if name == 'minsnap' else name}")
     for c, r in runs.items():
         ax.plot(*r.states[:, :3].T, color=colours[c], lw=1.2, label=f"flown: {c}")
@@ -132,6 +141,9 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
         "samples with a rotor command clipped to the rotors' range.", "",
         "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0]),
         *["| " + " | ".join(r) + " |" for r in rows[1:]], "",
+        "Verification (the default: on the model and on the corners of the uncertainty set `crazyflie`, a plan "
+        "must fly no worse than min-snap on each): " + "; ".join(verdicts) + ". The last row is PGD verified on "
+        "the model alone (`uncertainty=\"nominal\"`).", "",
         "Plan times: " + ", ".join(f"{n} {p.status['solve_time_s'] * 1e3:.0f} ms" for n, p in plans.items()
                                    if "solve_time_s" in p.status) + ".", "",
         "![path](path_3d.png)", "", "![error](position_error.png)", "", "![rotors](rotor_speeds.png)", "",

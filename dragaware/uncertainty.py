@@ -10,17 +10,23 @@ a model would.
 An :class:`UncertaintySet` says how far a vehicle may differ: a range per factor and the largest
 wind speed. It names
 
-* its **corners** (:meth:`UncertaintySet.ensemble`): each factor at each end of its range with the
-  others nominal, and the largest wind from four horizontal directions: the small ensemble a plan
-  is verified on (:mod:`dragaware.planners.verdict`);
+* its **corners** (:meth:`UncertaintySet.ensemble`): the small ensemble a plan is verified on
+  (:mod:`dragaware.planners.verdict`): each factor at each end of its range, the others as
+  modelled; with ``corners="joint"`` also the thrust-to-weight ratio at each end (the lightest mass
+  with the largest thrust coefficient, and the reverse), alone and with the drag at each end, and
+  the attitude response at each end (the smallest inertia with the shortest motor lag, and the
+  reverse); where the set has wind, its largest speed and half of it from eight horizontal
+  directions;
 * its **draws** (:meth:`UncertaintySet.draw`): random combinations, every factor log-uniform in its
   range and the wind uniform in the horizontal disc of its radius, one per (seed, index), the same in
   any batch.
 
 :data:`UNCERTAINTY_SETS` holds the named sets: ``nominal`` (no uncertainty: verification on the
-model alone) and ``crazyflie`` (drag x0.5 to x2, mass +-10%, inertia +-20%, motor time constant x0.5
-to x3, thrust coefficient +-5%; the default of :func:`dragaware.plan`) and ``crazyflie-wind`` (the
-same and a horizontal wind up to 3 m/s).
+model alone); ``crazyflie`` (drag x0.5 to x2, mass +-10%, inertia +-20%, motor time constant x0.5
+to x3, thrust coefficient +-5%; ten single-factor corners; the default of :func:`dragaware.plan`);
+``crazyflie-joint`` (the same box, 18 corners with the paired ones); ``crazyflie-wind`` (the ten
+corners and a horizontal wind up to 3 m/s, 26 corners). What each costs and covers: the results
+README of the experiments.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ from .errors import InputError
 from .vehicle import Vehicle
 
 FACTORS = ("drag", "mass", "inertia", "motor_time_constant", "thrust_coefficient")
-WIND_DIRECTIONS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))  # the corners' horizontal winds
+WIND_ANGLES = tuple(k * math.pi / 4 for k in range(8))  # the corners' horizontal wind directions, rad
 
 
 @dataclass(frozen=True)
@@ -109,8 +115,11 @@ class UncertaintySet:
     motor_time_constant: tuple = (1.0, 1.0)
     thrust_coefficient: tuple = (1.0, 1.0)
     wind_m_s: float = 0.0
+    corners: str = "single"  # or "joint": the paired corners too (module doc)
 
     def __post_init__(self):
+        if self.corners not in ("single", "joint"):
+            raise InputError(f"corners must be 'single' or 'joint', got {self.corners!r}")
         for name in FACTORS:
             lo, hi = (float(v) for v in getattr(self, name))
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= 1.0 <= hi):
@@ -124,16 +133,22 @@ class UncertaintySet:
         return not self.ensemble()
 
     def ensemble(self) -> tuple[Perturbation, ...]:
-        """The corners (module doc): each factor at each end of its range that differs from 1, then
-        the largest wind from each of :data:`WIND_DIRECTIONS`; empty for the nominal set."""
-        out = []
-        for name in FACTORS:
-            for end in getattr(self, name):
-                if end != 1.0:
-                    out.append(Perturbation(**{name: end}))
+        """The corners (module doc), without repeats or the nominal vehicle; empty for the nominal set."""
+        out = [Perturbation(**{name: end}) for name in FACTORS for end in getattr(self, name)]
+        if self.corners == "joint":
+            (d_lo, d_hi), (m_lo, m_hi), (k_lo, k_hi) = self.drag, self.mass, self.thrust_coefficient
+            (i_lo, i_hi), (t_lo, t_hi) = self.inertia, self.motor_time_constant
+            lift = ({"mass": m_lo, "thrust_coefficient": k_hi}, {"mass": m_hi, "thrust_coefficient": k_lo})  # thrust/weight ends
+            out += [Perturbation(drag=d, **w) for d in (d_lo, d_hi) for w in lift] + [Perturbation(**w) for w in lift]
+            out += [Perturbation(inertia=i_lo, motor_time_constant=t_lo), Perturbation(inertia=i_hi, motor_time_constant=t_hi)]
         if self.wind_m_s > 0:
-            out += [Perturbation(wind_m_s=(self.wind_m_s * a, self.wind_m_s * b, 0.0)) for a, b in WIND_DIRECTIONS]
-        return tuple(out)
+            out += [Perturbation(wind_m_s=(s * math.cos(a), s * math.sin(a), 0.0))
+                    for s in (self.wind_m_s, self.wind_m_s / 2) for a in WIND_ANGLES]
+        unique = []
+        for p in out:
+            if not p.is_nominal and p not in unique:
+                unique.append(p)
+        return tuple(unique)
 
     def draw(self, seed: int, index: int) -> Perturbation:
         """The random combination of (seed, index) (module doc)."""
@@ -143,14 +158,16 @@ class UncertaintySet:
         return Perturbation(**factors, wind_m_s=(r * math.cos(angle), r * math.sin(angle), 0.0))
 
     def to_dict(self) -> dict:
-        return {"name": self.name, **{name: list(getattr(self, name)) for name in FACTORS}, "wind_m_s": self.wind_m_s}
+        return {"name": self.name, **{name: list(getattr(self, name)) for name in FACTORS}, "wind_m_s": self.wind_m_s,
+                "corners": self.corners}
 
 
 NOMINAL = UncertaintySet("nominal")
 CRAZYFLIE = UncertaintySet("crazyflie", drag=(0.5, 2.0), mass=(0.9, 1.1), inertia=(0.8, 1.2), motor_time_constant=(0.5, 3.0),
                            thrust_coefficient=(0.95, 1.05))
+CRAZYFLIE_JOINT = dataclasses.replace(CRAZYFLIE, name="crazyflie-joint", corners="joint")
 CRAZYFLIE_WIND = dataclasses.replace(CRAZYFLIE, name="crazyflie-wind", wind_m_s=3.0)
-UNCERTAINTY_SETS = {u.name: u for u in (NOMINAL, CRAZYFLIE, CRAZYFLIE_WIND)}
+UNCERTAINTY_SETS = {u.name: u for u in (NOMINAL, CRAZYFLIE, CRAZYFLIE_JOINT, CRAZYFLIE_WIND)}
 DEFAULT_UNCERTAINTY = "crazyflie"  # what da.plan verifies on unless told (the results README: what each set costs)
 
 
@@ -164,5 +181,5 @@ def get_uncertainty(name) -> UncertaintySet:
         raise InputError(f"unknown uncertainty set {name!r}; named sets: {', '.join(UNCERTAINTY_SETS)}") from None
 
 
-__all__ = ["Perturbation", "UncertaintySet", "UNCERTAINTY_SETS", "NOMINAL", "CRAZYFLIE", "CRAZYFLIE_WIND", "DEFAULT_UNCERTAINTY",
+__all__ = ["Perturbation", "UncertaintySet", "UNCERTAINTY_SETS", "NOMINAL", "CRAZYFLIE", "CRAZYFLIE_JOINT", "CRAZYFLIE_WIND", "DEFAULT_UNCERTAINTY",
            "get_uncertainty", "FACTORS"]

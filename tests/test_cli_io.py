@@ -167,10 +167,12 @@ def test_demo_writes_report(tmp_path, capsys):
     assert s["min-snap + se3"]["saturated_fraction"] > 0.05  # the bundled keyframes saturate the rotors
     out = capsys.readouterr().out
     assert "se3-drag" in out and "ipopt (drag-aware) + se3" in out
-    assert set(s["plans"]) == {"minsnap", "pgd", "ipopt"} and len(s) == 5
-    for name in ("minsnap", "pgd", "ipopt"):
+    assert set(s["plans"]) == {"minsnap", "pgd", "ipopt", "pgd-model-only"} and len(s) == 6
+    for name in ("minsnap", "pgd", "ipopt", "pgd-model-only"):
         assert (tmp_path / "demo" / f"plan_{name}.json").exists()
-    assert "| ipopt (drag-aware) + se3 |" in (tmp_path / "demo" / "report.md").read_text()
+    report = (tmp_path / "demo" / "report.md").read_text()
+    assert "| ipopt (drag-aware) + se3 |" in report and "| pgd verified on the model only + se3 |" in report
+    assert "uncertainty set `crazyflie`" in report and "verification (the default" in out
 
 
 def test_api_and_cli_fly_with_the_same_default_motor_noise(tmp_path):

@@ -20,7 +20,15 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
     summary = reproduce(tmp_path, size=TINY, progress=False)
     assert set(summary["experiments"]) == set(EXPERIMENTS) == {"fig1a", "fig1b", "fig2a", "fig2b", "tables",
-                                                               "controller_vs_planner"}
+                                                               "controller_vs_planner", "model_mismatch"}
+    with open(tmp_path / "model_mismatch" / "rows.csv") as fh:
+        mismatch = list(csv.DictReader(fh))
+    from dragaware.experiments.model_mismatch import CONDITIONS, METHODS
+
+    assert len(mismatch) == len(CONDITIONS) * (len(METHODS) - 2)  # one distribution; the baselines have no row
+    default = [r for r in mismatch if r["method"] == METHODS[1][0]]
+    assert all(float(r["worst_ratio"]) <= 1.0 for r in default if "wind" not in r["condition"])  # verified on the corners
+    assert (tmp_path / "model_mismatch" / "mismatch.png").stat().st_size > 0
     with open(tmp_path / "controller_vs_planner" / "rows.csv") as fh:
         head_to_head = list(csv.DictReader(fh))
     assert len(head_to_head) == 2 * 2 * 9  # vehicles x distributions x methods

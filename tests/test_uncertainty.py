@@ -9,7 +9,7 @@ from dragaware.experiments.paper_setup import evaluation_sets
 from dragaware.learned.sampling import SamplerConfig
 from dragaware.sim.closed_loop import ClosedLoop
 from dragaware.sim.rollout import SUMMARY_ONLY, rollout
-from dragaware.uncertainty import CRAZYFLIE, CRAZYFLIE_WIND, NOMINAL, Perturbation, UncertaintySet, get_uncertainty
+from dragaware.uncertainty import CRAZYFLIE, CRAZYFLIE_JOINT, CRAZYFLIE_WIND, NOMINAL, Perturbation, UncertaintySet, get_uncertainty
 from dragaware.vehicle import CRAZYFLIE_PAPER as V
 
 
@@ -48,9 +48,16 @@ def test_bad_perturbations_are_refused(bad):
 
 def test_uncertainty_sets_name_their_corners_and_draw_reproducibly():
     assert NOMINAL.is_nominal and NOMINAL.ensemble() == ()
-    assert len(CRAZYFLIE.ensemble()) == 10 and len(CRAZYFLIE_WIND.ensemble()) == 14
-    assert {p.label() for p in CRAZYFLIE.ensemble()} >= {"drag x0.5", "drag x2", "mass x1.1", "thrust coefficient x0.95"}
-    assert all(np.hypot(*p.wind_m_s[:2]) == pytest.approx(3.0) for p in CRAZYFLIE_WIND.ensemble()[10:])
+    assert len(CRAZYFLIE.ensemble()) == 10 and len(CRAZYFLIE_JOINT.ensemble()) == 18 and len(CRAZYFLIE_WIND.ensemble()) == 26
+    assert {p.label() for p in CRAZYFLIE.ensemble()} == {
+        "drag x0.5", "drag x2", "mass x0.9", "mass x1.1", "inertia x0.8", "inertia x1.2", "motor time constant x0.5",
+        "motor time constant x3", "thrust coefficient x0.95", "thrust coefficient x1.05"}
+    assert set(CRAZYFLIE.ensemble()) < set(CRAZYFLIE_JOINT.ensemble())
+    assert {p.label() for p in CRAZYFLIE_JOINT.ensemble()} >= {"drag x0.5, mass x0.9, thrust coefficient x1.05",
+                                                                "inertia x1.2, motor time constant x3"}
+    winds = sorted(round(float(np.hypot(*p.wind_m_s[:2])), 9) for p in CRAZYFLIE_WIND.ensemble()[10:])
+    assert winds == [1.5] * 8 + [3.0] * 8
+    assert len(set(CRAZYFLIE_WIND.ensemble())) == 26 and not any(p.is_nominal for p in CRAZYFLIE_WIND.ensemble())
     draws = [CRAZYFLIE_WIND.draw(7, i) for i in range(200)]
     assert draws[3] == CRAZYFLIE_WIND.draw(7, 3) and draws[3] != CRAZYFLIE_WIND.draw(8, 3)
     for name in ("drag", "mass", "inertia", "motor_time_constant", "thrust_coefficient"):

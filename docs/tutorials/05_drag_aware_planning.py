@@ -86,6 +86,31 @@ for planner in ("pgd", "ipopt"):
 checked = plans["ipopt"]
 
 # %% [markdown]
+# **What the guarantee covers, and what it does not.** Verification flies the plans in the
+# project's simulator, so "never worse than min-snap" holds there, noiselessly, and for the vehicles
+# it is judged on. By default (``uncertainty="crazyflie"``) those are the model and ten *corners* of
+# an uncertainty set, each factor at each end of its range: drag x0.5 and x2, mass +-10%, inertia
+# +-20%, motor lag x0.5 and x3, thrust coefficient +-5%. The plan must track no worse than min-snap
+# on every corner, or the nearest plan between it and min-snap that does is returned (a blend
+# c0 + alpha (c - c0), recorded as ``alpha``), or min-snap. On 500 unseen sets per condition and
+# distribution this held on every single-parameter vehicle of that range to within a few percent
+# in the worst set, at almost no cost on the model (the results page). It does **not** cover wind:
+# a constant 3 m/s wind makes about one plan in ten track worse than min-snap; ``crazyflie-wind``
+# adds wind corners, at a real cost on the model. Nor is any simulator run evidence about a real
+# vehicle. ``uncertainty="nominal"`` verifies on the model alone.
+
+# %%
+minsnap, robust = plans["minsnap"], plans["pgd"]
+model_only = da.plan(kf.points, kf.yaw, planner="pgd", uncertainty="nominal")
+print("verified on:", robust.status["verify"]["uncertainty"])
+for vehicle in (da.Perturbation(), da.Perturbation(drag=2.0), da.Perturbation(mass=1.1, thrust_coefficient=0.95),
+                da.Perturbation(wind_m_s=(3.0, 0.0, 0.0))):
+    error = {name: da.simulate(p, motor_noise=0, perturbation=vehicle).position_error
+             for name, p in (("min-snap", minsnap), ("verified on the corners", robust), ("on the model only", model_only))}
+    base = error.pop("min-snap")
+    print(f"{vehicle.label():40s} " + ", ".join(f"{k} {v / base:.3f}" for k, v in error.items()) + " of min-snap's error")
+
+# %% [markdown]
 # **Export.** Every plan writes the public JSON and the Crazyflie's polynomial CSV (``dragaware plan
 # ... --crazyflie-csv plan.csv`` on the command line): one row per segment, its duration and 8
 # ascending-power coefficients each for x, y, z and yaw, which the Crazyflie's high-level commander

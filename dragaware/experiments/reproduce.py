@@ -11,7 +11,9 @@ flights and 100 epochs) into DIR/models and use them instead of the bundled ones
 :class:`.paper_setup.Profile`: its test sets, bounded min-snap, the paper-code models, accelerated
 PGD at w = 1); its tables leave the OCPs out (they are ours, the same in both profiles), and it
 leaves out the head-to-head of changed controllers and planners
-(:mod:`.controller_vs_planner`, ours too: full 200 sets per distribution, quick 10, tiny 1).
+(:mod:`.controller_vs_planner`, ours too: full 200 sets per distribution, quick 10, tiny 1) and the
+plans flown on vehicles that differ from the model (:mod:`.model_mismatch`: full 500 sets per
+distribution, quick 10, tiny 1).
 Writes every figure as PNG and PDF, every table as markdown and CSV, and summary.json.
 """
 
@@ -23,12 +25,12 @@ from pathlib import Path
 from ..cluster import scheduler_client
 from ..errors import InputError
 from ..io import read_json, write_json
-from . import controller_vs_planner, fig1a, fig1b, fig2a, fig2b, tables
+from . import controller_vs_planner, fig1a, fig1b, fig2a, fig2b, model_mismatch, tables
 from .paper_setup import FULL, PROFILES, QUICK, RHO_BARS, TEXT, Profile, RunSize
 
 EXPERIMENTS = {"fig1a": fig1a.run, "fig1b": fig1b.run, "fig2a": fig2a.run, "fig2b": fig2b.run, "tables": tables.run,
-               "controller_vs_planner": controller_vs_planner.reproduce_run}
-OURS_ONLY = ("controller_vs_planner",)  # beyond the paper: left out of the code profile, like the OCPs
+               "controller_vs_planner": controller_vs_planner.reproduce_run, "model_mismatch": model_mismatch.reproduce_run}
+OURS_ONLY = ("controller_vs_planner", "model_mismatch")  # beyond the paper: left out of the code profile, like the OCPs
 RETRAIN = {"full": (200_000, 1000), "quick": (4_000, 100), "tiny": (200, 2)}  # (flights, epochs)
 
 
@@ -60,6 +62,8 @@ def _headline(name: str, res: dict) -> str:
                 + ", ".join(f"{v['paper_code_metric']['median_ratio']:.3f}" for v in res["per_rho_bar"].values()))
     if name == "controller_vs_planner":
         return controller_vs_planner.headline(res["rows"])
+    if name == "model_mismatch":
+        return model_mismatch.headline(res["rows"])
     rows = res["rows"]
     return "median ratio to min-snap: " + ", ".join(f"{r['method']} {r['median_ratio_to_minsnap']:.3f}" for r in rows)
 

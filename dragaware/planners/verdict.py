@@ -104,13 +104,14 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     C = np.where((kept >= 0)[:, None], candidates[np.maximum(kept, 0), np.arange(B)], problem.c0)
     robust = None
     if ensemble:
-        C, kept, robust = ensemble_choice(problem, candidates, C, kept, J, err, loop, ensemble, rho_bar, weight)
+        C, kept, robust = ensemble_choice(problem, C, kept, J, err, loop, ensemble, rho_bar, weight)
     noisy = np.full((2, B), np.nan)
     rejected = np.zeros(B, bool)
     streams = np.zeros(B, int)
     std = float(loop.vehicle.motor_noise_std)
     judged = np.flatnonzero(kept >= 0)
     if noise_streams > 0 and std > 0 and judged.size:
+        # whether the candidate saturates a rotor on the model (a blend kept in its place is judged as it)
         saturates = flights.saturated_fraction.reshape(K + 1, B)[np.maximum(kept, 0), np.arange(B)] > 0
         first = np.where(saturates[judged], max(noise_streams, noise_streams_at_limits), noise_streams)
         check = _sequential_noise_check(problem.take(judged), C[judged], loop, std, first, max(noise_streams_max, first.max()))
@@ -121,11 +122,12 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
             "noise_streams": streams, "true_objective": J, "true_cost": cost, "position_error": err, "ensemble": robust}
 
 
-def ensemble_choice(problem: PlanningProblem, candidates: np.ndarray, C: np.ndarray, kept: np.ndarray, J: np.ndarray,
-                    err: np.ndarray, loop, ensemble, rho_bar: float, weight: float):
+def ensemble_choice(problem: PlanningProblem, C: np.ndarray, kept: np.ndarray, J: np.ndarray, err: np.ndarray, loop,
+                    ensemble, rho_bar: float, weight: float):
     """The nominal choice judged on the vehicles of an uncertainty set (module doc): (C, kept, record).
 
-    ``ensemble``: closed loops, each the loop's controller flying another vehicle or in wind
+    ``C`` (B, n_c) the plans chosen on the model, ``kept`` (B,) -1 where that is min-snap, ``J`` and
+    ``err`` (., B) whose last rows are min-snap's true objective and position error. ``ensemble``: closed loops, each the loop's controller flying another vehicle or in wind
     (:meth:`dragaware.uncertainty.Perturbation.loop`). Where set i kept candidate ``kept[i]`` on the
     nominal vehicle, the plans ``c0 + alpha (c - c0)`` for ``alpha`` in :data:`BLENDS` (1: the
     candidate itself; nearer min-snap as alpha falls) are tried in that order, and the first is kept
@@ -236,8 +238,8 @@ def robust_exact_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[d
     kept = np.array([-1 if s["fallback"] else 0 for s in statuses])
     J = np.array([[s["objective"] for s in statuses], [s["minsnap_objective"] for s in statuses]])
     err = np.stack([np.full(problem.B, np.nan), fly_noiseless(problem.c0, problem.durations, loop, rho_bar).position_error])
-    C, kept, robust = ensemble_choice(problem, C[None], C.copy(), kept, J, err, loop, uncertainty_loops(loop, uncertainty),
-                                      rho_bar, weight)
+    C, kept, robust = ensemble_choice(problem, C.copy(), kept, J, err, loop, uncertainty_loops(loop, uncertainty), rho_bar,
+                                      weight)
     out = []
     for i, status in enumerate(statuses):
         status = PlanStatus(status)

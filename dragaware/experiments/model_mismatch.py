@@ -1,0 +1,381 @@
+"""The vehicle as it really is: plans made on the model, flown on vehicles that differ from it.
+
+Every plan is made on the nominal Crazyflie, then flown, noiselessly, on each **condition**: the
+model itself; one parameter off (parasitic and rotor drag x0.5 to x2, mass +-10%, inertia +-20%,
+motor time constant x0.5 to x3, thrust coefficient +-5%); a constant horizontal wind of 1.5 or 3 m/s
+(towards one of 16 directions, by the set's index); and random combinations drawn from the uncertainty sets
+``crazyflie`` and ``crazyflie-wind`` (64 draws of each, set i flying draw i mod 64). Every controller keeps believing the nominal
+vehicle (:meth:`dragaware.uncertainty.Perturbation.loop`).
+
+Methods (the plan, then the controller that flies it):
+
+* min-snap + SE(3): what every SE(3) row divides by, per set and condition;
+* the learned planner (PGD, the bundled model) as ``da.plan`` gives it (verified on the corners of
+  the default uncertainty set), verified on the model alone, on ``crazyflie-joint``, on
+  ``crazyflie-wind``, and unverified;
+* the paper's recipe: accelerated PGD at w = 1 with the paper-recipe model, unverified (the paper's
+  planner);
+* the exact planner as ``da.plan`` gives it, and judged on the model alone;
+* min-snap + SE(3)-drag (what the SE(3)-drag rows divide by) and the exact planner for the SE(3)-drag
+  loop + SE(3)-drag.
+
+Per (distribution, condition, method): median, 90th percentile and worst ratio of the position
+error to the baseline's on the same vehicle, the fraction of sets made worse (ratio > 1) and more than
+5% worse, crashes; and each method's median plan time (the worker's process, one core each). Writes
+table.md, rows.csv, results.json, mismatch.png and one file per set in sets/ (``resume`` keeps them).
+
+    .venv/bin/python experiments/model_mismatch.py [--n 500] [--seed 4200] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+DISTRIBUTIONS = {"paper 2 m/s": {}, "shifted 2 m/s": {"steps": "sphere", "spacing_m": (1.0, 3.0)}}
+V_AVG = 2.0
+SINGLE = (  # (condition, Perturbation keywords)
+    ("drag x0.5", {"drag": 0.5}), ("drag x1.5", {"drag": 1.5}), ("drag x2", {"drag": 2.0}),
+    ("mass x0.9", {"mass": 0.9}), ("mass x1.1", {"mass": 1.1}),
+    ("inertia x0.8", {"inertia": 0.8}), ("inertia x1.2", {"inertia": 1.2}),
+    ("motor lag x0.5", {"motor_time_constant": 0.5}), ("motor lag x2", {"motor_time_constant": 2.0}),
+    ("motor lag x3", {"motor_time_constant": 3.0}),
+    ("thrust coefficient x0.95", {"thrust_coefficient": 0.95}), ("thrust coefficient x1.05", {"thrust_coefficient": 1.05}),
+)
+WINDS = (("wind 1.5 m/s", 1.5), ("wind 3 m/s", 3.0))
+RANDOM = (("random in crazyflie", "crazyflie"), ("random in crazyflie-wind", "crazyflie-wind"))
+WIND_DIRECTIONS = 16  # set i's wind blows towards 2 pi (i mod 16) / 16 rad (each direction compiled once)
+RANDOM_POOL = 64  # random vehicles drawn per set; set i flies draw i mod 64 (each vehicle is compiled once)
+CONDITIONS = ("nominal", *(c for c, _ in SINGLE), *(c for c, _ in WINDS), *(c for c, _ in RANDOM))
+PLANS = {  # name: da.plan keywords
+    "minsnap": {},
+    "learned": {"planner": "pgd"},
+    "learned, model only": {"planner": "pgd", "uncertainty": "nominal"},
+    "learned, joint corners": {"planner": "pgd", "uncertainty": "crazyflie-joint"},
+    "learned, wind too": {"planner": "pgd", "uncertainty": "crazyflie-wind"},
+    "learned, unverified": {"planner": "pgd", "verify": False},
+    "paper recipe": {"planner": "accelerated-pgd", "model": "paper:0", "verify": False},
+    "exact": {"planner": "exact"},
+    "exact, model only": {"planner": "exact", "uncertainty": "nominal"},
+    "exact for SE(3)-drag": {"planner": "exact", "controller": "se3-drag"},
+}
+METHODS = (  # (row name, plan, controller, baseline row)
+    ("min-snap + SE(3)", "minsnap", "se3", None),
+    ("learned + SE(3) (default: verified on crazyflie)", "learned", "se3", "min-snap + SE(3)"),
+    ("learned + SE(3), verified on the model only", "learned, model only", "se3", "min-snap + SE(3)"),
+    ("learned + SE(3), verified on crazyflie-joint", "learned, joint corners", "se3", "min-snap + SE(3)"),
+    ("learned + SE(3), verified on crazyflie-wind", "learned, wind too", "se3", "min-snap + SE(3)"),
+    ("learned + SE(3), unverified", "learned, unverified", "se3", "min-snap + SE(3)"),
+    ("paper recipe (accelerated PGD, w = 1) + SE(3)", "paper recipe", "se3", "min-snap + SE(3)"),
+    ("exact + SE(3) (default: judged on crazyflie)", "exact", "se3", "min-snap + SE(3)"),
+    ("exact + SE(3), judged on the model only", "exact, model only", "se3", "min-snap + SE(3)"),
+    ("min-snap + SE(3)-drag", "minsnap", "se3-drag", None),
+    ("exact for SE(3)-drag + SE(3)-drag", "exact for SE(3)-drag", "se3-drag", "min-snap + SE(3)-drag"),
+)
+
+
+def conditions(seed: int, index: int) -> dict:
+    """Every condition's Perturbation for set ``index`` (module doc): the wind's direction from the
+    index, the random combinations drawn from (seed, index mod RANDOM_POOL), the same in any run."""
+    from dragaware.uncertainty import Perturbation, get_uncertainty
+
+    angle = 2 * np.pi * (index % WIND_DIRECTIONS) / WIND_DIRECTIONS
+    out = {"nominal": Perturbation(), **{c: Perturbation(**kw) for c, kw in SINGLE}}
+    out.update({c: Perturbation(wind_m_s=(s * np.cos(angle), s * np.sin(angle), 0.0)) for c, s in WINDS})
+    out.update({c: get_uncertainty(name).draw(seed, index % RANDOM_POOL) for c, name in RANDOM})
+    return out
+
+
+def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dict:
+    """Every method of one set on every condition: a pure function of its arguments (``model``: the
+    learned planner's model folder, None for the bundled default)."""
+    import dragaware as da
+    from dragaware.errors import InputError
+    from dragaware.sim.closed_loop import ClosedLoop
+    from dragaware.sim.rollout import SUMMARY_ONLY, rollout
+
+    points, yaw = np.asarray(points, float), np.asarray(yaw, float)
+    plans, seconds, failed = {}, {}, {}
+    for name, kw in PLANS.items():
+        if model is not None and kw.get("planner") == "pgd":
+            kw = {**kw, "model": model}
+        t0 = time.perf_counter()
+        try:
+            plans[name], failed[name] = da.plan(points, yaw, v_avg=V_AVG, **kw), None
+        except InputError as exc:  # recorded, and min-snap flown in its place
+            plans[name], failed[name] = da.plan(points, yaw, v_avg=V_AVG), str(exc)
+        seconds[name] = time.perf_counter() - t0
+    flights = {}
+    for cname, perturbation in conditions(seed, index).items():
+        for ctrl in ("se3", "se3-drag"):
+            rows = [m for m in METHODS if m[2] == ctrl]
+            loop = perturbation.loop(ClosedLoop(controller=da.SE3() if ctrl == "se3" else da.SE3Drag()))
+            C = np.stack([plans[m[1]].coefficients for m in rows])
+            d = np.stack([plans[m[1]].durations for m in rows])
+            b = rollout(C, d, loop, None, (0.0,), SUMMARY_ONLY)
+            for j, m in enumerate(rows):
+                flights[f"{cname}/{m[0]}"] = {"position_error": float(b.position_error[j]), "crashed": bool(b.crashed[j])}
+    return {"plans": {k: {"seconds": seconds[k], "failed": failed[k], "status": _brief(plans[k].status)} for k in plans},
+            "conditions": {c: p.to_dict() for c, p in conditions(seed, index).items()}, "flights": flights}
+
+
+def _brief(status: dict) -> dict:
+    """What a set file keeps of a plan's status: fallback and the uncertainty verdict."""
+    verify = status.get("verify") or {}
+    return {"fallback": bool(status.get("fallback")), "uncertainty": verify.get("uncertainty")}
+
+
+def summarise(results: list[dict], dist: str) -> list[dict]:
+    """The table's rows of one distribution (module doc)."""
+    rows = []
+    for cname in CONDITIONS:
+        for name, plan_key, _, base_name in METHODS:
+            if base_name is None:
+                continue
+            err = np.array([r["flights"][f"{cname}/{name}"]["position_error"] for r in results])
+            base = np.array([r["flights"][f"{cname}/{base_name}"]["position_error"] for r in results])
+            ratio = err / base
+            rows.append({"distribution": dist, "condition": cname, "method": name, "median_ratio": float(np.median(ratio)),
+                         "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
+                         "worse_fraction": float(np.mean(ratio > 1.0)), "worse_5pct_fraction": float(np.mean(ratio > 1.05)),
+                         "crashes": int(sum(r["flights"][f"{cname}/{name}"]["crashed"] for r in results)),
+                         "baseline_crashes": int(sum(r["flights"][f"{cname}/{base_name}"]["crashed"] for r in results)),
+                         "plan_median_s": float(np.median([r["plans"][plan_key]["seconds"] for r in results])),
+                         "plan_failures": int(sum(r["plans"][plan_key]["failed"] is not None for r in results))})
+    return rows
+
+
+def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/model_mismatch", resume: bool = False,
+        progress: bool = True, distributions=None, model: str | None = None) -> dict:
+    """The experiment (module doc); ``distributions``: names of DISTRIBUTIONS (default both); ``model``:
+    the learned planner's model folder (default the bundled one)."""
+    from tqdm.auto import tqdm
+
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.experiments.runner import SetFiles, each_set
+    from dragaware.experiments.toolkit import write_tables
+    from dragaware.io import write_json
+    from dragaware.learned.sampling import SamplerConfig
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    dists = list(distributions or DISTRIBUTIONS)
+    jobs = []
+    for k, dist in enumerate(dists):
+        pts, yaw, _ = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
+        jobs += [(pts[i].tolist(), yaw[i].tolist(), i, seed + 100 + k, model) for i in range(n)]
+    files = SetFiles(out / "sets", {"n": n, "seed": seed, "distributions": dists, "model": model}, "model-mismatch set")
+    done = files.start(len(jobs), resume)
+    todo = [i for i in range(len(jobs)) if i not in done]
+    t0 = time.perf_counter()
+    with tqdm(total=len(jobs), initial=len(done), desc="model mismatch", unit="set", disable=not progress) as bar:
+        with each_set(set_job, [jobs[i] for i in todo], todo, workers=workers) as work:
+            for i, result in work:
+                files.save(i, result)
+                done[i] = result
+                bar.update()
+    rows = []
+    for k, dist in enumerate(dists):
+        rows += summarise([done[k * n + i] for i in range(n)], dist)
+    table = write_tables(rows, out / "table.md", out / "rows.csv")
+    (out / "summary.md").write_text("\n\n".join(compact_table(rows, dist) for dist in dists) + "\n")
+    from dragaware.uncertainty import UNCERTAINTY_SETS
+
+    summary = {"n": n, "seed": seed, "workers": workers, "v_avg": V_AVG, "noise": "none",
+               "distributions": {d: DISTRIBUTIONS[d] for d in dists}, "conditions": list(CONDITIONS),
+               "uncertainty_sets": {k: u.to_dict() for k, u in UNCERTAINTY_SETS.items()},
+               "seconds": round(time.perf_counter() - t0, 1), "rows": rows}
+    write_json(out / "results.json", summary)
+    figure(rows, dists, out / "mismatch.png")
+    return {"rows": rows, "table": table, "summary": summary}
+
+
+COMPACT = (("learned (default)", METHODS[1][0]), ("learned, model only", METHODS[2][0]), ("learned, joint", METHODS[3][0]),
+           ("learned, wind too", METHODS[4][0]), ("learned, unverified", METHODS[5][0]), ("paper recipe", METHODS[6][0]),
+           ("exact (default)", METHODS[7][0]), ("exact, model only", METHODS[8][0]), ("exact for SE(3)-drag", METHODS[10][0]))
+
+
+def compact_table(rows: list[dict], dist: str) -> str:
+    """One distribution as a markdown table: a row per condition, per method its median ratio / worst
+    ratio / percentage of sets worse than min-snap."""
+    head = f"| {dist}: median / worst / % worse | " + " | ".join(short for short, _ in COMPACT) + " |"
+    lines = [head, "|" + " --- |" * (len(COMPACT) + 1)]
+    for c in CONDITIONS:
+        cells = []
+        for _, name in COMPACT:
+            r = next(q for q in rows if q["distribution"] == dist and q["condition"] == c and q["method"] == name)
+            cells.append(f"{r['median_ratio']:.3f} / {r['worst_ratio']:.3g} / {100 * r['worse_fraction']:.1f}")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+FIGURE_METHODS = (  # the unverified plans and the paper's recipe are in the table (the paper's makes 20-30% of sets worse)
+    "learned + SE(3) (default: verified on crazyflie)", "learned + SE(3), verified on the model only",
+    "learned + SE(3), verified on crazyflie-joint", "learned + SE(3), verified on crazyflie-wind",
+    "exact + SE(3) (default: judged on crazyflie)", "exact + SE(3), judged on the model only",
+)
+FIGURE_COLOURS = ("tab:blue", "tab:orange", "tab:olive", "tab:green", "tab:purple", "tab:pink")
+
+
+def figure(rows: list[dict], dists: list[str], path: Path) -> None:
+    """Per condition (first distribution): (a) each method's median ratio to min-snap (bar) and its
+    worst set (triangle); (b) the percentage of sets it makes worse than min-snap."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dragaware.io import save_figure
+
+    dist = dists[0]
+    fig, axes = plt.subplots(2, 1, figsize=(10, 11.5), sharex=True)
+    width = 0.8 / len(FIGURE_METHODS)
+    x = np.arange(len(CONDITIONS))
+    for j, (name, colour) in enumerate(zip(FIGURE_METHODS, FIGURE_COLOURS)):
+        r = [next(q for q in rows if q["distribution"] == dist and q["condition"] == c and q["method"] == name) for c in CONDITIONS]
+        xs = x + (j - (len(FIGURE_METHODS) - 1) / 2) * width
+        axes[0].bar(xs, [q["median_ratio"] for q in r], width, color=colour, label=name)
+        axes[0].scatter(xs, np.minimum([q["worst_ratio"] for q in r], 2.9), marker="^", s=28, color=colour, edgecolor="black",
+                        linewidth=0.5, zorder=3)
+        axes[1].bar(xs, [100 * q["worse_fraction"] for q in r], width, color=colour)
+    axes[0].axhline(1.0, color="black", lw=1.0)
+    axes[0].text(-0.45, 1.03, "min-snap", ha="left", va="bottom", fontsize=11)
+    axes[0].set_yscale("log")
+    axes[0].set_ylim(0.3, 3.0)
+    axes[0].set_yticks([0.3, 0.5, 0.7, 1, 1.5, 2, 3], ["0.3", "0.5", "0.7", "1", "1.5", "2", "3+"])
+    axes[0].minorticks_off()
+    axes[0].set_ylabel("position error / min-snap's\n(bar: median; triangle: the worst set)", fontsize=12)
+    axes[0].set_title(f"(a) plans made on the model, flown on another vehicle ({dist}, no noise)", fontsize=13)
+    axes[0].legend(fontsize=11, loc="lower center", bbox_to_anchor=(0.5, 1.08), ncol=2, frameon=False)
+    axes[1].axhline(1.0, color="black", lw=1.0, ls="--")
+    axes[1].text(-0.45, 1.3, "1%", ha="left", va="bottom", fontsize=11)
+    axes[1].set_ylabel("sets made worse than min-snap, %", fontsize=12)
+    axes[1].set_title("(b) how often the plan tracks worse than min-snap on that vehicle", fontsize=13)
+    axes[1].set_xticks(x, CONDITIONS, rotation=60, ha="right", fontsize=11)
+    for ax in axes:
+        ax.tick_params(axis="y", labelsize=11)
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=100)
+    plt.close(fig)
+
+
+ROTORPY_CONDITIONS = ("nominal", "drag x2", "mass x1.1", "thrust coefficient x0.95", "wind 3 m/s", "random in crazyflie")
+ROTORPY_PLANS = ("minsnap", "learned", "learned, model only", "exact")
+
+
+def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mismatch") -> dict:
+    """The first ``n`` sets of the first distribution, planned as in the experiment and flown noiselessly
+    in RotorPy 3.0.0 (its own integrator and vehicle, the wind in its state; the paper's SE(3) law
+    written in the oracle, believing the nominal vehicle) on a few conditions, beside our simulator:
+    each plan's median and worst ratio to min-snap and the fraction worse in each, and the largest
+    relative difference of a flight's position error between them. Writes rotorpy_check.json."""
+    import dragaware as da
+    from dragaware import spline
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.io import write_json
+    from dragaware.learned.sampling import SamplerConfig
+    from dragaware.rotorpy_oracle import PaperSE3, fly_rotorpy, rotorpy_params
+    from dragaware.sim.closed_loop import ClosedLoop
+    from dragaware.sim.rollout import SUMMARY_ONLY, rollout
+    from dragaware.vehicle import CRAZYFLIE_PAPER
+
+    dist = next(iter(DISTRIBUTIONS))
+    pts, yaw, _ = evaluation_sets(n, seed, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
+    err = {}
+    for i in range(n):
+        plans = {k: da.plan(pts[i], yaw[i], v_avg=V_AVG, **PLANS[k]) for k in ROTORPY_PLANS}
+        perturbations = conditions(seed + 100, i)
+        for cname in ROTORPY_CONDITIONS:
+            p = perturbations[cname]
+            loop = p.loop(ClosedLoop())
+            for k, plan in plans.items():
+                C, knots = plan.coefficients, spline.knot_times(plan.durations)
+                ours = rollout(C, plan.durations, loop, None, (0.0,), SUMMARY_ONLY)
+                x0 = loop.start_state(C[None])[0]
+                X, _ = fly_rotorpy(p.vehicle(CRAZYFLIE_PAPER), C, knots, int(ours.n_total[0]), x0=x0,
+                                   controller=PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)), wind=p.wind_m_s)
+                t = np.minimum(np.arange(len(X)) * loop.dt, knots[-1])
+                theirs = float(np.sum((X[:, 0:3] - spline.evaluate(C, knots, t)[:, 0:3]) ** 2))
+                err.setdefault((cname, k), []).append((float(ours.position_error[0]), theirs))
+    rows = []
+    for cname in ROTORPY_CONDITIONS:
+        base = np.array(err[(cname, "minsnap")])
+        for k in ROTORPY_PLANS[1:]:
+            e = np.array(err[(cname, k)])
+            ro, rr = e[:, 0] / base[:, 0], e[:, 1] / base[:, 1]
+            rows.append({"condition": cname, "plan": k, "median_ratio_ours": float(np.median(ro)),
+                         "median_ratio_rotorpy": float(np.median(rr)), "worst_ratio_ours": float(ro.max()),
+                         "worst_ratio_rotorpy": float(rr.max()), "worse_fraction_rotorpy": float(np.mean(rr > 1.0)),
+                         "max_relative_difference": float(np.max(np.abs(e[:, 0] - e[:, 1]) / e[:, 1]))})
+    result = {"sets": n, "seed": seed, "distribution": dist, "noise": "none", "rows": rows}
+    write_json(Path(out) / "rotorpy_check.json", result)
+    return result
+
+
+REPRODUCE_SIZES = {"full": (500, None), "quick": (10, None), "tiny": (1, ("paper 2 m/s",))}
+
+
+def reproduce_run(out="out/reproduce", size=None, models: dict | None = None, workers: int = 2, progress: bool = True) -> dict:
+    """The experiment as ``dragaware reproduce`` runs it, into OUT/model_mismatch/: full 500 sets per
+    distribution, quick 10, tiny 1 set of the paper's distribution."""
+    from .paper_setup import FULL
+
+    size = size or FULL
+    n, dists = REPRODUCE_SIZES[size.name]
+    model = None if not models else str(models[0.0])
+    res = run(n, workers=workers, out=Path(out) / "model_mismatch", progress=progress, distributions=dists, model=model)
+    res["files"] = [f"model_mismatch/{f}" for f in ("table.md", "rows.csv", "results.json", "mismatch.png")]
+    return res
+
+
+def headline(rows: list[dict]) -> str:
+    """One line: the default learned planner's worst ratio and worse fraction over the conditions."""
+    mine = [r for r in rows if r["method"] == METHODS[1][0]]
+    worst = max(mine, key=lambda r: r["worst_ratio"])
+    return (f"default learned plan on {len(CONDITIONS)} vehicles: median ratio {min(r['median_ratio'] for r in mine):.3g}-"
+            f"{max(r['median_ratio'] for r in mine):.3g}, worst {worst['worst_ratio']:.3g} ({worst['condition']}), "
+            f"at most {max(r['worse_fraction'] for r in mine):.1%} of sets worse")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=500, help="sets per distribution")
+    ap.add_argument("--seed", type=int, default=4200)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="out/experiments/model_mismatch")
+    ap.add_argument("--resume", action="store_true", help="keep the sets an interrupted run into --out finished")
+    ap.add_argument("--calibration", action="store_true",
+                    help="only the calibration check (dragaware.experiments.calibration_check) into --out")
+    ap.add_argument("--calibration-n", type=int, default=100, help="unseen sets the calibrated vehicles are planned on")
+    ap.add_argument("--rotorpy", type=int, default=0, metavar="N",
+                    help="only fly the first N sets of the first distribution in RotorPy beside our simulator")
+    ap.add_argument("--calibration-rotorpy", action="store_true",
+                    help="only the calibration on RotorPy flights, into OUT/calibration_rotorpy.json")
+    args = ap.parse_args()
+    if args.calibration_rotorpy:
+        from dragaware.experiments.calibration_check import rotorpy_fit
+        from dragaware.io import write_json
+
+        result = rotorpy_fit()
+        write_json(Path(args.out) / "calibration_rotorpy.json", result)
+        print(", ".join(f"{q} {e:+.3g}" for q, e in result["relative_error"].items()))
+        return
+    if args.rotorpy:
+        from dragaware.experiments.toolkit import markdown_table
+
+        print(markdown_table(rotorpy_check(args.rotorpy, args.seed, args.out)["rows"]))
+        return
+    if args.calibration:
+        from dragaware.experiments import calibration_check
+
+        print(calibration_check.run(args.calibration_n, workers=args.workers, out=args.out)["table"])
+        return
+    print(run(args.n, args.seed, args.workers, args.out, args.resume)["table"])
+
+
+if __name__ == "__main__":
+    main()
