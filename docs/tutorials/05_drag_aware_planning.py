@@ -102,13 +102,15 @@ checked = plans["ipopt"]
 # %%
 minsnap, robust = plans["minsnap"], plans["pgd"]
 model_only = da.plan(kf.points, kf.yaw, planner="pgd", uncertainty="nominal")
-print("verified on:", robust.status["verify"]["uncertainty"])
+u = robust.status["verify"]["uncertainty"]
+worst = "-" if u["worst_ratio"] is None else f"{u['worst_ratio']:.3f}"
+print(f"verified on {u['set']} ({u['vehicles']} corners): alpha {u['alpha']}, worst corner ratio {worst}")
+header = "error / min-snap's, flown on"
+print(f"{header:36s} {'verified on the corners':>27s} {'model only':>12s}")
 for vehicle in (da.Perturbation(), da.Perturbation(drag=2.0), da.Perturbation(mass=1.1, thrust_coefficient=0.95),
                 da.Perturbation(wind_m_s=(3.0, 0.0, 0.0))):
-    error = {name: da.simulate(p, motor_noise=0, perturbation=vehicle).position_error
-             for name, p in (("min-snap", minsnap), ("verified on the corners", robust), ("on the model only", model_only))}
-    base = error.pop("min-snap")
-    print(f"{vehicle.label():40s} " + ", ".join(f"{k} {v / base:.3f}" for k, v in error.items()) + " of min-snap's error")
+    error = [da.simulate(p, motor_noise=0, perturbation=vehicle).position_error for p in (minsnap, robust, model_only)]
+    print(f"{vehicle.label():36s} {error[1] / error[0]:27.3f} {error[2] / error[0]:12.3f}")
 
 # %% [markdown]
 # **Export.** Every plan writes the public JSON and the Crazyflie's polynomial CSV (``dragaware plan
