@@ -27,6 +27,7 @@ meets the noise) and the last sample of a crashed flight are left out.
 from __future__ import annotations
 
 import dataclasses
+import io
 import types
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,7 @@ import numpy as np
 
 from . import dynamics
 from .errors import InputError
+from .sim.backends import default_threads
 from .vehicle import CRAZYFLIE_PAPER, Vehicle
 
 FITTED = ("parasitic_drag_xy", "parasitic_drag_z", "k_d", "k_z", "mass_kg", "inertia", "tau_m_s")
@@ -65,16 +67,16 @@ def read_log(path) -> tuple[np.ndarray, np.ndarray, float]:
     """(states (K, 17), rotor commands (K, 4) rad/s, sample period s) of a LOG.csv."""
     path = Path(path)
     try:
-        with open(path, errors="replace") as fh:
-            header = fh.readline().strip().split(",")
+        text = path.read_text(errors="replace")
     except OSError as exc:
         raise InputError(f"cannot read flight log {str(path)!r}: {exc.strerror or exc}") from None
+    header = text.partition("\n")[0].strip().split(",")
     missing = [c for c in ("t", *STATE_COLUMNS, *COMMAND_COLUMNS) if c not in header]
     if missing:
         raise InputError(f"{path}: not a flight log with rotor commands (LOG.csv of dragaware simulate); "
                          f"missing {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}")
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except (OSError, ValueError) as exc:
         raise InputError(f"cannot read flight log {str(path)!r}: {exc}") from None
     if data.shape[1] != len(header):
@@ -148,7 +150,7 @@ def calibrate(logs, vehicle: Vehicle = CRAZYFLIE_PAPER, fit=FITTED, iterations: 
     X, U, Xn = (np.concatenate(a) for a in (X, U, Xn))
     if len(X) < 2 * len(fit):
         raise InputError(f"the logs hold {len(X)} usable steps, fewer than twice the {len(fit)} parameters fitted")
-    f = residual_function(vehicle, fit, dt, substeps, integrator, wind).map(len(X), "thread", 2)
+    f = residual_function(vehicle, fit, dt, substeps, integrator, wind).map(len(X), "thread", default_threads())
     theta = np.zeros(len(fit))
 
     def evaluate(th):

@@ -137,3 +137,15 @@ def fly_rotorpy(vehicle: Vehicle, coefficients, t_knots, n_samples: int, drag_co
             break
         state = quad.step(state, control, 0.01)
     return np.array(states), controls
+
+
+def rotorpy_position_error(vehicle: Vehicle, coefficients, t_knots, n_samples: int, x0, controller,
+                           wind=(0.0, 0.0, 0.0), dt: float = 0.01) -> float:
+    """Our position error metric (m^2: the sum over the samples of |p - p_ref|^2, the reference held
+    at its end after the last knot) of the spline flown in RotorPy by :func:`fly_rotorpy`."""
+    from dragaware import spline
+
+    X, _ = fly_rotorpy(vehicle, coefficients, t_knots, n_samples, x0=x0, controller=controller, wind=wind)
+    t = np.minimum(np.arange(len(X)) * dt, t_knots[-1])
+    return float(np.sum((X[:, 0:3] - spline.evaluate(coefficients, t_knots, t)[:, 0:3]) ** 2))
+

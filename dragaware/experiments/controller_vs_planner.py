@@ -197,10 +197,8 @@ def run(n: int = 200, seed: int = 3600, workers: int = 2, out="out/experiments/c
         progress: bool = True, retune_sets: int = 100, distributions=None, model: str | None = None) -> dict:
     """The experiment (module doc); ``distributions``: names of DISTRIBUTIONS (default all); ``model``:
     the learned planner's model folder (default the bundled one). Returns rows, table and summary."""
-    from tqdm.auto import tqdm
-
     from dragaware.experiments.paper_setup import evaluation_sets
-    from dragaware.experiments.runner import SetFiles, each_set
+    from dragaware.experiments.runner import SetFiles
     from dragaware.experiments.toolkit import write_tables
     from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
@@ -220,14 +218,7 @@ def run(n: int = 200, seed: int = 3600, workers: int = 2, out="out/experiments/c
             keys.append(len(keys))
     files = SetFiles(out / "sets", {"n": n, "seed": seed, "distributions": dists, "gains": gains, "model": model},
                      "controller-vs-planner set")
-    done = files.start(len(jobs), resume)
-    todo = [i for i in range(len(jobs)) if i not in done]
-    with tqdm(total=len(jobs), initial=len(done), desc="controller vs planner", unit="set", disable=not progress) as bar:
-        with each_set(set_job, [jobs[i] for i in todo], todo, workers=workers) as work:
-            for i, result in work:
-                files.save(i, result)
-                done[i] = result
-                bar.update()
+    done = files.complete(set_job, jobs, resume, workers, "controller vs planner", progress)
     rows = []
     for vname in vehicles():
         for k, dist in enumerate(dists):
@@ -315,7 +306,7 @@ def rotorpy_check(n: int = 10, seed: int = 3600, out="out/experiments/controller
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
-    from dragaware.rotorpy_oracle import PaperSE3, RotorPyNMPC, fly_rotorpy, rotorpy_params
+    from dragaware.rotorpy_oracle import PaperSE3, RotorPyNMPC, rotorpy_params, rotorpy_position_error
     from dragaware.sim.closed_loop import ClosedLoop
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
     from dragaware.vehicle import CRAZYFLIE_PAPER
@@ -336,9 +327,7 @@ def rotorpy_check(n: int = 10, seed: int = 3600, out="out/experiments/controller
                 x0 = loop.start_state(C)
                 ctrl = (PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)) if ctrl_key == "se3" else
                         RotorPyNMPC(loop.controller, vehicle, C, knots, x0))
-                X, _ = fly_rotorpy(vehicle, C, knots, int(ours.n_total[0]), x0=x0, controller=ctrl)
-                t = np.minimum(np.arange(len(X)) * loop.dt, knots[-1])
-                theirs = float(np.sum((X[:, 0:3] - spline.evaluate(C, knots, t)[:, 0:3]) ** 2))
+                theirs = rotorpy_position_error(vehicle, C, knots, int(ours.n_total[0]), x0, ctrl, dt=loop.dt)
                 err.setdefault((vname, name), []).append((float(ours.position_error[0]), theirs))
     rows = []
     for vname in vehicles():

@@ -108,8 +108,8 @@ def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dic
         except InputError as exc:  # recorded, and min-snap flown in its place
             plans[name], failed[name] = da.plan(points, yaw, v_avg=V_AVG), str(exc)
         seconds[name] = time.perf_counter() - t0
-    flights = {}
-    for cname, perturbation in conditions(seed, index).items():
+    flights, perturbations = {}, conditions(seed, index)
+    for cname, perturbation in perturbations.items():
         for ctrl in ("se3", "se3-drag"):
             rows = [m for m in METHODS if m[2] == ctrl]
             loop = perturbation.loop(ClosedLoop(controller=da.SE3() if ctrl == "se3" else da.SE3Drag()))
@@ -119,7 +119,7 @@ def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dic
             for j, m in enumerate(rows):
                 flights[f"{cname}/{m[0]}"] = {"position_error": float(b.position_error[j]), "crashed": bool(b.crashed[j])}
     return {"plans": {k: {"seconds": seconds[k], "failed": failed[k], "status": _brief(plans[k].status)} for k in plans},
-            "conditions": {c: p.to_dict() for c, p in conditions(seed, index).items()}, "flights": flights}
+            "conditions": {c: p.to_dict() for c, p in perturbations.items()}, "flights": flights}
 
 
 def _brief(status: dict) -> dict:
@@ -152,10 +152,8 @@ def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/m
         progress: bool = True, distributions=None, model: str | None = None) -> dict:
     """The experiment (module doc); ``distributions``: names of DISTRIBUTIONS (default both); ``model``:
     the learned planner's model folder (default the bundled one)."""
-    from tqdm.auto import tqdm
-
     from dragaware.experiments.paper_setup import evaluation_sets
-    from dragaware.experiments.runner import SetFiles, each_set
+    from dragaware.experiments.runner import SetFiles
     from dragaware.experiments.toolkit import write_tables
     from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
@@ -168,15 +166,8 @@ def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/m
         pts, yaw, _ = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
         jobs += [(pts[i].tolist(), yaw[i].tolist(), i, seed + 100 + k, model) for i in range(n)]
     files = SetFiles(out / "sets", {"n": n, "seed": seed, "distributions": dists, "model": model}, "model-mismatch set")
-    done = files.start(len(jobs), resume)
-    todo = [i for i in range(len(jobs)) if i not in done]
     t0 = time.perf_counter()
-    with tqdm(total=len(jobs), initial=len(done), desc="model mismatch", unit="set", disable=not progress) as bar:
-        with each_set(set_job, [jobs[i] for i in todo], todo, workers=workers) as work:
-            for i, result in work:
-                files.save(i, result)
-                done[i] = result
-                bar.update()
+    done = files.complete(set_job, jobs, resume, workers, "model mismatch", progress)
     rows = []
     for k, dist in enumerate(dists):
         rows += summarise([done[k * n + i] for i in range(n)], dist)
@@ -278,7 +269,7 @@ def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mism
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
-    from dragaware.rotorpy_oracle import PaperSE3, fly_rotorpy, rotorpy_params
+    from dragaware.rotorpy_oracle import PaperSE3, rotorpy_params, rotorpy_position_error
     from dragaware.sim.closed_loop import ClosedLoop
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
     from dragaware.vehicle import CRAZYFLIE_PAPER
@@ -295,11 +286,9 @@ def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mism
             for k, plan in plans.items():
                 C, knots = plan.coefficients, spline.knot_times(plan.durations)
                 ours = rollout(C, plan.durations, loop, None, (0.0,), SUMMARY_ONLY)
-                x0 = loop.start_state(C[None])[0]
-                X, _ = fly_rotorpy(p.vehicle(CRAZYFLIE_PAPER), C, knots, int(ours.n_total[0]), x0=x0,
-                                   controller=PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)), wind=p.wind_m_s)
-                t = np.minimum(np.arange(len(X)) * loop.dt, knots[-1])
-                theirs = float(np.sum((X[:, 0:3] - spline.evaluate(C, knots, t)[:, 0:3]) ** 2))
+                theirs = rotorpy_position_error(p.vehicle(CRAZYFLIE_PAPER), C, knots, int(ours.n_total[0]),
+                                                loop.start_state(C), PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)),
+                                                wind=p.wind_m_s, dt=loop.dt)
                 err.setdefault((cname, k), []).append((float(ours.position_error[0]), theirs))
     rows = []
     for cname in ROTORPY_CONDITIONS:

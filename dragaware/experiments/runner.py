@@ -86,6 +86,23 @@ class SetFiles:
             done[i] = result
         return done
 
+    def complete(self, fn, jobs: list[tuple], resume: bool, workers: int = 1, desc: str = "sets",
+                 progress: bool = True) -> dict:
+        """{set index: result} of every job: those a resumed run keeps (:meth:`start`), the rest
+        computed by :func:`each_set` as ``fn(*job)`` in ``workers`` processes, each saved as it
+        finishes, under a tqdm bar named ``desc``."""
+        from tqdm.auto import tqdm
+
+        done = self.start(len(jobs), resume)
+        todo = [i for i in range(len(jobs)) if i not in done]
+        with tqdm(total=len(jobs), initial=len(done), desc=desc, unit="set", disable=not progress) as bar:
+            with each_set(fn, [jobs[i] for i in todo], todo, workers=workers) as work:
+                for i, result in work:
+                    self.save(i, result)
+                    done[i] = result
+                    bar.update()
+        return done
+
     def save(self, i: int, result) -> None:
         """Write set i's file (NaN allowed: a failed solve's figures are kept as they came)."""
         write_atomic(self.path(i), json.dumps({self.settings_key: self.settings, self.result_key: result}, indent=1) + "\n")

@@ -264,8 +264,9 @@ def uncertainty_loops(loop, uncertainty) -> tuple:
 
 
 def uncertainty_record(uncertainty, robust: dict | None, i: int) -> dict:
-    """What the plan status records of set i's judgement on the uncertainty set's corners."""
-    out = {"set": uncertainty.name, "vehicles": len(uncertainty.ensemble())}
+    """What the plan status records of set i's judgement on the uncertainty set's corners
+    (``robust``: :func:`ensemble_choice`'s record, None where the set has no corners)."""
+    out = {"set": uncertainty.name, "vehicles": 0 if robust is None else robust["vehicles"]}
     if robust is not None:
         alpha, worst = float(robust["alpha"][i]), float(robust["worst_ratio"][i])
         out.update(alpha=None if np.isnan(alpha) else alpha, worst_ratio=None if np.isnan(worst) else worst,
