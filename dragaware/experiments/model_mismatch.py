@@ -203,7 +203,7 @@ def compact_table(rows: list[dict], dist: str) -> str:
     return "\n".join(lines)
 
 
-FIGURE_METHODS = (  # the unverified plans and the paper's recipe are in the table (the paper's makes 20-30% of sets worse)
+FIGURE_METHODS = (  # the unverified plans and the paper's recipe are in the table (their figures: the results README)
     "learned + SE(3) (default: verified on crazyflie)", "learned + SE(3), verified on the model only",
     "learned + SE(3), verified on crazyflie-joint", "learned + SE(3), verified on crazyflie-wind",
     "exact + SE(3) (default: judged on crazyflie)", "exact + SE(3), judged on the model only",
