@@ -34,7 +34,8 @@ def __getattr__(name):  # the learning parts load only when asked for
 def bundled_model(rho_bar: float = 0.0, recipe: str = "planner-aware"):
     """Path of a model shipped with the package for rho_bar in (0, 0.1, 0.5, 1), trained by ``make
     models``: ``recipe`` ``planner-aware`` (ours, the default), ``paper`` (the paper's recipe) or
-    ``paper-code`` (the paper's recipe as its code has it: ``reproduce --profile code``); see
+    ``paper-code`` (the paper's recipe as its code has it: ``reproduce --profile code``); or
+    ``robust`` (rho_bar 0 only: labels flown on the ``crazyflie`` uncertainty set's vehicles); see
     :mod:`dragaware.learned.bundle`."""
     from .learned.bundle import RECIPES, bundled_dir, model_dirname
 
@@ -45,5 +46,8 @@ def bundled_model(rho_bar: float = 0.0, recipe: str = "planner-aware"):
     rho_bar = finite_real(rho_bar, "rho_bar (bundled: 0, 0.1, 0.5, 1)")
     path = bundled_dir(recipe) / model_dirname(rho_bar)
     if not (path / "model.json").exists():
+        if recipe == "robust":
+            raise InputError(f"no bundled robust model for rho_bar = {rho_bar:g} (bundled: 0; rebuild with "
+                             "python -m dragaware.learned.bundle --recipe robust)")
         raise InputError(f"no bundled {recipe} model for rho_bar = {rho_bar:g} (bundled: 0, 0.1, 0.5, 1; rebuild with make models)")
     return path

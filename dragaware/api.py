@@ -178,7 +178,7 @@ def _loop_from_json(obj: dict, source: str):
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool | None = None,
          controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
          start: str | None = None, smoothing="default", optimizer: str | None = None, v_max: float | None = None,
-         yaw_rate_max: float | None = None, uncertainty=None, vehicle=None) -> Plan:
+         yaw_rate_max: float | None = None, uncertainty=None, vehicle=None, robust: bool = False) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
@@ -223,7 +223,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     ``vehicle``: the vehicle the closed loop planned for flies (a preset name or a Vehicle, such as
     :func:`dragaware.calibration.calibrate` fits; default the paper's Crazyflie); the controller
     believes it unless it names a ``model=`` of its own. A learned model refuses a loop it was not
-    trained on, so this is for the exact planner.
+    trained on, so this is for the exact planner. ``robust``: the exact planner minimises the mean
+    of the cost over the model and every corner of ``uncertainty`` (11 flights per trial point for
+    ``crazyflie``) instead of the model's alone (``model["mean_over"]`` names the set); the learned
+    planners' counterpart is a model trained on such labels (``model="robust:0"``).
     """
     try:
         spec = get_planner(planner)
@@ -238,6 +241,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         raise InputError(f"verify must be True, False or None, got {verify!r}")
     if verify is None:
         verify = spec.penalty == "learned"
+    if not isinstance(robust, (bool, np.bool_)):
+        raise InputError(f"robust must be True or False, got {robust!r}")
     if uncertainty is not None and (spec.penalty == "none" or (spec.penalty == "learned" and not verify)):
         raise InputError("an uncertainty set is what a plan is verified on: min-snap and unverified plans take none")
     if spec.penalty != "none":
@@ -256,6 +261,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     problem = planning_problem(kf.points[None], kf.yaw[None], d[None],
                                bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
     loop, penalty, model_info = _penalty(spec, model, controller, len(d), vehicle)
+    if robust:
+        penalty = _robust_penalty(spec, penalty, loop, uncertainty)
+        model_info["mean_over"] = uncertainty.name
     default = spec.default_weight
     if spec.model_weight and isinstance(penalty.meta.get("default_weight"), dict):
         default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
@@ -331,6 +339,18 @@ def _penalty(spec, model, controller, segments: int, vehicle=None):
     return loop, learned, {"path": meta.get("path"), "sha256": meta.get("weights_sha256"), "rho_bar": learned.rho_bar}
 
 
+def _robust_penalty(spec, penalty, loop, uncertainty) -> ExactPenalty:
+    """The exact planner's penalty averaged over the model and the uncertainty set's corners."""
+    from .planners.verdict import uncertainty_loops
+
+    if spec.penalty != "exact":
+        raise InputError("robust=True is the exact planner's (a learned planner plans for an uncertainty set through "
+                         "its model, such as robust:0)")
+    if uncertainty.is_nominal:
+        raise InputError("robust=True averages over an uncertainty set's corners: the set 'nominal' has none")
+    return ExactPenalty(loop, penalty.rho_bar, ensemble=uncertainty_loops(loop, uncertainty))
+
+
 def _closed_loop(controller, vehicle=None) -> ClosedLoop:
     try:
         ctrl = get_controller("se3" if controller is None else controller)
@@ -370,13 +390,13 @@ def _stamp(path: Path):
 
 
 def _bundled_name(model):
-    """The path named by ``bundled:RHO``, ``paper:RHO`` or ``paper-code:RHO``; None for anything else."""
+    """The path named by ``bundled:RHO``, ``paper:RHO``, ``paper-code:RHO`` or ``robust:0``; None for anything else."""
     from . import bundled_model
 
     if not isinstance(model, str) or ":" not in model:
         return None
     prefix, _, rho = model.partition(":")
-    recipes = {"bundled": "planner-aware", "paper": "paper", "paper-code": "paper-code"}
+    recipes = {"bundled": "planner-aware", "paper": "paper", "paper-code": "paper-code", "robust": "robust"}
     if prefix not in recipes:
         return None
     try:

@@ -79,6 +79,9 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--vehicle", default=None, metavar="PRESET|CALIBRATION.json",
                     help="the exact planner plans for this vehicle, the controller keeping its nominal model: a preset "
                          "or the fitted vehicle of dragaware calibrate")
+    pl.add_argument("--robust", action="store_true",
+                    help="the exact planner minimises the mean tracking cost over the model and the uncertainty set's "
+                         "corners (the learned planners: --model robust:0)")
     pl.add_argument("--optimizer", choices=("bfgs", "ipopt"), default=None,
                     help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
@@ -203,6 +206,10 @@ def _plan(args) -> None:
         if args.planner != "exact":
             raise InputError("--optimizer needs --planner exact")
         extra["optimizer"] = args.optimizer
+    if args.robust:
+        if args.planner != "exact":
+            raise InputError("--robust needs --planner exact (the learned planners: --model robust:0)")
+        extra["robust"] = True
     if args.vehicle is not None:
         if args.planner != "exact":
             raise InputError("--vehicle needs --planner exact (a learned model plans for the loop it was trained on)")

@@ -13,13 +13,18 @@
   their labels' null-space gradients, inputs relative to the first keyframe, a 256-256-64 network
   fitting values and gradients by Adam, the best validation epoch kept
   (:data:`~dragaware.learned.training.PLANNER_AWARE_TRAINING`), and the default planning weight
-  chosen on training-distribution sets (:func:`choose_weight`), into ``dragaware/data/models/rho_<r>/``.
+  chosen on training-distribution sets (:func:`choose_weight`), into ``dragaware/data/models/rho_<r>/``;
+* ``robust`` (ours): the planner-aware recipe with every label flown on a vehicle drawn from the
+  ``crazyflie`` uncertainty set (the model or one of its ten corners, per (seed, index):
+  :attr:`~dragaware.learned.collect.CollectConfig.uncertainty`), so the network learns the
+  tracking cost's mean over the set; rho_bar = 0 only, into ``dragaware/data/models/robust/rho_0/``
+  (``robust:0``).
 
-One network per rho_bar in {0, 0.1, 0.5, 1}, two trained at a time; ``build.json`` beside the
+One network per rho_bar in {0, 0.1, 0.5, 1} (``robust``: 0), two trained at a time; ``build.json`` beside the
 models records the settings and the wall times.
 
     python -m dragaware.learned.bundle [--recipe all|both|paper|paper-code|planner-aware] [--workers 2] [--work out/models]
-        [--n FLIGHTS] [--epochs EPOCHS] [--target DIR]
+        [--n FLIGHTS] [--epochs EPOCHS] [--target DIR]   (robust: --recipe robust)
 """
 
 from __future__ import annotations
@@ -43,8 +48,9 @@ from .dataset import Dataset
 from .references import PLANNER_AWARE_REFERENCES
 from .training import PLANNER_AWARE_TRAINING, TrainConfig, train
 
-RECIPES = ("planner-aware", "paper", "paper-code")
-CHOICES = {"all": RECIPES, "both": ("planner-aware", "paper"), **{r: (r,) for r in RECIPES}}
+RECIPES = ("planner-aware", "paper", "paper-code", "robust")
+CHOICES = {"all": RECIPES[:3], "both": ("planner-aware", "paper"), **{r: (r,) for r in RECIPES}}
+ROBUST_UNCERTAINTY = "crazyflie"  # the set the robust recipe's labels are drawn from
 WEIGHTS = (1e3, 3e3, 1e4, 3e4, 1e5)  # candidates for a planner-aware model's default weight
 WEIGHT_SETS, WEIGHT_SEED = 200, 11  # training-distribution keyframe sets that choose it (not a test seed)
 
@@ -52,6 +58,11 @@ WEIGHT_SETS, WEIGHT_SEED = 200, 11  # training-distribution keyframe sets that c
 def bundled_dir(recipe: str = "planner-aware") -> Path:
     base = Path(str(resources.files("dragaware").joinpath("data", "models")))
     return base if recipe == "planner-aware" else base / recipe
+
+
+def recipe_rho_bars(recipe: str) -> tuple[float, ...]:
+    """The rho_bar values a recipe trains a model for."""
+    return (0.0,) if recipe == "robust" else RHO_BARS
 
 
 def model_dirname(rho_bar: float) -> str:
@@ -69,11 +80,11 @@ def collect_config(recipe: str, n: int | None = None) -> CollectConfig:
         return CollectConfig(n=n or 200_000, seed=0, closed_loop=PAPER_CODE_CLOSED_LOOP, sampler=SamplerConfig.paper_code(),
                              minsnap_bounds=(V_MAX, YAW_RATE_MAX))
     return CollectConfig(n=n or 120_000, seed=1, shard_size=2000, motor_noise=0.0, references=PLANNER_AWARE_REFERENCES,
-                         gradients=True)
+                         gradients=True, uncertainty=ROBUST_UNCERTAINTY if recipe == "robust" else None)
 
 
 def train_config(recipe: str, epochs: int | None = None) -> TrainConfig:
-    given = {} if recipe in ("paper", "paper-code") else dict(PLANNER_AWARE_TRAINING)
+    given = {} if recipe in ("paper", "paper-code") else dict(PLANNER_AWARE_TRAINING)  # robust: as planner-aware
     if epochs is not None:
         given["epochs"] = epochs
     return TrainConfig(**given)
@@ -110,7 +121,7 @@ def _train_one(dataset_dir: str, rho_bar: float, recipe: str, epochs: int | None
     Path(out).mkdir(parents=True, exist_ok=True)
     model = train(Dataset(dataset_dir), rho_bar, train_config(recipe, epochs), progress=False,
                   loss_plot=str(Path(out) / "loss.png"))
-    if recipe == "planner-aware":
+    if recipe in ("planner-aware", "robust"):
         model.meta["default_weight"] = choose_weight(model)
     model.meta["recipe"] = recipe
     model.save(out)
@@ -127,7 +138,7 @@ def build_models(n: int | None, epochs: int | None, workers: int, work: Path, re
     t1 = time.perf_counter()
     with process_pool(workers) as pool:
         futures = {r: pool.submit(_train_one, str(work / "train"), r, recipe, epochs, str(work / model_dirname(r)))
-                   for r in RHO_BARS}
+                   for r in recipe_rho_bars(recipe)}
         seconds = {f"{r:g}": f.result() for r, f in futures.items()}
     return data, t_collect, seconds, time.perf_counter() - t1
 
@@ -148,7 +159,7 @@ def main(argv=None) -> None:
         data, t_collect, seconds, t_train = build_models(args.n, args.epochs, args.workers, work, recipe)
         target = bundled_dir(recipe) if args.target is None else Path(args.target) / ("" if recipe == "planner-aware" else recipe)
         target.mkdir(parents=True, exist_ok=True)
-        for r in RHO_BARS:
+        for r in recipe_rho_bars(recipe):
             dest = target / model_dirname(r)
             if os.path.lexists(dest) and (dest.is_symlink() or not (dest / "model.json").is_file()):
                 raise SystemExit(f"error: {dest} exists and is not a model folder; it is left as it is")
@@ -160,7 +171,7 @@ def main(argv=None) -> None:
             "workers": args.workers, "dataset_sha256": data.sha256, "collect_seconds": t_collect,
             "train_seconds_total": t_train, "train_seconds_per_model": seconds,
         })
-        print(f"{recipe}: trained {len(RHO_BARS)} models in {t_train:.0f} s -> {target}")
+        print(f"{recipe}: trained {len(recipe_rho_bars(recipe))} models in {t_train:.0f} s -> {target}")
         print(json.dumps(seconds))
 
 

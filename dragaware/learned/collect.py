@@ -57,6 +57,12 @@ class CollectConfig:
             projected onto the null space of A c = b (the directions the planners move in), from
             the compiled adjoint of the noiseless flight (:mod:`dragaware.sim.adjoint`), so
             noiseless datasets only.
+        uncertainty: where set, each flight's label is flown on a vehicle drawn from this
+            :class:`~dragaware.uncertainty.UncertaintySet`: the model itself or one of the set's
+            corners, uniformly, by ``default_rng([seed, index, VEHICLE_STREAM])``
+            (:func:`flight_vehicles`), the controller still believing the model; the references
+            are those of the model. A network fitted to such labels learns their mean over the set.
+            Default None: every flight on the model.
     """
 
     n: int
@@ -70,6 +76,7 @@ class CollectConfig:
     references: ReferenceRecipe = PAPER_REFERENCES
     gradients: bool = False
     minsnap_bounds: tuple[float, float] | None = None
+    uncertainty: object = None
 
     def __post_init__(self):
         if self.n < 1 or self.shard_size < 1:
@@ -92,6 +99,12 @@ class CollectConfig:
             object.__setattr__(self, "minsnap_bounds", bounds)
         if self.gradients and self.motor_noise != 0:
             raise ValueError("gradients are those of the noiseless flight: collect them with motor noise 0")
+        if self.uncertainty is not None:
+            from ..uncertainty import get_uncertainty
+
+            object.__setattr__(self, "uncertainty", get_uncertainty(self.uncertainty))
+            if any(any(p.wind_m_s) for p in self.uncertainty.ensemble()):
+                raise ValueError("flights are collected without wind: use an uncertainty set without it")
 
     @property
     def n_shards(self) -> int:
@@ -117,7 +130,30 @@ class CollectConfig:
             out["gradients"] = GRADIENTS
         if self.minsnap_bounds is not None:  # likewise
             out["minsnap_bounds"] = {"v_max_m_s": self.minsnap_bounds[0], "yaw_rate_max_rad_s": self.minsnap_bounds[1]}
+        if self.uncertainty is not None:  # likewise
+            out["uncertainty"] = {**self.uncertainty.to_dict(), "vehicles": [p.to_dict() for p in self.vehicles()],
+                                  "draw": VEHICLE_DRAW}
         return out
+
+    def vehicles(self) -> tuple:
+        """The perturbations flights are flown on: the model itself first, then the uncertainty
+        set's corners (the model alone where no set is given)."""
+        from ..uncertainty import Perturbation
+
+        return (Perturbation(),) + (() if self.uncertainty is None else self.uncertainty.ensemble())
+
+
+VEHICLE_STREAM = 5
+VEHICLE_DRAW = "uniform over vehicles, numpy default_rng([seed, index, 5]).integers(len(vehicles))"
+
+
+def flight_vehicles(config: CollectConfig, flights) -> np.ndarray:
+    """(B,) index into ``config.vehicles()`` of the vehicle each flight is flown on; a pure function of
+    (seed, flight index)."""
+    n = len(config.vehicles())
+    if n == 1:
+        return np.zeros(len(flights), dtype=np.int64)
+    return np.array([np.random.default_rng([config.seed, int(i), VEHICLE_STREAM]).integers(n) for i in flights], dtype=np.int64)
 
 
 GRADIENTS = ("d label / d c per rho_bar (rows as labels), projected onto the null space of A c = b "
@@ -143,21 +179,29 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     if not config.references.is_paper:
         vectors, kind = references(config.references, problem, config.seed, flights, config.closed_loop, threads)
         C = spline.vector_to_coefficients(vectors, config.n_segments, config.degree)
-    result = rollout(C, durations, config.closed_loop, MotorNoise(config.motor_noise, config.seed, flights),
-                     config.rho_bars, RolloutOptions(record=False, threads=threads))
     out = np.zeros(len(flights), dtype=shard_dtype(config))
+    vectors = spline.coefficients_to_vector(C)
+    members = flight_vehicles(config, flights)
+    for m, perturbation in enumerate(config.vehicles()):  # one batched flight per vehicle
+        rows = np.flatnonzero(members == m)
+        if rows.size == 0:
+            continue
+        loop = perturbation.loop(config.closed_loop)
+        result = rollout(C[rows], durations[rows], loop, MotorNoise(config.motor_noise, config.seed, np.asarray(flights)[rows]),
+                         config.rho_bars, RolloutOptions(record=False, threads=threads))
+        out["labels"][rows] = result.labels
+        out["position_error"][rows] = result.position_error
+        out["saturated_fraction"][rows] = result.saturated_fraction
+        out["crashed"][rows] = result.crashed
+        if config.gradients:
+            out["gradients"][rows] = _label_gradients(config, loop, problem.P[rows], vectors[rows], durations[rows],
+                                                      result.labels, threads)
     out["index"] = np.asarray(flights)
-    out["vector"] = spline.coefficients_to_vector(C)
+    out["vector"] = vectors
     out["durations"] = durations
     out["keyframes"] = np.concatenate([points, yaw[..., None]], axis=-1)
-    out["labels"] = result.labels
-    out["position_error"] = result.position_error
-    out["saturated_fraction"] = result.saturated_fraction
-    out["crashed"] = result.crashed
     if kind is not None:
         out["reference"] = kind
-    if config.gradients:
-        out["gradients"] = _label_gradients(config, problem, out["vector"], durations, result.labels, threads)
     for name in ("vector", "labels", "position_error", "saturated_fraction", "durations", "keyframes") + (
             ("gradients",) if config.gradients else ()):
         if not np.isfinite(out[name]).all():
@@ -165,18 +209,19 @@ def compute_shard(config: CollectConfig, index: int, threads: int | None = None)
     return out
 
 
-def _label_gradients(config: CollectConfig, problem, vectors, durations, labels, threads) -> np.ndarray:
-    """(B, n_rho, n_c): each label's gradient projected onto null(A). The cost is affine in rho_bar,
-    so two adjoint passes (rho_bar 0 and 1) give every label's."""
+def _label_gradients(config: CollectConfig, loop, P, vectors, durations, labels, threads) -> np.ndarray:
+    """(B, n_rho, n_c): each label's gradient (flown by ``loop``) projected onto null(A) by the
+    projectors ``P`` (B, n_c, n_c). The cost is affine in rho_bar, so two adjoint passes (rho_bar 0
+    and 1) give every label's."""
     from ..sim.adjoint import flight_gradients
 
-    fg = flight_gradients(config.closed_loop, config.degree)
+    fg = flight_gradients(loop, config.degree)
     g0, g1 = (fg(vectors, durations, r, threads) for r in (0.0, 1.0))
     for k, rho in enumerate(config.rho_bars):  # the adjoint flies the simulator's own step
         if not np.allclose(g0.value + rho * (g1.value - g0.value), labels[:, k], rtol=1e-10, atol=0):
             raise RuntimeError("the adjoint's flight differs from the simulator's (a bug)")
     grads = g0.gradient[:, None] + np.asarray(config.rho_bars)[None, :, None] * (g1.gradient - g0.gradient)[:, None]
-    return np.einsum("bij,bkj->bki", problem.P, grads)
+    return np.einsum("bij,bkj->bki", P, grads)
 
 
 def threads_per_worker(workers: int) -> int:
@@ -259,4 +304,5 @@ def _warm_compile(config: CollectConfig) -> None:
     """Build the compiled simulator once here, so worker processes only load it from the cache."""
     from ..sim.flyers import flyer
 
-    flyer(config.closed_loop, config.degree)
+    for perturbation in config.vehicles():
+        flyer(perturbation.loop(config.closed_loop), config.degree)

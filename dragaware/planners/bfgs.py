@@ -43,7 +43,9 @@ def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, ma
                patience: int = 3, starts=STARTS, threads: int | None = None):
     """Minimise F (module doc) from z = 0 (min-snap) for every set of ``problem``, once per entry of
     ``starts`` (the first Hessian approximation: ``gauss-newton`` or ``identity``), keeping the lower
-    objective; all runs share one lockstep batch.
+    objective; all runs share one lockstep batch. ``loop``: the closed loop, or a tuple of closed
+    loops whose costs F averages (and their Gauss-Newton matrices the first): the exact planner for
+    an uncertainty set (:class:`~dragaware.planners.exact.ExactPenalty`).
 
     ``max_iter`` bounds the trial points per set and start (each one flight and its gradient),
     ``ftol`` the relative decrease of F per accepted step that ends a run after ``patience`` such
@@ -81,7 +83,8 @@ def _solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, m
 def _bfgs(problem: PlanningProblem, loop, rho_bar, weight, max_iter, ftol, patience, gn_start, threads):
     """One BFGS run per row of ``problem`` (``gn_start[row]``: from the Gauss-Newton matrix, else
     the identity). Returns (C, scaled objective F, trial points, stop message) per row."""
-    grads = flight_gradients(loop, problem.degree)
+    loops = loop if isinstance(loop, tuple) else (loop,)
+    grads = [flight_gradients(lp, problem.degree) for lp in loops]
     B, n_free = problem.B, problem.N.shape[2]
     N, H, c0, d = problem.N, problem.H, problem.c0, problem.durations
     eye = np.eye(n_free)
@@ -89,10 +92,12 @@ def _bfgs(problem: PlanningProblem, loop, rho_bar, weight, max_iter, ftol, patie
     def evaluate(z, sets):
         """Unscaled J and its z-gradient at z for the sets."""
         C = c0[sets] + np.einsum("bcf,bf->bc", N[sets], z)
-        out = grads(C, d[sets], rho_bar, threads=threads)
+        outs = [grad(C, d[sets], rho_bar, threads=threads) for grad in grads]
+        value = outs[0].value if len(outs) == 1 else np.mean([o.value for o in outs], axis=0)
+        gradient = outs[0].gradient if len(outs) == 1 else np.mean([o.gradient for o in outs], axis=0)
         HC = np.einsum("bcd,bd->bc", H[sets], C)
-        J = np.einsum("bc,bc->b", C, HC) + weight * out.value
-        g = np.einsum("bcf,bc->bf", N[sets], 2 * HC + weight * out.gradient)
+        J = np.einsum("bc,bc->b", C, HC) + weight * value
+        g = np.einsum("bcf,bc->bf", N[sets], 2 * HC + weight * gradient)
         return J, g
 
     all_sets = np.arange(B)
@@ -100,7 +105,8 @@ def _bfgs(problem: PlanningProblem, loop, rho_bar, weight, max_iter, ftol, patie
     J0, g = evaluate(z, all_sets)
     scale = 1.0 / np.maximum(J0, 1e-12)
     F, g = J0 * scale, g * scale[:, None]
-    gn = flight_sensitivities(loop, problem.degree)(c0, d, N, rho_bar, gauss_newton=True, threads=threads).gauss_newton
+    gn = sum(flight_sensitivities(lp, problem.degree)(c0, d, N, rho_bar, gauss_newton=True, threads=threads).gauss_newton
+             for lp in loops) / len(loops)
     M = (2 * np.einsum("bci,bcd,bdj->bij", N, H, N) + weight * gn) * scale[:, None, None]
     M = M + 1e-10 * np.einsum("bii->b", M)[:, None, None] * eye  # keep it positive definite
     # the identity start: the identity scaled by the Gauss-Newton matrix's mean eigenvalue

@@ -106,26 +106,41 @@ def _flight_function(loop: ClosedLoop, durations: tuple, rho_bars: tuple, degree
 
 class ExactPenalty:
     """cost_rho_bar of the noiseless flight in ``loop`` as a penalty (module doc). Its value is the
-    simulator's, the judge of every plan."""
+    simulator's, the judge of every plan.
 
-    def __init__(self, loop: ClosedLoop, rho_bar: float = 0.0, degree: int = 7):
+    ``ensemble``: closed loops of vehicles that differ from ``loop``'s (an uncertainty set's corners,
+    :func:`~dragaware.planners.verdict.uncertainty_loops`); where given, the penalty is the mean of
+    the cost over ``loop`` and every loop of the ensemble (:attr:`loops`): the exact planner then
+    plans for the set rather than the model alone."""
+
+    def __init__(self, loop: ClosedLoop, rho_bar: float = 0.0, degree: int = 7, ensemble=()):
         self.loop, self.rho_bar, self.degree = loop, float(rho_bar), degree
+        self.ensemble = tuple(ensemble)
+
+    @property
+    def loops(self) -> tuple:
+        """The closed loops whose costs the penalty averages: ``loop`` first."""
+        return (self.loop,) + self.ensemble
 
     def value(self, C: np.ndarray, durations: np.ndarray) -> np.ndarray:
-        return fly_noiseless(C, durations, self.loop, self.rho_bar).labels[:, 0]
+        return np.mean([fly_noiseless(C, durations, loop, self.rho_bar).labels[:, 0] for loop in self.loops], axis=0)
 
     def value_and_grad(self, C: np.ndarray, durations: np.ndarray):
         """The simulator's values and their gradients, by the compiled reverse-mode pass (batched)."""
         C = np.asarray(C, float)
         d = np.asarray(durations, float)
         d = d if len(d) == len(C) else np.repeat(d, len(C), axis=0)
-        out = flight_gradients(self.loop, self.degree)(C, d, self.rho_bar)
-        return out.value, out.gradient
+        outs = [flight_gradients(loop, self.degree)(C, d, self.rho_bar) for loop in self.loops]
+        return np.mean([o.value for o in outs], axis=0), np.mean([o.gradient for o in outs], axis=0)
 
     def casadi_function(self, durations, smoothing=None) -> ca.Function:
         refuse_smoothing("the exact closed loop's penalty (its kinks are the rotor limits, kept as they are)", smoothing)
-        return _cost_function(self.loop, tuple(float(x) for x in np.asarray(durations, float).reshape(-1)),
-                              self.rho_bar, self.degree)
+        d = tuple(float(x) for x in np.asarray(durations, float).reshape(-1))
+        parts = [_cost_function(loop, d, self.rho_bar, self.degree) for loop in self.loops]
+        if len(parts) == 1:
+            return parts[0]
+        c = ca.MX.sym("c", parts[0].size1_in(0))
+        return ca.Function("exact_mean_cost", [c], [sum(f(c) for f in parts) / len(parts)])
 
 
 @functools.lru_cache(maxsize=64)
@@ -150,7 +165,7 @@ def solve_exact(problem: PlanningProblem, penalty, weight: float, options: Exact
             raise TypeError("the exact planner's bfgs optimiser plans against the closed loop itself (an ExactPenalty); "
                             "use optimizer='ipopt' for another penalty")
         try:
-            return solve_bfgs(problem, penalty.loop, penalty.rho_bar, weight, options.max_iter, options.ftol,
+            return solve_bfgs(problem, penalty.loops, penalty.rho_bar, weight, options.max_iter, options.ftol,
                               starts=options.starts)
         except (RuntimeError, OSError) as exc:  # no working compiler: the evaluator path still plans
             warnings.warn(f"the compiled exact planner is unavailable ({exc}); using optimizer='ipopt'",

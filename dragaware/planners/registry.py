@@ -134,7 +134,8 @@ def plan_problem(planner: str, problem: PlanningProblem, penalty, weight: float,
     if judged_by_flight and uncertainty is not None:
         if loop is None:
             raise ValueError("the exact planner's judgement on an uncertainty set needs its closed loop")
-        C, statuses = robust_exact_stage(problem, C, statuses, loop, rho_bar, weight, uncertainty)
+        C, statuses = robust_exact_stage(problem, C, statuses, loop, rho_bar, weight, uncertainty,
+                                         penalty if getattr(penalty, "ensemble", ()) else None)
     elif verify and not judged_by_flight:
         if loop is None:
             raise ValueError("verification needs the closed loop the plans are flown in")

@@ -230,14 +230,17 @@ def verify_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], 
 
 
 def robust_exact_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[dict], loop, rho_bar: float, weight: float,
-                       uncertainty) -> tuple[np.ndarray, list[dict]]:
+                       uncertainty, penalty=None) -> tuple[np.ndarray, list[dict]]:
     """The exact planner's acceptance judged on an uncertainty set's corners too: each set's result
-    that beat min-snap on the model (its safety rule) is kept where it tracks no worse than min-snap
-    on every corner, else the nearest blend that does (:func:`ensemble_choice`), else min-snap; the
-    verdict in ``status["verify"]["uncertainty"]``."""
+    that beat min-snap by its penalty (its safety rule) is kept where it tracks no worse than
+    min-snap on every corner, else the nearest blend that does and beats min-snap's true objective
+    on the model (:func:`ensemble_choice`), else min-snap; the verdict in
+    ``status["verify"]["uncertainty"]``. ``penalty``: the planner's (None: the model's flight); a
+    blend's status gives its objective by it."""
     kept = np.array([-1 if s["fallback"] else 0 for s in statuses])
-    J = np.array([[s["objective"] for s in statuses], [s["minsnap_objective"] for s in statuses]])
-    err = np.stack([np.full(problem.B, np.nan), fly_noiseless(problem.c0, problem.durations, loop, rho_bar).position_error])
+    J_ms, _, ms = true_objective(problem, problem.c0, loop, rho_bar, weight)
+    J = np.stack([np.full(problem.B, np.nan), J_ms])
+    err = np.stack([np.full(problem.B, np.nan), ms.position_error])
     C, kept, robust = ensemble_choice(problem, C.copy(), kept, J, err, loop, uncertainty_loops(loop, uncertainty), rho_bar,
                                       weight)
     out = []
@@ -251,9 +254,12 @@ def robust_exact_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[d
                               tracking_cost_true=(status["minsnap_objective"] - snap) / weight if weight else 0.0,
                               message=f"the result and every plan between it and min-snap track worse than min-snap on "
                                       f"a vehicle of the uncertainty set {uncertainty.name!r}; returned min-snap")
-            else:  # a blend: its own true objective on the model
+            elif penalty is None:  # a blend: its own true objective on the model
                 true, _, flights = true_objective(problem.take([i]), C[i][None], loop, rho_bar, weight)
                 status.update(objective=float(true[0]), snap=snap, tracking_cost_true=float(flights.labels[0, 0]))
+            else:  # a blend: its own objective by the planner's penalty
+                value, _, cost = objective(problem.take([i]), penalty, weight, C[i][None])
+                status.update(objective=float(value[0]), snap=snap, tracking_cost_true=float(cost[0]))
         out.append(status)
     return C, out
 
