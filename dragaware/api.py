@@ -178,7 +178,7 @@ def _loop_from_json(obj: dict, source: str):
 def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 2.0, weight=None, verify: bool | None = None,
          controller=None, iterations: int | None = None, form: str | None = None, hessian: str | None = None,
          start: str | None = None, smoothing="default", optimizer: str | None = None, v_max: float | None = None,
-         yaw_rate_max: float | None = None, uncertainty=None, vehicle=None, robust: bool = False) -> Plan:
+         yaw_rate_max: float | None = None, uncertainty=None, vehicle=None, robust: bool = False, wind=None) -> Plan:
     """Plan a reference through keyframes (points (n, 3) m, yaw (n,) rad) at average speed v_avg (m/s).
 
     planner: ``minsnap``; or ``pgd`` / ``ipopt``, which minimise c'Hc + weight * g(c) subject to
@@ -226,7 +226,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     trained on, so this is for the exact planner. ``robust``: the exact planner minimises the mean
     of the cost over the model and every corner of ``uncertainty`` (11 flights per trial point for
     ``crazyflie``) instead of the model's alone (``model["mean_over"]`` names the set); the learned
-    planners' counterpart is a model trained on such labels (``model="robust:0"``).
+    planners' counterpart is a model trained on such labels (``model="robust:0"``). ``wind``: (3,)
+    m/s, world frame: the exact planner plans for the closed loop flying in this constant wind (such
+    as :func:`dragaware.calibration.calibrate` fits with ``fit_wind``); default still air.
     """
     try:
         spec = get_planner(planner)
@@ -261,6 +263,9 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     problem = planning_problem(kf.points[None], kf.yaw[None], d[None],
                                bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
     loop, penalty, model_info = _penalty(spec, model, controller, len(d), vehicle)
+    if wind is not None:
+        loop, penalty = _windy(spec, loop, penalty, wind)
+        model_info.update(wind_m_s=list(loop.wind), closed_loop_digest=loop.digest())
     if robust:
         penalty = _robust_penalty(spec, penalty, loop, uncertainty)
         model_info["mean_over"] = uncertainty.name
@@ -337,6 +342,20 @@ def _penalty(spec, model, controller, segments: int, vehicle=None):
     learned.check_closed_loop(loop)
     meta = learned.meta
     return loop, learned, {"path": meta.get("path"), "sha256": meta.get("weights_sha256"), "rho_bar": learned.rho_bar}
+
+
+def _windy(spec, loop, penalty, wind):
+    """The exact planner's closed loop and penalty in a constant wind (m/s)."""
+    from .uncertainty import Perturbation
+
+    if spec.penalty != "exact":
+        raise InputError("wind= is the exact planner's (a learned model plans for the still air it was trained in)")
+    try:
+        w = tuple(float(v) for v in np.asarray(wind, dtype=float).ravel())
+    except (TypeError, ValueError):
+        raise InputError(f"wind must be 3 numbers (m/s), got {wind!r}") from None
+    windy = Perturbation(wind_m_s=w).loop(loop)
+    return windy, ExactPenalty(windy, penalty.rho_bar)
 
 
 def _robust_penalty(spec, penalty, loop, uncertainty) -> ExactPenalty:
@@ -562,7 +581,7 @@ def simulate(plan: Plan, controller=None, motor_noise: float | None = None, seed
     default (None) the vehicle's value (crazyflie-paper: 100 rad/s), as ``dragaware simulate`` and
     the demo; 0 flies noiselessly. ``seed`` chooses the noise stream, so every run is reproducible.
     ``perturbation``: a :class:`~dragaware.uncertainty.Perturbation` (or its keywords as a dict): the
-    vehicle flown differs from the loop's by its factors and flies in its wind, while the controller
+    vehicle flown differs from the loop's by its factors and its wind adds to the loop's, while the controller
     still believes the loop's vehicle (the vehicle as it really is, against its model)."""
     if not isinstance(plan, Plan):
         raise InputError(f"simulate flies a Plan (from da.plan or da.Plan.load), got {type(plan).__name__}")

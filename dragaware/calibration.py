@@ -49,7 +49,9 @@ COMMAND_COLUMNS = ("eta_cmd1", "eta_cmd2", "eta_cmd3", "eta_cmd4")
 @dataclass
 class Calibration:
     """The fitted vehicle and how well it fits: ``factors`` (fitted / starting value per parameter),
-    ``residual_rms`` (weighted residual, before and after), ``steps`` used, ``iterations``."""
+    ``residual_rms`` (weighted residual, before and after), ``steps`` used, ``iterations``;
+    ``wind_m_s`` the wind the logs were flown in (world frame, m/s): fitted with ``fit_wind``, else
+    the one given."""
 
     vehicle: Vehicle
     factors: dict
@@ -57,10 +59,13 @@ class Calibration:
     steps: int
     iterations: int
     logs: int
+    wind_m_s: tuple = (0.0, 0.0, 0.0)
+    wind_fitted: bool = False
 
     def to_dict(self) -> dict:
         return {"vehicle": self.vehicle.to_dict(), "factors": self.factors, "residual_rms": list(self.residual_rms),
-                "steps": self.steps, "iterations": self.iterations, "logs": self.logs}
+                "steps": self.steps, "iterations": self.iterations, "logs": self.logs, "wind_m_s": list(self.wind_m_s),
+                "wind_fitted": self.wind_fitted}
 
 
 def read_log(path) -> tuple[np.ndarray, np.ndarray, float]:
@@ -114,22 +119,28 @@ def _symbolic_vehicle(base: Vehicle, theta, fit):
     return types.SimpleNamespace(**{**{k.name: getattr(base, k.name) for k in dataclasses.fields(base)}, **_scaled(base, f)})
 
 
-def residual_function(base: Vehicle, fit, dt: float, substeps: int, integrator: str, wind=None) -> ca.Function:
-    """``r(x[17], u[4], x_next[17], theta[len(fit)]) -> (W (x_next - step) of the 13 rigid-body states,
-    its Jacobian in theta)``."""
+def residual_function(base: Vehicle, fit, dt: float, substeps: int, integrator: str, wind=None,
+                      fit_wind: bool = False) -> ca.Function:
+    """``r(x[17], u[4], x_next[17], theta[len(fit) (+ 3)]) -> (W (x_next - step) of the 13 rigid-body
+    states, its Jacobian in theta)``; with ``fit_wind`` the last three entries of theta are the wind
+    (m/s, world frame), else ``wind`` is the given one."""
     x, u, xn = ca.SX.sym("x", 17), ca.SX.sym("u", 4), ca.SX.sym("x_next", 17)
-    theta = ca.SX.sym("theta", len(fit))
+    theta = ca.SX.sym("theta", len(fit) + (3 if fit_wind else 0))
+    if fit_wind:
+        wind = theta[len(fit):]
     pred = dynamics.integrate_held_command(_symbolic_vehicle(base, theta, fit), x, u, dt, substeps, integrator, wind=wind)
     r = (xn[0:13] - pred[0:13]) / ca.DM(RESIDUAL_SCALES)
     return ca.Function("calibration_residual", [x, u, xn, theta], [r, ca.jacobian(r, theta)])
 
 
 def calibrate(logs, vehicle: Vehicle = CRAZYFLIE_PAPER, fit=FITTED, iterations: int = 50, substeps: int = 2,
-              integrator: str = "rk4-exact-motor", wind=None, tolerance: float = 1e-10) -> Calibration:
+              integrator: str = "rk4-exact-motor", wind=None, tolerance: float = 1e-10, fit_wind: bool = False) -> Calibration:
     """Fit ``fit`` (names of :data:`FITTED`) of ``vehicle`` to flight logs (paths of LOG.csv, or
     (states, commands, dt) tuples) by damped Gauss-Newton (module doc); ``wind`` (m/s) the air the
-    logs were flown in, still by default. Stops when the relative decrease of the sum of squares falls
-    below ``tolerance`` or after ``iterations``."""
+    logs were flown in, still by default; ``fit_wind``: fit a constant wind too (from ``wind`` or
+    still air; the drag sees the airspeed, so the flights' own speeds tell the wind from the drag).
+    Stops when the relative decrease of the sum of squares falls below ``tolerance`` or after
+    ``iterations``."""
     fit = tuple(fit)
     unknown = [f for f in fit if f not in FITTED]
     if unknown or not fit:
@@ -150,13 +161,15 @@ def calibrate(logs, vehicle: Vehicle = CRAZYFLIE_PAPER, fit=FITTED, iterations: 
     X, U, Xn = (np.concatenate(a) for a in (X, U, Xn))
     if len(X) < 2 * len(fit):
         raise InputError(f"the logs hold {len(X)} usable steps, fewer than twice the {len(fit)} parameters fitted")
-    f = residual_function(vehicle, fit, dt, substeps, integrator, wind).map(len(X), "thread", default_threads())
-    theta = np.zeros(len(fit))
+    f = residual_function(vehicle, fit, dt, substeps, integrator, wind, fit_wind).map(len(X), "thread", default_threads())
+    start_wind = np.zeros(3) if wind is None else np.asarray(wind, float).ravel()
+    theta = np.concatenate([np.zeros(len(fit)), start_wind if fit_wind else []])
+    P = len(theta)
 
     def evaluate(th):
         r, J = f(X.T, U.T, Xn.T, np.repeat(th[:, None], len(X), axis=1))
         r = np.asarray(r).T.ravel()  # (K * 13,)
-        J = np.asarray(J).reshape(13, len(X), len(fit)).transpose(1, 0, 2).reshape(-1, len(fit))
+        J = np.asarray(J).reshape(13, len(X), P).transpose(1, 0, 2).reshape(-1, P)
         return r, J
 
     r, J = evaluate(theta)
@@ -179,8 +192,9 @@ def calibrate(logs, vehicle: Vehicle = CRAZYFLIE_PAPER, fit=FITTED, iterations: 
                 break
     factors = {name: float(np.exp(theta[j])) for j, name in enumerate(fit)}
     n = len(r)
+    flown_in = tuple(float(w) for w in (theta[len(fit):] if fit_wind else start_wind))
     return Calibration(fitted_vehicle(vehicle, factors), factors, (float(np.sqrt(start / n)), float(np.sqrt(cost / n))),
-                       len(X), k, len(flights))
+                       len(X), k, len(flights), flown_in, fit_wind)
 
 
 __all__ = ["Calibration", "calibrate", "read_log", "fitted_vehicle", "FITTED"]

@@ -79,6 +79,8 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--vehicle", default=None, metavar="PRESET|CALIBRATION.json",
                     help="the exact planner plans for this vehicle, the controller keeping its nominal model: a preset "
                          "or the fitted vehicle of dragaware calibrate")
+    pl.add_argument("--wind", default=None, metavar="X,Y,Z",
+                    help="the exact planner plans for this constant wind, m/s, world frame (e.g. a calibrated one)")
     pl.add_argument("--robust", action="store_true",
                     help="the exact planner minimises the mean tracking cost over the model and the uncertainty set's "
                          "corners (the learned planners: --model robust:0)")
@@ -162,7 +164,10 @@ def _build_parser() -> argparse.ArgumentParser:
     ca_ = sub.add_parser("calibrate", help="fit the vehicle's drag, mass and motor lag to flight logs (LOG.csv)")
     ca_.add_argument("logs", nargs="+", help="LOG.csv files of flights of one vehicle")
     ca_.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper", help="the model to start from")
-    ca_.add_argument("--wind", default=None, metavar="X,Y,Z", help="the constant wind the logs were flown in, m/s")
+    ca_.add_argument("--wind", default=None, metavar="X,Y,Z",
+                     help="the constant wind the logs were flown in, m/s (with --fit-wind: where the fit starts)")
+    ca_.add_argument("--fit-wind", action="store_true",
+                     help="fit a constant wind too (recorded as wind_m_s; plan --planner exact --wind takes it)")
     ca_.add_argument("--out", required=True, help="CALIBRATION.json to write (the fitted vehicle; plan --vehicle reads it)")
 
     de = sub.add_parser("demo", help="plan the bundled keyframes with min-snap, PGD and IPOPT, fly them, write a report")
@@ -206,6 +211,10 @@ def _plan(args) -> None:
         if args.planner != "exact":
             raise InputError("--optimizer needs --planner exact")
         extra["optimizer"] = args.optimizer
+    if args.wind is not None:
+        if args.planner != "exact":
+            raise InputError("--wind needs --planner exact (a learned model plans for the still air it was trained in)")
+        extra["wind"] = _perturbation(None, args.wind).wind_m_s
     if args.robust:
         if args.planner != "exact":
             raise InputError("--robust needs --planner exact (the learned planners: --model robust:0)")
@@ -262,10 +271,11 @@ def _calibrate(args) -> None:
 
     io.check_output(args.out, args.logs)
     wind = _perturbation(None, args.wind).wind_m_s if args.wind is not None else None
-    result = calibrate(args.logs, get_vehicle(args.vehicle), wind=wind)
+    result = calibrate(args.logs, get_vehicle(args.vehicle), wind=wind, fit_wind=args.fit_wind)
     io.write_json(args.out, {**result.to_dict(), "start_vehicle": args.vehicle, "logs_read": list(args.logs)}, inputs=args.logs)
+    fitted_wind = (", wind (" + ", ".join(f"{w:.3g}" for w in result.wind_m_s) + ") m/s") if result.wind_fitted else ""
     print(f"calibrated on {result.steps} steps of {result.logs} logs: "
-          + ", ".join(f"{k} x{v:.4g}" for k, v in result.factors.items())
+          + ", ".join(f"{k} x{v:.4g}" for k, v in result.factors.items()) + fitted_wind
           + f"; weighted residual rms {result.residual_rms[0]:.3g} -> {result.residual_rms[1]:.3g} -> {args.out}")
 
 

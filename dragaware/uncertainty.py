@@ -3,7 +3,8 @@
 A :class:`Perturbation` is one vehicle that differs from the model: factors on the parasitic and
 rotor drag (all of c_Dx, c_Dy, c_Dz, k_d, k_z alike), the mass, the inertia, the motor time constant
 and the thrust coefficient, and a constant wind (m/s, world frame). :meth:`Perturbation.loop` flies
-it: the closed loop's vehicle replaced by the perturbed one and its air by the wind, while the
+it: the closed loop's vehicle replaced by the perturbed one and the wind added to the loop's own
+(still air unless the loop was planned for a wind), while the
 controller keeps believing the loop's own (nominal) vehicle (``model=``), as a controller tuned on
 a model would.
 
@@ -90,14 +91,15 @@ class Perturbation:
             tau_m_s=base.tau_m_s * self.motor_time_constant, k_eta=base.k_eta * self.thrust_coefficient)
 
     def loop(self, loop):
-        """The closed loop ``loop`` flying this vehicle in this wind, its controller still believing
-        ``loop``'s vehicle (the loop itself where the perturbation is nominal)."""
+        """The closed loop ``loop`` flying this vehicle with this wind added to the loop's own, its
+        controller still believing ``loop``'s vehicle (the loop itself where the perturbation is nominal)."""
         if self.is_nominal:
             return loop
         controller = loop.controller
         if getattr(controller, "model", "absent") is None:
             controller = dataclasses.replace(controller, model=loop.vehicle)
-        return dataclasses.replace(loop, vehicle=self.vehicle(loop.vehicle), controller=controller, wind=self.wind_m_s)
+        wind = tuple(a + b for a, b in zip(loop.wind, self.wind_m_s))
+        return dataclasses.replace(loop, vehicle=self.vehicle(loop.vehicle), controller=controller, wind=wind)
 
     def to_dict(self) -> dict:
         return {**{name: getattr(self, name) for name in FACTORS}, "wind_m_s": list(self.wind_m_s)}

@@ -65,3 +65,32 @@ def test_bad_logs_are_refused_in_one_line(tmp_path):
         calibrate([])
     with pytest.raises(InputError, match="calibration fits"):
         calibrate([(np.zeros((5, 17)), np.zeros((5, 4)), 0.01)], fit=("thrust",))
+
+
+def test_calibration_fits_the_wind_the_logs_were_flown_in(tmp_path, capsys):
+    truth = Perturbation(drag=1.4, wind_m_s=(2.0, -1.0, 0.0))
+    fit = calibrate(_logs(tmp_path, truth), fit_wind=True)
+    assert fit.wind_fitted and fit.wind_m_s == pytest.approx((2.0, -1.0, 0.0), abs=0.05)
+    assert fit.factors["parasitic_drag_xy"] == pytest.approx(1.4, rel=0.03)
+    still = calibrate(_logs(tmp_path, truth))  # told still air, the fit must explain the wind otherwise
+    assert not still.wind_fitted and still.wind_m_s == (0.0, 0.0, 0.0) and still.residual_rms[1] > 2 * fit.residual_rms[1]
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", *map(str, _logs(tmp_path, truth)), "--fit-wind", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["wind_m_s"] == pytest.approx([2.0, -1.0, 0.0], abs=0.05)
+    assert "wind (" in capsys.readouterr().out
+
+
+def test_the_exact_planner_plans_for_a_given_wind(tmp_path, capsys):
+    points = KEYFRAMES[0]
+    windy = da.plan(points, planner="exact", wind=(3.0, 0.0, 0.0), iterations=40)
+    assert windy.model["wind_m_s"] == [3.0, 0.0, 0.0] and windy.closed_loop.wind == (3.0, 0.0, 0.0)
+    flown = da.simulate(windy, motor_noise=0)  # in the loop it was planned for: that wind
+    assert windy.status["tracking_cost_true"] == pytest.approx(flown.cost(0.0), rel=1e-9)
+    minsnap = da.simulate(da.plan(points), motor_noise=0, perturbation={"wind_m_s": (3, 0, 0)})
+    assert windy.objective["snap"] + 1e4 * flown.cost(0.0) < da.plan(points).objective["snap"] + 1e4 * minsnap.cost(0.0)
+    with pytest.raises(InputError, match="exact planner"):
+        da.plan(points, planner="pgd", wind=(3, 0, 0))
+    kf = tmp_path / "kf.json"
+    kf.write_text(json.dumps({"points": points}))
+    assert main(["plan", str(kf), "--planner", "minsnap", "--wind", "3,0,0", "--out", str(tmp_path / "p.json")]) == 2
+    assert "--wind needs --planner exact" in capsys.readouterr().err

@@ -209,3 +209,26 @@ def test_a_bad_wind_is_refused(wind):
 
     with pytest.raises(InputError):
         ClosedLoop(wind=wind)
+
+
+def test_kept_noise_streams_are_the_streams_drawn_afresh():
+    """MotorNoise(reuse=True) slices a stream drawn once at a greater length: a Generator's normal
+    draws come in sequence, so it must equal the stream drawn at each length afresh."""
+    from dragaware.sim.rollout import MotorNoise
+
+    for k in (700, 37, 512, 1300, 5):
+        fresh = MotorNoise(100.0, 917_503, (3, 0, 3, 9)).draw(4, k)
+        kept = MotorNoise(100.0, 917_503, (3, 0, 3, 9), reuse=True).draw(4, k)
+        assert np.array_equal(fresh, kept)
+
+
+def test_a_cached_schedule_is_the_schedule_and_read_only():
+    from dragaware.sim.closed_loop import SCHEDULE_CACHE_VALUES, ClosedLoop, _schedule
+
+    loop = ClosedLoop()
+    d = np.array([[0.71, 0.93, 1.2], [0.5, 0.5, 2.0]])
+    assert d.size <= SCHEDULE_CACHE_VALUES
+    for got in (loop.schedule(d), loop.schedule(d.copy())):
+        want = _schedule(loop.dt, d)
+        assert all(np.array_equal(getattr(got, f), getattr(want, f)) for f in ("segment", "tau", "n_samples", "knots"))
+        assert not got.tau.flags.writeable

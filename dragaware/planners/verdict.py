@@ -23,6 +23,8 @@ the objective below min-snap's returns min-snap with ``fallback`` true and a mes
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .problem import PlanningProblem
@@ -266,7 +268,12 @@ def robust_exact_stage(problem: PlanningProblem, C: np.ndarray, statuses: list[d
 
 def uncertainty_loops(loop, uncertainty) -> tuple:
     """The closed loops of an uncertainty set's corners flown with ``loop``'s controller (none for None)."""
-    return () if uncertainty is None else tuple(p.loop(loop) for p in uncertainty.ensemble())
+    return () if uncertainty is None else _uncertainty_loops(loop, uncertainty)
+
+
+@functools.lru_cache(maxsize=64)
+def _uncertainty_loops(loop, uncertainty) -> tuple:
+    return tuple(p.loop(loop) for p in uncertainty.ensemble())
 
 
 def uncertainty_record(uncertainty, robust: dict | None, i: int) -> dict:
@@ -315,7 +322,8 @@ def _paired_noisy_errors(problem: PlanningProblem, C: np.ndarray, loop, std: flo
     rows = np.concatenate([C[owner], problem.c0[owner]])
     d = np.concatenate([problem.durations[owner]] * 2)
     index = np.concatenate([np.arange(a, a + k) for a, k in zip(start, count)])
-    flights = rollout(spline.vector_to_coefficients(rows, problem.m), d, loop, MotorNoise(std, NOISE_SEED, np.tile(index, 2)),
+    flights = rollout(spline.vector_to_coefficients(rows, problem.m), d, loop,
+                      MotorNoise(std, NOISE_SEED, np.tile(index, 2), reuse=True),
                       (0.0,), SUMMARY_ONLY)  # the same streams for a plan and its min-snap
     return flights.position_error.reshape(2, -1), owner
 

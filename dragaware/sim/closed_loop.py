@@ -105,6 +105,34 @@ class Schedule:
                 np.ascontiguousarray(self.n_samples, dtype=np.int64))
 
 
+SCHEDULE_CACHE_VALUES = 64  # durations arrays up to this size are scheduled through the cache
+
+
+def _sample_counts(dt: float, duration_s) -> np.ndarray:
+    return np.ceil(np.asarray(duration_s, float) / dt - 1e-9).astype(np.int64) + 1
+
+
+def _schedule(dt: float, d: np.ndarray) -> Schedule:
+    d2 = d.reshape(-1, d.shape[-1])
+    knots = spline.knot_times(d2)
+    n = _sample_counts(dt, knots[:, -1])
+    K = int(n.max())
+    t = np.minimum(np.arange(K)[None, :] * dt, knots[:, -1:])
+    seg = (t[:, :, None] >= knots[:, None, 1:-1]).sum(axis=2)
+    tau = t - np.take_along_axis(knots, seg, axis=1)
+    if d.ndim == 1:
+        return Schedule(seg[0], tau[0], n[:1], knots[:1])
+    return Schedule(seg, tau, n, knots)
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_schedule(dt: float, shape: tuple, data: bytes) -> Schedule:
+    out = _schedule(dt, np.frombuffer(data, dtype=np.float64).reshape(shape))
+    for a in (out.segment, out.tau, out.n_samples, out.knots):
+        a.setflags(write=False)
+    return out
+
+
 @dataclass(frozen=True)
 class ClosedLoop:
     """The closed loop that flies a reference (module doc). Units: s, m/s, rad/s."""
@@ -145,22 +173,17 @@ class ClosedLoop:
 
     def n_samples(self, duration_s) -> np.ndarray | int:
         """Samples K of a flight of a spline lasting duration_s seconds (array in, array out)."""
-        K = np.ceil(np.asarray(duration_s, float) / self.dt - 1e-9).astype(np.int64) + 1
+        K = _sample_counts(self.dt, duration_s)
         return int(K) if K.ndim == 0 else K
 
     def schedule(self, durations) -> Schedule:
-        """The schedule (module doc) of flights of splines with segment durations (B, m) or (m,), s."""
+        """The schedule (module doc) of flights of splines with segment durations (B, m) or (m,), s.
+        Small batches (verification's few flights, asked for again and again) come from a cache,
+        read-only."""
         d = np.asarray(durations, float)
-        d2 = d.reshape(-1, d.shape[-1])
-        knots = spline.knot_times(d2)
-        n = self.n_samples(knots[:, -1])
-        K = int(n.max())
-        t = np.minimum(np.arange(K)[None, :] * self.dt, knots[:, -1:])
-        seg = (t[:, :, None] >= knots[:, None, 1:-1]).sum(axis=2)
-        tau = t - np.take_along_axis(knots, seg, axis=1)
-        if d.ndim == 1:
-            return Schedule(seg[0], tau[0], n[:1], knots[:1])
-        return Schedule(seg, tau, n, knots)
+        if d.size <= SCHEDULE_CACHE_VALUES:
+            return _cached_schedule(self.dt, d.shape, d.tobytes())
+        return _schedule(self.dt, d)
 
     def sample_times(self, n: int) -> np.ndarray:
         """t_k = k dt, k = 0..n-1, s."""

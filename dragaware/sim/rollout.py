@@ -38,11 +38,14 @@ FLIGHT_CHUNK = 2048  # flights per driver call: bounds the noise buffer and pace
 @dataclass(frozen=True)
 class MotorNoise:
     """Gaussian rotor-speed noise: ``std`` rad/s, streams from ``seed`` and each flight's index
-    (``flight_index`` (B,), default 0..B-1), so a flight draws the same noise in any batch."""
+    (``flight_index`` (B,), default 0..B-1), so a flight draws the same noise in any batch.
+    ``reuse``: keep the streams drawn in memory for later calls (the same numbers): for the few
+    streams that verification flies for every plan, not for a dataset's many."""
 
     std: float
     seed: int = 0
     flight_index: tuple | None = None
+    reuse: bool = False
 
     def __post_init__(self):
         if not (math.isfinite(self.std) and self.std >= 0):
@@ -57,6 +60,8 @@ class MotorNoise:
         index = np.arange(n_flights) if self.flight_index is None else np.asarray(self.flight_index)
         if len(index) != n_flights:
             raise ValueError(f"flight_index has {len(index)} entries for {n_flights} flights")
+        if self.reuse:
+            return np.stack([_kept_stream(int(self.seed), int(i), float(self.std), k_max) for i in index[rows]])
         return flight_noise(self.seed, index[rows], self.std, k_max)
 
 
@@ -195,3 +200,22 @@ def rollout(
 def flight_noise(seed: int, flight_index: np.ndarray, std: float, k_max: int) -> np.ndarray:
     """Rotor-speed noise (len(flight_index), k_max, 4) in rad/s, one stream per (seed, flight index)."""
     return np.stack([np.random.default_rng([int(seed), int(i)]).normal(0.0, std, size=(k_max, 4)) for i in flight_index])
+
+
+_KEPT_STREAMS: dict = {}
+KEPT_STREAMS_MAX = 4096  # streams MotorNoise(reuse=True) keeps (about 16 KB each at 500 samples)
+
+
+def _kept_stream(seed: int, index: int, std: float, k_max: int) -> np.ndarray:
+    """Stream (seed, index) of :func:`flight_noise`, its first k_max rows, drawn once at a length of
+    at least k_max and then sliced (a Generator's normal draws come in sequence, so a longer draw
+    begins with the shorter one: tests/test_closed_loop.py checks it). Read-only."""
+    key = (seed, index, std)
+    kept = _KEPT_STREAMS.get(key)
+    if kept is None or len(kept) < k_max:
+        if len(_KEPT_STREAMS) >= KEPT_STREAMS_MAX:
+            _KEPT_STREAMS.clear()
+        kept = flight_noise(seed, [index], std, max(k_max, 512))[0]
+        kept.setflags(write=False)
+        _KEPT_STREAMS[key] = kept
+    return kept[:k_max]
