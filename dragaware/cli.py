@@ -67,8 +67,8 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("keyframes", help="KEYFRAMES.json")
     pl.add_argument("--planner", choices=PLANNERS, default="minsnap")
     pl.add_argument("--model", default=None,
-                    help="model folder of the learned penalty, or bundled:RHO / paper:RHO for a shipped model "
-                         "(default: bundled:0)")
+                    help="model folder of the learned penalty, or bundled:RHO / paper:RHO / robust:0 for a shipped model "
+                         "(default: bundled:0; robust:0 is trained on labels flown on the crazyflie set's vehicles)")
     pl.add_argument("--weight", type=_finite_float, default=None, help="weight w of the learned penalty")
     pl.add_argument("--verify", action="store_true", default=None,
                     help="fly candidate and min-snap; keep the better (the default for pgd and ipopt)")

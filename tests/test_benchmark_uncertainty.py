@@ -12,5 +12,5 @@ def test_uncertainty_benchmark_quick_prints_its_figures():
     proc = subprocess.run([sys.executable, str(SCRIPT), "--quick"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert set(out["configs"]) == {"pgd nominal", "pgd crazyflie", "pgd crazyflie-wind"}
+    assert set(out["configs"]) == {"pgd nominal", "pgd crazyflie", "pgd crazyflie-wind", "pgd crazyflie, model robust:0"}
     assert out["one_flight_ms"] > 0 and all(c["median_ms"] > 0 for c in out["configs"].values())

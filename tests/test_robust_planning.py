@@ -2,6 +2,8 @@
 and the exact planner's objective as the mean over the model and the set's corners."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -120,3 +122,14 @@ def test_robust_is_the_exact_planner_s_and_needs_corners():
         da.plan(pts, planner="exact", robust=True, uncertainty="nominal")
     with pytest.raises(InputError, match="True or False"):
         da.plan(pts, planner="exact", robust="yes")
+
+
+def test_the_bundled_robust_model_was_trained_on_the_crazyflie_set_s_vehicles():
+    model = da.TrackingCostModel.load(da.bundled_model(0.0, "robust"))
+    assert model.meta["recipe"] == "robust" and model.rho_bar == 0.0
+    build = json.loads((Path(da.bundled_model(0.0, "robust")).parent / "build.json").read_text())
+    assert build["recipe"] == "robust" and model.meta["dataset"]["sha256"] == build["dataset_sha256"]
+    plan = da.plan([[0, 0, 1], [1, 0, 1.2], [1.5, 1, 1], [2, 1.5, 1.2]], planner="pgd", model="robust:0")
+    assert "robust" in plan.model["path"] and plan.status["verify"]["uncertainty"]["set"] == "crazyflie"
+    with pytest.raises(InputError, match="bundled: 0"):
+        da.bundled_model(0.1, "robust")

@@ -48,9 +48,10 @@ def true_vehicles(seed: int) -> dict:
     return {name: Perturbation(**kw) if kw is not None else CRAZYFLIE.draw(seed, 0) for name, kw in TRUE_VEHICLES}
 
 
-def calibrate_on(perturbation, seed: int, measurement_noise=None) -> dict:
+def calibrate_on(perturbation, seed: int, measurement_noise=None, fit_wind: bool = False) -> dict:
     """Fly LOGGED_FLIGHTS min-snap flights on the perturbed vehicle (motor noise 100 rad/s), write
-    them as LOG.csv, fit; ``measurement_noise`` (m, m/s) added to the logged positions and velocities."""
+    them as LOG.csv, fit (``fit_wind``: the wind too); ``measurement_noise`` (m, m/s) added to the
+    logged positions and velocities."""
     import tempfile
 
     import dragaware as da
@@ -73,9 +74,9 @@ def calibrate_on(perturbation, seed: int, measurement_noise=None) -> dict:
                 X[:, 3:6] += measurement_noise[1] * rng.standard_normal((len(X), 3))
             flights.append((X, U, dt))
     t0 = time.perf_counter()
-    fit = calibrate(flights)
+    fit = calibrate(flights, fit_wind=fit_wind)
     return {"factors": fit.factors, "vehicle": fit.vehicle.to_dict(), "steps": fit.steps, "seconds": time.perf_counter() - t0,
-            "residual_rms": list(fit.residual_rms)}
+            "residual_rms": list(fit.residual_rms), "wind_m_s": list(fit.wind_m_s)}
 
 
 def factor_errors(perturbation, factors: dict) -> dict:

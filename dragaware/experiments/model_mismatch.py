@@ -16,6 +16,9 @@ Methods (the plan, then the controller that flies it):
 * the paper's recipe: accelerated PGD at w = 1 with the paper-recipe model, unverified (the paper's
   planner);
 * the exact planner as ``da.plan`` gives it, and judged on the model alone;
+* planners that expect the error: PGD with the model trained on labels flown on the ``crazyflie``
+  set's vehicles (``robust:0``, verified as the default), and the exact planner minimising the mean
+  cost over the model and that set's corners (``robust=True``);
 * min-snap + SE(3)-drag (what the SE(3)-drag rows divide by) and the exact planner for the SE(3)-drag
   loop + SE(3)-drag.
 
@@ -58,8 +61,10 @@ PLANS = {  # name: da.plan keywords
     "learned, wind too": {"planner": "pgd", "uncertainty": "crazyflie-wind"},
     "learned, unverified": {"planner": "pgd", "verify": False},
     "paper recipe": {"planner": "accelerated-pgd", "model": "paper:0", "verify": False},
+    "learned, robust labels": {"planner": "pgd", "model": "robust:0"},
     "exact": {"planner": "exact"},
     "exact, model only": {"planner": "exact", "uncertainty": "nominal"},
+    "exact, mean over crazyflie": {"planner": "exact", "robust": True},
     "exact for SE(3)-drag": {"planner": "exact", "controller": "se3-drag"},
 }
 METHODS = (  # (row name, plan, controller, baseline row)
@@ -72,6 +77,8 @@ METHODS = (  # (row name, plan, controller, baseline row)
     ("paper recipe (accelerated PGD, w = 1) + SE(3)", "paper recipe", "se3", "min-snap + SE(3)"),
     ("exact + SE(3) (default: judged on crazyflie)", "exact", "se3", "min-snap + SE(3)"),
     ("exact + SE(3), judged on the model only", "exact, model only", "se3", "min-snap + SE(3)"),
+    ("learned on robust labels + SE(3) (robust:0, verified on crazyflie)", "learned, robust labels", "se3", "min-snap + SE(3)"),
+    ("exact on the mean over crazyflie + SE(3)", "exact, mean over crazyflie", "se3", "min-snap + SE(3)"),
     ("min-snap + SE(3)-drag", "minsnap", "se3-drag", None),
     ("exact for SE(3)-drag + SE(3)-drag", "exact for SE(3)-drag", "se3-drag", "min-snap + SE(3)-drag"),
 )
@@ -100,7 +107,7 @@ def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dic
     points, yaw = np.asarray(points, float), np.asarray(yaw, float)
     plans, seconds, failed = {}, {}, {}
     for name, kw in PLANS.items():
-        if model is not None and kw.get("planner") == "pgd":
+        if model is not None and kw.get("planner") == "pgd" and "model" not in kw:
             kw = {**kw, "model": model}
         t0 = time.perf_counter()
         try:
@@ -186,7 +193,8 @@ def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/m
 
 COMPACT = (("learned (default)", METHODS[1][0]), ("learned, model only", METHODS[2][0]), ("learned, joint", METHODS[3][0]),
            ("learned, wind too", METHODS[4][0]), ("learned, unverified", METHODS[5][0]), ("paper recipe", METHODS[6][0]),
-           ("exact (default)", METHODS[7][0]), ("exact, model only", METHODS[8][0]), ("exact for SE(3)-drag", METHODS[10][0]))
+           ("exact (default)", METHODS[7][0]), ("exact, model only", METHODS[8][0]), ("learned, robust labels", METHODS[9][0]),
+           ("exact, mean", METHODS[10][0]), ("exact for SE(3)-drag", METHODS[12][0]))
 
 
 def compact_table(rows: list[dict], dist: str) -> str:
@@ -305,6 +313,76 @@ def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mism
     return result
 
 
+WINDS_KNOWN = (("wind 3 m/s towards +x", (3.0, 0.0, 0.0)),
+               ("wind 1.5 m/s towards -x-y", (-1.5 / np.sqrt(2), -1.5 / np.sqrt(2), 0.0)))
+WIND_PLANS = ("learned (default)", "exact (default)", "exact knowing the wind", "exact for the calibrated vehicle and wind")
+
+
+def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatch", progress: bool = True) -> dict:
+    """Can a reference undo a steady wind, and how does a user get there? For each wind of
+    WINDS_KNOWN, the first ``n`` sets of the first distribution flown noiselessly in that wind by
+    min-snap, the default learned and exact plans (made for still air), the exact planner told the
+    wind (``da.plan(..., wind=...)``: a perfect wind estimate) and the exact planner made for the
+    vehicle and wind calibrated from ten logged min-snap flights in that wind
+    (:func:`~dragaware.experiments.calibration_check.calibrate_on` with the wind fitted); every plan
+    as ``da.plan`` gives it (judged on the ``crazyflie`` corners). Per wind and plan: median, 90th
+    percentile and worst ratio to min-snap's position error in the wind, the fraction worse. Writes
+    wind_known.json."""
+    import dragaware as da
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.io import write_json
+    from dragaware.learned.sampling import SamplerConfig
+    from dragaware.sim.closed_loop import ClosedLoop
+    from dragaware.sim.rollout import SUMMARY_ONLY, rollout
+    from dragaware.uncertainty import Perturbation
+    from dragaware.vehicle import CRAZYFLIE_PAPER, vehicle_from_dict
+
+    from .calibration_check import LOGGED_FLIGHTS, calibrate_on
+
+    dist = next(iter(DISTRIBUTIONS))
+    pts, yaw, _ = evaluation_sets(n, seed, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
+    rows, calibrations = [], {}
+    for k, (wname, wind) in enumerate(WINDS_KNOWN):
+        truth = Perturbation(wind_m_s=wind)
+        fit = calibrate_on(truth, seed + 7 + k, fit_wind=True)
+        calibrations[wname] = {"wind_m_s": fit["wind_m_s"], "factors": fit["factors"], "logged_flights": LOGGED_FLIGHTS}
+        fitted = vehicle_from_dict(fit["vehicle"])
+        keywords = {"learned (default)": {"planner": "pgd"}, "exact (default)": {"planner": "exact"},
+                    "exact knowing the wind": {"planner": "exact", "wind": wind},
+                    "exact for the calibrated vehicle and wind": {"planner": "exact", "vehicle": fitted, "wind": fit["wind_m_s"],
+                                                                  "controller": da.SE3(model=CRAZYFLIE_PAPER)}}
+        err = {name: [] for name in ("minsnap", *WIND_PLANS)}
+        seconds = {name: [] for name in WIND_PLANS}
+        loop = truth.loop(ClosedLoop())
+        for i in _progress(range(n), progress, wname):
+            plans = {"minsnap": da.plan(pts[i], yaw[i], v_avg=V_AVG)}
+            for name in WIND_PLANS:
+                t0 = time.perf_counter()
+                plans[name] = da.plan(pts[i], yaw[i], v_avg=V_AVG, **keywords[name])
+                seconds[name].append(time.perf_counter() - t0)
+            b = rollout(np.stack([p.coefficients for p in plans.values()]), np.stack([p.durations for p in plans.values()]),
+                        loop, None, (0.0,), SUMMARY_ONLY)
+            for j, name in enumerate(plans):
+                err[name].append(float(b.position_error[j]))
+        for name in WIND_PLANS:
+            ratio = np.array(err[name]) / np.array(err["minsnap"])
+            rows.append({"wind": wname, "plan": name, "median_ratio": float(np.median(ratio)),
+                         "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
+                         "worse_fraction": float(np.mean(ratio > 1.0)), "plan_median_s": float(np.median(seconds[name]))})
+    result = {"sets": n, "seed": seed, "distribution": dist, "winds": {w: list(v) for w, v in WINDS_KNOWN}, "noise": "none",
+              "calibration": calibrations, "rows": rows}
+    write_json(Path(out) / "wind_known.json", result)
+    return result
+
+
+def _progress(items, on: bool, desc: str):
+    if not on:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, desc=desc, unit="set", leave=False)
+
+
 REPRODUCE_SIZES = {"full": (500, None), "quick": (10, None), "tiny": (1, ("paper 2 m/s",))}
 
 
@@ -342,6 +420,8 @@ def main():
     ap.add_argument("--calibration-n", type=int, default=100, help="unseen sets the calibrated vehicles are planned on")
     ap.add_argument("--rotorpy", type=int, default=0, metavar="N",
                     help="only fly the first N sets of the first distribution in RotorPy beside our simulator")
+    ap.add_argument("--wind-known", type=int, default=0, metavar="N",
+                    help="only the exact planner made knowing a 3 m/s wind, on the first N sets, into OUT/wind_known.json")
     ap.add_argument("--calibration-rotorpy", action="store_true",
                     help="only the calibration on RotorPy flights, into OUT/calibration_rotorpy.json")
     args = ap.parse_args()
@@ -352,6 +432,11 @@ def main():
         result = rotorpy_fit()
         write_json(Path(args.out) / "calibration_rotorpy.json", result)
         print(", ".join(f"{q} {e:+.3g}" for q, e in result["relative_error"].items()))
+        return
+    if args.wind_known:
+        from dragaware.experiments.toolkit import markdown_table
+
+        print(markdown_table(wind_known(args.wind_known, args.seed, args.out)["rows"]))
         return
     if args.rotorpy:
         from dragaware.experiments.toolkit import markdown_table
