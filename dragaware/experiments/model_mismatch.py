@@ -67,6 +67,8 @@ PLANS = {  # name: da.plan keywords
     "exact, mean over crazyflie": {"planner": "exact", "robust": True},
     "exact for SE(3)-drag": {"planner": "exact", "controller": "se3-drag"},
 }
+MEAN_EXACT = "exact, mean over crazyflie"  # 11 flights per trial point: its own, smaller run (--mean-exact N)
+DEFAULT_PLANS = tuple(k for k in PLANS if k != MEAN_EXACT)
 METHODS = (  # (row name, plan, controller, baseline row)
     ("min-snap + SE(3)", "minsnap", "se3", None),
     ("learned + SE(3) (default: verified on crazyflie)", "learned", "se3", "min-snap + SE(3)"),
@@ -96,9 +98,9 @@ def conditions(seed: int, index: int) -> dict:
     return out
 
 
-def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dict:
+def set_job(points, yaw, index: int, seed: int, model: str | None = None, names=DEFAULT_PLANS) -> dict:
     """Every method of one set on every condition: a pure function of its arguments (``model``: the
-    learned planner's model folder, None for the bundled default)."""
+    learned planner's model folder, None for the bundled default; ``names``: the PLANS flown)."""
     import dragaware as da
     from dragaware.errors import InputError
     from dragaware.sim.closed_loop import ClosedLoop
@@ -106,7 +108,7 @@ def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dic
 
     points, yaw = np.asarray(points, float), np.asarray(yaw, float)
     plans, seconds, failed = {}, {}, {}
-    for name, kw in PLANS.items():
+    for name, kw in ((k, PLANS[k]) for k in names):
         if model is not None and kw.get("planner") == "pgd" and "model" not in kw:
             kw = {**kw, "model": model}
         t0 = time.perf_counter()
@@ -118,7 +120,7 @@ def set_job(points, yaw, index: int, seed: int, model: str | None = None) -> dic
     flights, perturbations = {}, conditions(seed, index)
     for cname, perturbation in perturbations.items():
         for ctrl in ("se3", "se3-drag"):
-            rows = [m for m in METHODS if m[2] == ctrl]
+            rows = [m for m in METHODS if m[2] == ctrl and m[1] in names]
             loop = perturbation.loop(ClosedLoop(controller=da.SE3() if ctrl == "se3" else da.SE3Drag()))
             C = np.stack([plans[m[1]].coefficients for m in rows])
             d = np.stack([plans[m[1]].durations for m in rows])
@@ -140,7 +142,7 @@ def summarise(results: list[dict], dist: str) -> list[dict]:
     rows = []
     for cname in CONDITIONS:
         for name, plan_key, _, base_name in METHODS:
-            if base_name is None:
+            if base_name is None or plan_key not in results[0]["plans"]:
                 continue
             err = np.array([r["flights"][f"{cname}/{name}"]["position_error"] for r in results])
             base = np.array([r["flights"][f"{cname}/{base_name}"]["position_error"] for r in results])
@@ -156,9 +158,10 @@ def summarise(results: list[dict], dist: str) -> list[dict]:
 
 
 def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/model_mismatch", resume: bool = False,
-        progress: bool = True, distributions=None, model: str | None = None) -> dict:
+        progress: bool = True, distributions=None, model: str | None = None, plans=DEFAULT_PLANS) -> dict:
     """The experiment (module doc); ``distributions``: names of DISTRIBUTIONS (default both); ``model``:
-    the learned planner's model folder (default the bundled one)."""
+    the learned planner's model folder (default the bundled one); ``plans``: the PLANS flown (default
+    all but the exact planner on the mean, which ``--mean-exact`` runs on fewer sets)."""
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.experiments.runner import SetFiles
     from dragaware.experiments.toolkit import write_tables
@@ -171,8 +174,11 @@ def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/m
     jobs = []
     for k, dist in enumerate(dists):
         pts, yaw, _ = evaluation_sets(n, seed + k, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
-        jobs += [(pts[i].tolist(), yaw[i].tolist(), i, seed + 100 + k, model) for i in range(n)]
-    files = SetFiles(out / "sets", {"n": n, "seed": seed, "distributions": dists, "model": model}, "model-mismatch set")
+        jobs += [(pts[i].tolist(), yaw[i].tolist(), i, seed + 100 + k, model, tuple(plans)) for i in range(n)]
+    identity = {"n": n, "seed": seed, "distributions": dists, "model": model}
+    if tuple(plans) != DEFAULT_PLANS:
+        identity["plans"] = list(plans)
+    files = SetFiles(out / "sets", identity, "model-mismatch set")
     t0 = time.perf_counter()
     done = files.complete(set_job, jobs, resume, workers, "model mismatch", progress)
     rows = []
@@ -187,7 +193,8 @@ def run(n: int = 500, seed: int = 4200, workers: int = 2, out="out/experiments/m
                "uncertainty_sets": {k: u.to_dict() for k, u in UNCERTAINTY_SETS.items()},
                "seconds": round(time.perf_counter() - t0, 1), "rows": rows}
     write_json(out / "results.json", summary)
-    figure(rows, dists, out / "mismatch.png")
+    if all(m[1] in plans for m in METHODS if m[0] in FIGURE_METHODS):
+        figure(rows, dists, out / "mismatch.png")
     return {"rows": rows, "table": table, "summary": summary}
 
 
@@ -200,11 +207,13 @@ COMPACT = (("learned (default)", METHODS[1][0]), ("learned, model only", METHODS
 def compact_table(rows: list[dict], dist: str) -> str:
     """One distribution as a markdown table: a row per condition, per method its median ratio / worst
     ratio / percentage of sets worse than min-snap."""
-    head = f"| {dist}: median / worst / % worse | " + " | ".join(short for short, _ in COMPACT) + " |"
-    lines = [head, "|" + " --- |" * (len(COMPACT) + 1)]
+    present = {r["method"] for r in rows}
+    columns = [(short, name) for short, name in COMPACT if name in present]
+    head = f"| {dist}: median / worst / % worse | " + " | ".join(short for short, _ in columns) + " |"
+    lines = [head, "|" + " --- |" * (len(columns) + 1)]
     for c in CONDITIONS:
         cells = []
-        for _, name in COMPACT:
+        for _, name in columns:
             r = next(q for q in rows if q["distribution"] == dist and q["condition"] == c and q["method"] == name)
             cells.append(f"{r['median_ratio']:.3f} / {r['worst_ratio']:.3g} / {100 * r['worse_fraction']:.1f}")
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
@@ -420,6 +429,9 @@ def main():
     ap.add_argument("--calibration-n", type=int, default=100, help="unseen sets the calibrated vehicles are planned on")
     ap.add_argument("--rotorpy", type=int, default=0, metavar="N",
                     help="only fly the first N sets of the first distribution in RotorPy beside our simulator")
+    ap.add_argument("--mean-exact", type=int, default=0, metavar="N",
+                    help="only min-snap and the exact planner (default, model only, on the mean over crazyflie) on N sets "
+                         "per distribution, into OUT/mean_exact/")
     ap.add_argument("--wind-known", type=int, default=0, metavar="N",
                     help="only the exact planner made knowing a 3 m/s wind, on the first N sets, into OUT/wind_known.json")
     ap.add_argument("--calibration-rotorpy", action="store_true",
@@ -432,6 +444,10 @@ def main():
         result = rotorpy_fit()
         write_json(Path(args.out) / "calibration_rotorpy.json", result)
         print(", ".join(f"{q} {e:+.3g}" for q, e in result["relative_error"].items()))
+        return
+    if args.mean_exact:
+        plans = ("minsnap", "exact", "exact, model only", MEAN_EXACT)
+        print(run(args.mean_exact, args.seed, args.workers, Path(args.out) / "mean_exact", args.resume, plans=plans)["table"])
         return
     if args.wind_known:
         from dragaware.experiments.toolkit import markdown_table
