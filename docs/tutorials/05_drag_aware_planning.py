@@ -96,8 +96,9 @@ checked = plans["ipopt"]
 # distribution this held on every single-parameter vehicle of that range to within a few percent
 # in the worst set, at almost no cost on the model (the results page). It does **not** cover wind:
 # a constant 3 m/s wind makes about one plan in ten track worse than min-snap; ``crazyflie-wind``
-# adds wind corners, at a real cost on the model. Nor is any simulator run evidence about a real
-# vehicle. ``uncertainty="nominal"`` verifies on the model alone.
+# adds wind corners, at a real cost on the model (the wind cell below shows what does work). Nor is
+# any simulator run evidence about a real vehicle. ``uncertainty="nominal"`` verifies on the model
+# alone.
 
 # %%
 minsnap, robust = plans["minsnap"], plans["pgd"]
@@ -111,6 +112,38 @@ for vehicle in (da.Perturbation(), da.Perturbation(drag=2.0), da.Perturbation(ma
                 da.Perturbation(wind_m_s=(3.0, 0.0, 0.0))):
     error = [da.simulate(p, motor_noise=0, perturbation=vehicle).position_error for p in (minsnap, robust, model_only)]
     print(f"{vehicle.label():36s} {error[1] / error[0]:27.3f} {error[2] / error[0]:12.3f}")
+
+# %% [markdown]
+# **When the wind is known.** A reference can undo much of a steady wind, but only a planner that
+# knows it: the exact planner told the wind (``wind=``) flies 0.61 of min-snap's error in 3 m/s
+# where every planner made for still air sits near 0.82 (500 unseen sets, the results page). The
+# wind comes from the logs: ``calibrate(..., fit_wind=True)`` fits it with the vehicle (on the
+# command line ``dragaware calibrate LOG.csv ... --fit-wind``, then ``dragaware plan ... --planner
+# exact --wind X,Y,Z``). Here three logged min-snap flights in a 3 m/s wind, then the plan for it.
+# The plan for the wind is still judged on the corners of ``crazyflie`` (each flown in that wind):
+# on these keyframes one corner flies it worse than min-snap, so the default hands out min-snap,
+# while judged on the model alone it keeps the plan (the last line). On the 500 sets of the results
+# page the corners left the median at 0.61.
+
+# %%
+from dragaware.calibration import calibrate
+
+wind = da.Perturbation(wind_m_s=(3.0, 0.0, 0.0))
+log_folder = Path(tempfile.mkdtemp())
+logs = []
+for k in range(3):  # three flights of min-snap plans in the wind, logged as `dragaware simulate` logs them
+    logs.append(log_folder / f"log{k}.csv")
+    da.simulate(da.plan(kf.points + [0.0, 0.5 * k, 0.0], kf.yaw), perturbation=wind, seed=k).save_log(logs[-1])
+fit = calibrate(logs, fit_wind=True)
+print("fitted wind (m/s):", np.round(fit.wind_m_s, 3))
+still_air = da.plan(kf.points, kf.yaw, planner="exact")
+base = da.simulate(minsnap, motor_noise=0, perturbation=wind).position_error
+print(f"in 3 m/s wind, error / min-snap's: exact for still air "
+      f"{da.simulate(still_air, motor_noise=0, perturbation=wind).position_error / base:.3f}")
+for unc in ("crazyflie", "nominal"):
+    for_wind = da.plan(kf.points, kf.yaw, planner="exact", wind=fit.wind_m_s, uncertainty=unc)
+    ratio = da.simulate(for_wind, motor_noise=0).position_error / base  # flown in the wind it was planned for
+    print(f"exact for the fitted wind, judged on {unc}: {ratio:.3f}" + ("  (fallback: min-snap)" if for_wind.status["fallback"] else ""))
 
 # %% [markdown]
 # **Export.** Every plan writes the public JSON and the Crazyflie's polynomial CSV (``dragaware plan

@@ -327,7 +327,8 @@ WINDS_KNOWN = (("wind 3 m/s towards +x", (3.0, 0.0, 0.0)),
 WIND_PLANS = ("learned (default)", "exact (default)", "exact knowing the wind", "exact for the calibrated vehicle and wind")
 
 
-def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatch", progress: bool = True) -> dict:
+def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatch", progress: bool = True,
+               rotorpy: int = 0) -> dict:
     """Can a reference undo a steady wind, and how does a user get there? For each wind of
     WINDS_KNOWN, the first ``n`` sets of the first distribution flown noiselessly in that wind by
     min-snap, the default learned and exact plans (made for still air), the exact planner told the
@@ -335,8 +336,10 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
     vehicle and wind calibrated from ten logged min-snap flights in that wind
     (:func:`~dragaware.experiments.calibration_check.calibrate_on` with the wind fitted); every plan
     as ``da.plan`` gives it (judged on the ``crazyflie`` corners). Per wind and plan: median, 90th
-    percentile and worst ratio to min-snap's position error in the wind, the fraction worse. Writes
-    wind_known.json."""
+    percentile and worst ratio to min-snap's position error in the wind, the fraction worse; the
+    first ``rotorpy`` sets' plans also flown in RotorPy 3.0.0 in the same wind (the paper's law in
+    the oracle): its median and worst ratios and the largest relative difference of a flight's error
+    from ours. Writes wind_known.json."""
     import dragaware as da
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import write_json
@@ -344,6 +347,8 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
     from dragaware.sim.closed_loop import ClosedLoop
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
     from dragaware.uncertainty import Perturbation
+    from dragaware import spline
+    from dragaware.rotorpy_oracle import PaperSE3, rotorpy_params, rotorpy_position_error
     from dragaware.vehicle import CRAZYFLIE_PAPER, vehicle_from_dict
 
     from .calibration_check import LOGGED_FLIGHTS, calibrate_on
@@ -360,7 +365,7 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
                     "exact knowing the wind": {"planner": "exact", "wind": wind},
                     "exact for the calibrated vehicle and wind": {"planner": "exact", "vehicle": fitted, "wind": fit["wind_m_s"],
                                                                   "controller": da.SE3(model=CRAZYFLIE_PAPER)}}
-        err = {name: [] for name in ("minsnap", *WIND_PLANS)}
+        err, oracle = {name: [] for name in ("minsnap", *WIND_PLANS)}, {}
         seconds = {name: [] for name in WIND_PLANS}
         loop = truth.loop(ClosedLoop())
         for i in _progress(range(n), progress, wname):
@@ -373,11 +378,24 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
                         loop, None, (0.0,), SUMMARY_ONLY)
             for j, name in enumerate(plans):
                 err[name].append(float(b.position_error[j]))
+                if i < rotorpy:
+                    p = plans[name]
+                    theirs = rotorpy_position_error(CRAZYFLIE_PAPER, p.coefficients, spline.knot_times(p.durations),
+                                                    int(b.n_total[j]), loop.start_state(p.coefficients),
+                                                    PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)), wind=wind, dt=loop.dt)
+                    oracle.setdefault(name, []).append((float(b.position_error[j]), theirs))
         for name in WIND_PLANS:
             ratio = np.array(err[name]) / np.array(err["minsnap"])
-            rows.append({"wind": wname, "plan": name, "median_ratio": float(np.median(ratio)),
-                         "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
-                         "worse_fraction": float(np.mean(ratio > 1.0)), "plan_median_s": float(np.median(seconds[name]))})
+            row = {"wind": wname, "plan": name, "median_ratio": float(np.median(ratio)),
+                   "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
+                   "worse_fraction": float(np.mean(ratio > 1.0)), "plan_median_s": float(np.median(seconds[name]))}
+            if rotorpy:
+                e, base = np.array(oracle[name]), np.array(oracle["minsnap"])
+                rr = e[:, 1] / base[:, 1]
+                both = np.concatenate([e, base])
+                row.update(rotorpy_sets=len(e), rotorpy_median_ratio=float(np.median(rr)), rotorpy_worst_ratio=float(rr.max()),
+                           rotorpy_max_relative_difference=float(np.max(np.abs(both[:, 0] - both[:, 1]) / both[:, 1])))
+            rows.append(row)
     result = {"sets": n, "seed": seed, "distribution": dist, "winds": {w: list(v) for w, v in WINDS_KNOWN}, "noise": "none",
               "calibration": calibrations, "rows": rows}
     write_json(Path(out) / "wind_known.json", result)
@@ -434,6 +452,8 @@ def main():
                          "per distribution, into OUT/mean_exact/")
     ap.add_argument("--wind-known", type=int, default=0, metavar="N",
                     help="only the exact planner made knowing a 3 m/s wind, on the first N sets, into OUT/wind_known.json")
+    ap.add_argument("--wind-rotorpy", type=int, default=0, metavar="K",
+                    help="with --wind-known: also fly the first K sets' plans in RotorPy")
     ap.add_argument("--calibration-rotorpy", action="store_true",
                     help="only the calibration on RotorPy flights, into OUT/calibration_rotorpy.json")
     args = ap.parse_args()
@@ -452,7 +472,7 @@ def main():
     if args.wind_known:
         from dragaware.experiments.toolkit import markdown_table
 
-        print(markdown_table(wind_known(args.wind_known, args.seed, args.out)["rows"]))
+        print(markdown_table(wind_known(args.wind_known, args.seed, args.out, rotorpy=args.wind_rotorpy)["rows"]))
         return
     if args.rotorpy:
         from dragaware.experiments.toolkit import markdown_table
