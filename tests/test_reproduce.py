@@ -23,9 +23,10 @@ def test_reproduce_tiny_writes_every_figure_and_table(tmp_path, capsys):
                                                                "controller_vs_planner", "model_mismatch"}
     with open(tmp_path / "model_mismatch" / "rows.csv") as fh:
         mismatch = list(csv.DictReader(fh))
-    from dragaware.experiments.model_mismatch import CONDITIONS, METHODS
+    from dragaware.experiments.model_mismatch import CONDITIONS, DEFAULT_PLANS, METHODS
 
-    assert len(mismatch) == len(CONDITIONS) * (len(METHODS) - 2)  # one distribution; the baselines have no row
+    flown = [m for m in METHODS if m[1] in DEFAULT_PLANS and m[3] is not None]  # the baselines have no row
+    assert len(mismatch) == len(CONDITIONS) * len(flown)  # one distribution
     default = [r for r in mismatch if r["method"] == METHODS[1][0]]
     assert all(float(r["worst_ratio"]) <= 1.0 for r in default if "wind" not in r["condition"])  # verified on the corners
     assert (tmp_path / "model_mismatch" / "mismatch.png").stat().st_size > 0
