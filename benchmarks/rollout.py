@@ -22,7 +22,7 @@ from conftest import random_keyframes  # noqa: E402
 
 from dragaware import dynamics, spline  # noqa: E402
 from dragaware.planners.minsnap import minsnap_coefficients  # noqa: E402
-from dragaware.sim.rollout import RolloutOptions, rollout  # noqa: E402
+from dragaware.sim.rollout import MotorNoise, RolloutOptions, rollout  # noqa: E402
 from dragaware.vehicle import CRAZYFLIE_PAPER  # noqa: E402
 
 
@@ -32,10 +32,10 @@ def _plans(n, seed=0):
     return minsnap_coefficients(pts, yaw, d), d
 
 
-def _rate(C, d, backend, **kw):
+def _rate(C, d, backend, motor_noise=0.0):
     rollout(C[:1], d[:1], options=RolloutOptions(record=False, backend=backend))  # build / load the compiled code first
     t0 = time.perf_counter()
-    r = rollout(C, d, options=RolloutOptions(record=False, backend=backend, **kw))
+    r = rollout(C, d, noise=MotorNoise(motor_noise), options=RolloutOptions(record=False, backend=backend))
     return float(r.n_flown.sum() / (time.perf_counter() - t0))
 
 
