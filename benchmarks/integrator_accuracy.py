@@ -1,7 +1,7 @@
 """One 10 ms held-command step of our integrators against RotorPy's tight solve_ivp (rtol 1e-12).
 
 Prints one JSON line: max position / rotor-speed / full-state error per (method, substeps) over
-random states of the paper's vehicle. Run: .venv/bin/python benchmarks/integrator_accuracy.py
+random states of the paper's vehicle. Run: .venv/bin/python benchmarks/integrator_accuracy.py [--n 40]
 """
 
 import json
@@ -40,4 +40,8 @@ def main(n: int = 40, seed: int = 0):
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=40, help="random states (default 40)")
+    main(ap.parse_args().n)

@@ -1,6 +1,6 @@
 """Agreement with RotorPy 3.0.0, as figures: min-snap, controller and whole closed-loop flights.
 
-Prints one JSON line. Run: .venv/bin/python benchmarks/oracle_agreement.py
+Prints one JSON line. Run: .venv/bin/python benchmarks/oracle_agreement.py [--n 20]
 Flights: 20 of the paper's distribution (seeded), flown noiselessly by both controllers here and in
 RotorPy (solve_ivp RK45, rtol 1e-9, atol 1e-11, the paper's controller written on its SE3Control).
 """
@@ -65,4 +65,8 @@ def main(n_flights: int = 20):
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=20, help="flights of the paper's distribution (default 20)")
+    main(ap.parse_args().n)

@@ -10,6 +10,10 @@ import pytest
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 TINY = {  # script: its smallest arguments
     "bounded_minsnap.py": ["--n", "20", "--rotorpy-n", "2"],
+    "cluster.py": ["--n", "200", "--shard-size", "100"],
+    "collect.py": ["--n", "200", "--workers", "1"],
+    "integrator_accuracy.py": ["--n", "4"],
+    "oracle_agreement.py": ["--n", "2"],
     "planner.py": ["--n", "2", "--exact-n", "1"],
 }
 
