@@ -150,7 +150,7 @@ def run(n: int = 100, seed: int = 3900, workers: int = 2, out="out/experiments/m
     import dragaware as da
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.experiments.runner import each_set
-    from dragaware.experiments.toolkit import write_tables
+    from dragaware.experiments.toolkit import tail_ratios, write_tables
     from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
     from dragaware.vehicle import vehicle_from_dict
@@ -186,9 +186,7 @@ def run(n: int = 100, seed: int = 3900, workers: int = 2, out="out/experiments/m
         base = np.array([results[i][name]["min-snap"] for i in range(n)])
         for m in METHODS[1:]:
             ratio = np.array([results[i][name][m] for i in range(n)]) / base
-            rows.append({"true vehicle": name, "method": m, "median_ratio": float(np.median(ratio)),
-                         "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
-                         "worse_fraction": float(np.mean(ratio > 1.0))})
+            rows.append({"true vehicle": name, "method": m, **tail_ratios(ratio)})
     table = write_tables(rows, out / "calibration.md", out / "calibration_rows.csv")
     write_json(out / "calibration.json", {"n": n, "seed": seed, "logged_flights": LOGGED_FLIGHTS,
                                           "measurement_noise_m_ms": list(MEASUREMENT_NOISE), "fits": fits,

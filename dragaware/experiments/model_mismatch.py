@@ -139,6 +139,8 @@ def _brief(status: dict) -> dict:
 
 def summarise(results: list[dict], dist: str) -> list[dict]:
     """The table's rows of one distribution (module doc)."""
+    from dragaware.experiments.toolkit import tail_ratios
+
     rows = []
     for cname in CONDITIONS:
         for name, plan_key, _, base_name in METHODS:
@@ -147,9 +149,8 @@ def summarise(results: list[dict], dist: str) -> list[dict]:
             err = np.array([r["flights"][f"{cname}/{name}"]["position_error"] for r in results])
             base = np.array([r["flights"][f"{cname}/{base_name}"]["position_error"] for r in results])
             ratio = err / base
-            rows.append({"distribution": dist, "condition": cname, "method": name, "median_ratio": float(np.median(ratio)),
-                         "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
-                         "worse_fraction": float(np.mean(ratio > 1.0)), "worse_5pct_fraction": float(np.mean(ratio > 1.05)),
+            rows.append({"distribution": dist, "condition": cname, "method": name, **tail_ratios(ratio),
+                         "worse_5pct_fraction": float(np.mean(ratio > 1.05)),
                          "crashes": int(sum(r["flights"][f"{cname}/{name}"]["crashed"] for r in results)),
                          "baseline_crashes": int(sum(r["flights"][f"{cname}/{base_name}"]["crashed"] for r in results)),
                          "plan_median_s": float(np.median([r["plans"][plan_key]["seconds"] for r in results])),
@@ -282,14 +283,11 @@ def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mism
     each plan's median and worst ratio to min-snap and the fraction worse in each, and the largest
     relative difference of a flight's position error between them. Writes rotorpy_check.json."""
     import dragaware as da
-    from dragaware import spline
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
-    from dragaware.rotorpy_oracle import PaperSE3, rotorpy_params, rotorpy_position_error
     from dragaware.sim.closed_loop import ClosedLoop
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
-    from dragaware.vehicle import CRAZYFLIE_PAPER
 
     dist = next(iter(DISTRIBUTIONS))
     pts, yaw, _ = evaluation_sets(n, seed, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
@@ -301,11 +299,8 @@ def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mism
             p = perturbations[cname]
             loop = p.loop(ClosedLoop())
             for k, plan in plans.items():
-                C, knots = plan.coefficients, spline.knot_times(plan.durations)
-                ours = rollout(C, plan.durations, loop, None, (0.0,), SUMMARY_ONLY)
-                theirs = rotorpy_position_error(p.vehicle(CRAZYFLIE_PAPER), C, knots, int(ours.n_total[0]),
-                                                loop.start_state(C), PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)),
-                                                wind=p.wind_m_s, dt=loop.dt)
+                ours = rollout(plan.coefficients, plan.durations, loop, None, (0.0,), SUMMARY_ONLY)
+                theirs = _rotorpy_error(plan, loop, int(ours.n_total[0]))
                 err.setdefault((cname, k), []).append((float(ours.position_error[0]), theirs))
     rows = []
     for cname in ROTORPY_CONDITIONS:
@@ -320,6 +315,18 @@ def rotorpy_check(n: int = 20, seed: int = 4200, out="out/experiments/model_mism
     result = {"sets": n, "seed": seed, "distribution": dist, "noise": "none", "rows": rows}
     write_json(Path(out) / "rotorpy_check.json", result)
     return result
+
+
+def _rotorpy_error(plan, loop, n_samples: int) -> float:
+    """The plan's position error (m^2) flown noiselessly in RotorPy 3.0.0 on ``loop``'s vehicle and in
+    its wind, the paper's law in the oracle believing the nominal vehicle, for ``n_samples`` samples."""
+    from dragaware import spline
+    from dragaware.rotorpy_oracle import PaperSE3, rotorpy_params, rotorpy_position_error
+    from dragaware.vehicle import CRAZYFLIE_PAPER
+
+    C = plan.coefficients
+    return rotorpy_position_error(loop.vehicle, C, spline.knot_times(plan.durations), n_samples, loop.start_state(C),
+                                  PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)), wind=loop.wind, dt=loop.dt)
 
 
 WINDS_KNOWN = (("wind 3 m/s towards +x", (3.0, 0.0, 0.0)),
@@ -346,12 +353,13 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
     from dragaware.learned.sampling import SamplerConfig
     from dragaware.sim.closed_loop import ClosedLoop
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
+    from tqdm import tqdm
+
     from dragaware.uncertainty import Perturbation
-    from dragaware import spline
-    from dragaware.rotorpy_oracle import PaperSE3, rotorpy_params, rotorpy_position_error
     from dragaware.vehicle import CRAZYFLIE_PAPER, vehicle_from_dict
 
     from .calibration_check import LOGGED_FLIGHTS, calibrate_on
+    from .toolkit import tail_ratios
 
     dist = next(iter(DISTRIBUTIONS))
     pts, yaw, _ = evaluation_sets(n, seed, SamplerConfig.test_set(**DISTRIBUTIONS[dist]))
@@ -368,7 +376,7 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
         err, oracle = {name: [] for name in ("minsnap", *WIND_PLANS)}, {}
         seconds = {name: [] for name in WIND_PLANS}
         loop = truth.loop(ClosedLoop())
-        for i in _progress(range(n), progress, wname):
+        for i in tqdm(range(n), desc=wname, unit="set", leave=False, disable=not progress):
             plans = {"minsnap": da.plan(pts[i], yaw[i], v_avg=V_AVG)}
             for name in WIND_PLANS:
                 t0 = time.perf_counter()
@@ -379,16 +387,11 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
             for j, name in enumerate(plans):
                 err[name].append(float(b.position_error[j]))
                 if i < rotorpy:
-                    p = plans[name]
-                    theirs = rotorpy_position_error(CRAZYFLIE_PAPER, p.coefficients, spline.knot_times(p.durations),
-                                                    int(b.n_total[j]), loop.start_state(p.coefficients),
-                                                    PaperSE3(rotorpy_params(CRAZYFLIE_PAPER)), wind=wind, dt=loop.dt)
+                    theirs = _rotorpy_error(plans[name], loop, int(b.n_total[j]))
                     oracle.setdefault(name, []).append((float(b.position_error[j]), theirs))
         for name in WIND_PLANS:
             ratio = np.array(err[name]) / np.array(err["minsnap"])
-            row = {"wind": wname, "plan": name, "median_ratio": float(np.median(ratio)),
-                   "p90_ratio": float(np.percentile(ratio, 90)), "worst_ratio": float(ratio.max()),
-                   "worse_fraction": float(np.mean(ratio > 1.0)), "plan_median_s": float(np.median(seconds[name]))}
+            row = {"wind": wname, "plan": name, **tail_ratios(ratio), "plan_median_s": float(np.median(seconds[name]))}
             if rotorpy:
                 e, base = np.array(oracle[name]), np.array(oracle["minsnap"])
                 rr = e[:, 1] / base[:, 1]
@@ -400,14 +403,6 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
               "calibration": calibrations, "rows": rows}
     write_json(Path(out) / "wind_known.json", result)
     return result
-
-
-def _progress(items, on: bool, desc: str):
-    if not on:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, unit="set", leave=False)
 
 
 REPRODUCE_SIZES = {"full": (500, None), "quick": (10, None), "tiny": (1, ("paper 2 m/s",))}

@@ -55,6 +55,14 @@ def ratio_summary(name: str, err, crashed, base_err, base_crashed=None, **extra)
     return row
 
 
+def tail_ratios(ratio) -> dict:
+    """Median, 90th percentile and worst of the ratios of a plan's position error to min-snap's on
+    the same sets, and the fraction of sets made worse (ratio > 1)."""
+    ratio = np.asarray(ratio, float)
+    return {"median_ratio": float(np.median(ratio)), "p90_ratio": float(np.percentile(ratio, 90)),
+            "worst_ratio": float(ratio.max()), "worse_fraction": float(np.mean(ratio > 1.0))}
+
+
 def _cell(value) -> str:
     if value is None:
         return ""

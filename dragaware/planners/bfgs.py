@@ -93,8 +93,7 @@ def _bfgs(problem: PlanningProblem, loop, rho_bar, weight, max_iter, ftol, patie
         """Unscaled J and its z-gradient at z for the sets."""
         C = c0[sets] + np.einsum("bcf,bf->bc", N[sets], z)
         outs = [grad(C, d[sets], rho_bar, threads=threads) for grad in grads]
-        value = outs[0].value if len(outs) == 1 else np.mean([o.value for o in outs], axis=0)
-        gradient = outs[0].gradient if len(outs) == 1 else np.mean([o.gradient for o in outs], axis=0)
+        value, gradient = (np.mean([getattr(o, f) for o in outs], axis=0) for f in ("value", "gradient"))
         HC = np.einsum("bcd,bd->bc", H[sets], C)
         J = np.einsum("bc,bc->b", C, HC) + weight * value
         g = np.einsum("bcf,bc->bf", N[sets], 2 * HC + weight * gradient)
