@@ -110,14 +110,15 @@ class FlightGradients:
         self.threads = threads  # None: default_threads() at every call
         step, adj = loop.step_function(degree), adjoint_step(loop, degree)
         defines = {
-            "STEP_FN": step.name(), "ADJ_FN": adj.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE,
+            "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_COEF": step.nnz_in(1),
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"],
         }
         self._lib, self._fn = compile_driver(
             [step, adj], "adjoint_driver.c", "dragaware_adjoint",
             [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, ctypes.c_longlong, _P,
-             ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P], defines)
+             ctypes.c_double, ctypes.c_double, ctypes.c_double, _P, _P, _P, _P, _P], defines,
+            lanes=("STEP_LANES", "ADJ_LANES"))
 
     def __call__(self, C, durations, rho_bar: float = 0.0, threads: int | None = None) -> FlightGradient:
         """Cost and gradient of the flights of decision vectors C (B, n_c) on durations (B, m) s."""
@@ -132,7 +133,8 @@ class FlightGradients:
                           self.loop.rate_limit, float(rho_bar), value.ctypes.data, pos.ctypes.data, crashed.ctypes.data,
                           grad_coef.ctypes.data, grad_x0.ctypes.data)
         if status:
-            raise RuntimeError("the compiled flight gradient failed")
+            raise RuntimeError(f"the compiled flight gradient failed (code {status}: out of memory, or coefficients "
+                               "beyond the step's)")
         # back from (segment, variable, power) to the decision vector's order; the start state's share
         gradient = spline.coefficients_to_vector(grad_coef.reshape(B, m, 4, self.degree + 1))
         gradient += start_vjp(self.loop, self.degree, f.C, grad_x0)

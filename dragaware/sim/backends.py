@@ -26,6 +26,11 @@ import numpy as np
 
 BACKENDS = ("auto", "compiled", "casadi")
 CFLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp", "-fno-math-errno"]
+# the simulator's drivers: no fused multiply-add, so that a step's lane form computes what its
+# scalar form and CasADi's evaluator do, bit for bit (dragaware/sim/lanes.py), and every machine the
+# same bits. -ffp-contract=off alone is not enough: GCC 12's vectoriser still fuses some products
+# and sums where the CPU has FMA, so on x86-64 the instructions are switched off too.
+DRIVER_CFLAGS = CFLAGS + ["-ffp-contract=off"] + (["-mno-fma"] if platform.machine().lower() in ("x86_64", "amd64") else [])
 _DRIVER_VERSION = "1"
 
 
@@ -169,22 +174,32 @@ def _first_error(stderr: str) -> str:
 
 
 def compile_library(source: str, stem: str) -> ctypes.CDLL:
-    """:func:`compiled_path` with the default flags, loaded with ctypes."""
-    return ctypes.CDLL(str(compiled_path(source, stem)))
+    """:func:`compiled_path` with the drivers' flags (:data:`DRIVER_CFLAGS`), loaded with ctypes."""
+    return ctypes.CDLL(str(compiled_path(source, stem, DRIVER_CFLAGS)))
 
 
-def compile_driver(functions, driver: str, symbol: str, argtypes: list, defines: dict):
+def compile_driver(functions, driver: str, symbol: str, argtypes: list, defines: dict, lanes: tuple = ()):
     """A C driver of this package (``driver``, a file beside this module) over CasADi functions,
     compiled and cached: the functions' generated C, the ``defines`` and the work sizes SZ_ARG,
     SZ_RES, SZ_IW, SZ_W (the largest of the functions') as #defines, the shared crash rule
-    (``crash_rule.c``), then the driver. Returns (library, its entry point ``symbol`` with
-    ``argtypes`` and an int result); keep the library while the entry point is in use."""
+    (``crash_rule.c``), then the driver. ``lanes``: names for the lane forms of the first functions,
+    in order (``("STEP_LANES",)``: the first function's as ``STEP_LANES(arg, res)``;
+    :mod:`dragaware.sim.lanes`). Returns (library, its entry point ``symbol`` with ``argtypes`` and
+    an int result); keep the library while the entry point is in use."""
     from .closed_loop import UNFLOWN_SAMPLE_COST
+    from .lanes import lane_source
 
     sizes = {"UNFLOWN_SAMPLE_COST": repr(float(UNFLOWN_SAMPLE_COST)), "SZ_ARG": max(f.sz_arg() for f in functions), "SZ_RES": max(f.sz_res() for f in functions),
              "SZ_IW": max(f.sz_iw() for f in functions), "SZ_W": max(f.sz_w() for f in functions)}
     here = resources.files(__package__)
-    source = (generated_source(*functions) + "".join(f"#define {k} {v}\n" for k, v in {**defines, **sizes}.items())
+    generated = generated_source(*functions)
+    if lanes:
+        try:
+            generated = "#include <string.h>\n" + generated + "".join(
+                lane_source(generated, f"casadi_f{i}", name, prelude=i == 0) for i, name in enumerate(lanes))
+        except ValueError as exc:  # as a compiler's failure: the callers fall back where they can
+            raise RuntimeError(f"compiling {Path(driver).stem} failed: {exc}") from None
+    source = (generated + "".join(f"#define {k} {v}\n" for k, v in {**defines, **sizes}.items())
               + here.joinpath("crash_rule.c").read_text() + here.joinpath(driver).read_text())
     library = compile_library(source, Path(driver).stem.removesuffix("_driver"))
     fn = getattr(library, symbol)

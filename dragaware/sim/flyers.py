@@ -1,9 +1,10 @@
 """The two implementations that walk flights through their schedules with the closed-loop step.
 
 * :class:`CompiledFlyer`: the generated C of the closed loop's step
-  (:meth:`~dragaware.sim.closed_loop.ClosedLoop.step_function`) plus ``rollout_driver.c``, compiled
-  and cached (:func:`~dragaware.sim.backends.compile_driver`); flights run in parallel threads,
-  each through all its samples.
+  (:meth:`~dragaware.sim.closed_loop.ClosedLoop.step_function`) in its lane form
+  (:mod:`dragaware.sim.lanes`: four flights per vector instruction) plus ``rollout_driver.c``,
+  compiled and cached (:func:`~dragaware.sim.backends.compile_driver`); groups of four flights
+  run in parallel threads, each through all its samples.
 * :class:`PythonFlyer`: the same bookkeeping in NumPy, one batched evaluation of the step per time
   step through CasADi's evaluator. It needs no compiler and is the reference the C driver is
   tested against.
@@ -61,14 +62,15 @@ class CompiledFlyer:
         self.threads = threads  # None: default_threads() at every call
         self.limits = (loop.speed_limit, loop.rate_limit)
         defines = {
-            "STEP_FN": f.name(), "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
+            "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"], "IDX_SATURATED": SAMPLE["saturated"],
+            "MAX_COEF": f.nnz_in(1),
         }
-        self._lib, self._fn = compile_driver(
+        self._lib, self._fn = compile_driver(  # RuntimeError where it cannot: flyer() falls back to the evaluator
             [f], "rollout_driver.c", "dragaware_rollout",
             [ctypes.c_longlong, ctypes.c_int, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, _P, _P, ctypes.c_longlong,
-             ctypes.c_double, ctypes.c_double, ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, _P], defines)
+             ctypes.c_double, ctypes.c_double, ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, _P], defines, lanes=("STEP_LANES",))
 
     def __call__(self, coef, schedule: Schedule, x0, noise, rho, out):
         B, m, n_coef = coef.shape
@@ -82,7 +84,8 @@ class CompiledFlyer:
                           ptr(out["labels"]), ptr(out["position_error"]), ptr(out["saturated"]), ptr(out["n_flown"]),
                           ptr(out["crashed"]), ptr(out["states"]), ptr(out["samples"]))
         if status:
-            raise RuntimeError("the compiled closed-loop step failed")
+            raise RuntimeError(f"the compiled rollout refused its arguments (code {status}: more than {MAX_RHO} "
+                               "rho_bar values, or coefficients beyond the step's)")
 
 
 class PythonFlyer:

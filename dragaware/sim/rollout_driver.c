@@ -1,12 +1,16 @@
 /* Closed-loop rollout driver: flies each flight through all its samples with the generated step
- * function STEP_FN(x, coef, tau, noise) -> (x_next, sample), at the segment and local time that
- * the closed loop's schedule gives each sample (ClosedLoop.schedule, computed once in Python).
+ * function (x, coef, tau, noise) -> (x_next, sample), at the segment and local time that the
+ * closed loop's schedule gives each sample (ClosedLoop.schedule, computed once in Python).
  * The bookkeeping mirrors dragaware/sim/flyers.py::PythonFlyer step for step; the tests check
  * the two agree.
- * Flights are independent, so the outer loop runs in parallel (OpenMP); each flight's state stays
- * in cache for its whole flight. Prepended at build time: the generated STEP_FN and the #defines
- * N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT, IDX_POSITION_ERROR, IDX_SATURATED, SZ_ARG, SZ_RES,
- * SZ_IW, SZ_W, MAX_RHO, and crash_rule.c (backends.compile_driver). */
+ * Flights fly LANES at a time through STEP_LANES, the step's lane form (dragaware/sim/lanes.py:
+ * every lane computes what the scalar step computes for it, bit for bit), in lockstep sample by
+ * sample; a lane whose flight has ended (or a spare lane of the last group) keeps computing on
+ * its last inputs and is ignored. Groups are independent, so they run in parallel (OpenMP); a
+ * flight's result depends on nothing but its own inputs. Prepended at build time: the generated
+ * functions, STEP_LANES, the #defines N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT,
+ * IDX_POSITION_ERROR, IDX_SATURATED, MAX_RHO, MAX_COEF, and crash_rule.c
+ * (backends.compile_driver). */
 #include <math.h>
 #include <string.h>
 
@@ -15,58 +19,84 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
                       const double* noise, long long k_max, double speed_limit, double rate_limit,
                       int n_rho, const double* rho, double* labels, double* position_error, double* saturated,
                       long long* n_flown, unsigned char* crashed, double* states, double* samples) {
-  int failed = 0;
   if (n_rho > MAX_RHO) return 2;
-  #pragma omp parallel num_threads(threads) reduction(|:failed)
+  if (n_coef > MAX_COEF) return 3;
+  long long n_groups = (n_flights + LANES - 1) / LANES;
+  #pragma omp parallel num_threads(threads)
   {
-    const casadi_real* arg[SZ_ARG];
-    casadi_real* res[SZ_RES];
-    casadi_int iw[SZ_IW > 0 ? SZ_IW : 1];
-    casadi_real w[SZ_W > 0 ? SZ_W : 1];
-    double x[N_STATE], x_next[N_STATE], smp[N_SAMPLE];
-    static const double zero_noise[4] = {0, 0, 0, 0};
-    long long b;
-    #pragma omp for schedule(dynamic, 16)
-    for (b = 0; b < n_flights; ++b) {
-      const int* seg_b = segment + b * k_max;
-      const double* tau_b = local_time + b * k_max;
-      const double* coef_b = coef + b * m * n_coef;
-      double last_cost[MAX_RHO], last_pos = UNFLOWN_SAMPLE_COST;
-      double* lab = labels + b * n_rho;
-      for (int r = 0; r < n_rho; ++r) { lab[r] = 0.0; last_cost[r] = UNFLOWN_SAMPLE_COST; }
-      position_error[b] = 0.0; saturated[b] = 0.0; n_flown[b] = 0; crashed[b] = 0;
-      memcpy(x, x0 + b * N_STATE, sizeof(x));
-      for (long long k = 0; k < n_total[b]; ++k) {
-        arg[0] = x; arg[1] = coef_b + seg_b[k] * n_coef; arg[2] = tau_b + k;
-        arg[3] = noise ? noise + (b * k_max + k) * 4 : zero_noise;
-        res[0] = x_next; res[1] = smp;
-        if (STEP_FN(arg, res, iw, w, 0)) { failed = 1; break; }
-
-        int finite = all_finite(x, N_STATE) && all_finite(smp, N_SAMPLE);
-        int unsafe = !finite || beyond_limits(x, speed_limit, rate_limit);
-        if (finite) {
-          for (int r = 0; r < n_rho; ++r) {
-            last_cost[r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];
-            lab[r] += last_cost[r];
-          }
-          last_pos = smp[IDX_POSITION_ERROR];
-          position_error[b] += last_pos;
-          saturated[b] += smp[IDX_SATURATED];
-          if (states) memcpy(states + (b * k_max + k) * N_STATE, x, sizeof(x));
-          if (samples) memcpy(samples + (b * k_max + k) * N_SAMPLE, smp, sizeof(smp));
-          n_flown[b] += 1;
+    double in_x[N_STATE * LANES], in_coef[MAX_COEF * LANES], in_tau[LANES], in_noise[4 * LANES];
+    double out_x[N_STATE * LANES], out_smp[N_SAMPLE * LANES];
+    const casadi_real* arg[4] = {in_x, in_coef, in_tau, in_noise};
+    casadi_real* res[2] = {out_x, out_smp};
+    double x[LANES][N_STATE], smp[N_SAMPLE], last_cost[LANES][MAX_RHO], last_pos[LANES];
+    long long g;
+    #pragma omp for schedule(dynamic, 4)
+    for (g = 0; g < n_groups; ++g) {
+      long long first = g * LANES, k_end = 0;
+      int n_lanes = (int)(n_flights - first < LANES ? n_flights - first : LANES), live[LANES];
+      memset(in_noise, 0, sizeof(in_noise));
+      for (int l = 0; l < LANES; ++l) {
+        long long b = first + (l < n_lanes ? l : 0);  /* a spare lane flies a copy of the first */
+        memcpy(x[l], x0 + b * N_STATE, sizeof(x[l]));
+        live[l] = l < n_lanes && n_total[b] > 0;
+        if (l < n_lanes) {
+          for (int r = 0; r < n_rho; ++r) { labels[b * n_rho + r] = 0.0; last_cost[l][r] = UNFLOWN_SAMPLE_COST; }
+          last_pos[l] = UNFLOWN_SAMPLE_COST;
+          position_error[b] = 0.0; saturated[b] = 0.0; n_flown[b] = 0; crashed[b] = 0;
+          if (n_total[b] > k_end) k_end = n_total[b];
         }
-        if (unsafe) {
-          double remaining = (double)(n_total[b] - n_flown[b]);
-          for (int r = 0; r < n_rho; ++r) lab[r] += last_cost[r] * remaining;
-          position_error[b] += last_pos * remaining;
-          crashed[b] = 1;
-          break;
-        }
-        memcpy(x, x_next, sizeof(x));
       }
-      saturated[b] /= (n_flown[b] > 0 ? (double)n_flown[b] : 1.0);
+      for (long long k = 0; k < k_end; ++k) {
+        for (int l = 0; l < LANES; ++l) {
+          long long b = first + (l < n_lanes ? l : 0);
+          long long kk = k < n_total[b] ? k : n_total[b] - 1;  /* an ended flight repeats its last inputs */
+          if (kk < 0) kk = 0;
+          const double* c = coef + (b * m + segment[b * k_max + kk]) * n_coef;
+          for (int j = 0; j < N_STATE; ++j) in_x[j * LANES + l] = x[l][j];
+          for (int j = 0; j < n_coef; ++j) in_coef[j * LANES + l] = c[j];
+          in_tau[l] = local_time[b * k_max + kk];
+          if (noise) for (int j = 0; j < 4; ++j) in_noise[j * LANES + l] = noise[(b * k_max + kk) * 4 + j];
+        }
+        STEP_LANES(arg, res);
+        int any_live = 0;
+        for (int l = 0; l < n_lanes; ++l) {
+          if (!live[l]) continue;
+          long long b = first + l;
+          double* lab = labels + b * n_rho;
+          for (int j = 0; j < N_SAMPLE; ++j) smp[j] = out_smp[j * LANES + l];
+          int finite = all_finite(x[l], N_STATE) && all_finite(smp, N_SAMPLE);
+          int unsafe = !finite || beyond_limits(x[l], speed_limit, rate_limit);
+          if (finite) {
+            for (int r = 0; r < n_rho; ++r) {
+              last_cost[l][r] = smp[IDX_TRACKING] + rho[r] * smp[IDX_EFFORT];
+              lab[r] += last_cost[l][r];
+            }
+            last_pos[l] = smp[IDX_POSITION_ERROR];
+            position_error[b] += last_pos[l];
+            saturated[b] += smp[IDX_SATURATED];
+            if (states) memcpy(states + (b * k_max + k) * N_STATE, x[l], sizeof(x[l]));
+            if (samples) memcpy(samples + (b * k_max + k) * N_SAMPLE, smp, sizeof(smp));
+            n_flown[b] += 1;
+          }
+          if (unsafe) {
+            double remaining = (double)(n_total[b] - n_flown[b]);
+            for (int r = 0; r < n_rho; ++r) lab[r] += last_cost[l][r] * remaining;
+            position_error[b] += last_pos[l] * remaining;
+            crashed[b] = 1;
+            live[l] = 0;
+            continue;
+          }
+          for (int j = 0; j < N_STATE; ++j) x[l][j] = out_x[j * LANES + l];
+          live[l] = k + 1 < n_total[b];
+          any_live |= live[l];
+        }
+        if (!any_live) break;
+      }
+      for (int l = 0; l < n_lanes; ++l) {
+        long long b = first + l;
+        saturated[b] /= (n_flown[b] > 0 ? (double)n_flown[b] : 1.0);
+      }
     }
   }
-  return failed;
+  return 0;
 }
