@@ -107,20 +107,34 @@ class TrackingCostModel:
     def value_and_grad(self, C, durations=None) -> tuple[np.ndarray, np.ndarray]:
         """Predicted cost (n,) and its gradient with respect to C (n, n_inputs), by backpropagation
         through the layers of :meth:`log_cost` (pre-activations kept on the way forward)."""
-        act = get_activation(self.activation)
+        cost, tape = self.value_and_tape(C, durations)
+        return cost, self.grad_from_tape(tape)
+
+    def value_and_tape(self, C, durations=None) -> tuple[np.ndarray, list[np.ndarray]]:
+        """:meth:`value` and what :meth:`grad_from_tape` needs for the gradient at C: the cost (n,)
+        and each layer's pre-activations (n, width), so that a planner that evaluates trial points
+        pays for the backward pass alone at the one it accepts (rows of several tapes may be mixed)."""
+        act = get_activation(self.activation).numpy
         pre = []
 
         def keep(a):
             pre.append(a)
-            return act.numpy(a)
+            return act(a)
 
         with np.errstate(over="ignore", invalid="ignore"):  # an overflowing cost is inf (see predict)
             cost = np.exp(self.log_cost(self._inputs(C), lambda W, b, z: z @ W.T + b, keep)[:, 0])
+        return cost, [cost] + pre
+
+    def grad_from_tape(self, tape: list[np.ndarray]) -> np.ndarray:
+        """The gradient (n, n_inputs) of the cost at the rows a :meth:`value_and_tape` tape holds."""
+        derivative = get_activation(self.activation).derivative
+        cost, pre = tape[0], tape[1:]
+        with np.errstate(over="ignore", invalid="ignore"):
             W = self.weights[-1][0]
             delta = np.broadcast_to(W, (len(cost), W.shape[1])) * (cost * self.output_std)[:, None]
             for (W, _), a in zip(reversed(self.weights[:-1]), reversed(pre)):
-                delta = (delta * act.derivative(a)) @ W
-        return cost, delta / self.input_std
+                delta = (delta * derivative(a)) @ W
+        return delta / self.input_std
 
     def casadi_function(self, durations=None, smoothing="default"):
         """:meth:`to_casadi` for the planners, built once per smoothing and kept with the model
@@ -134,6 +148,9 @@ class TrackingCostModel:
 
     def _inputs(self, C) -> np.ndarray:
         """C as a float64 (n, n_inputs) array: real, unmasked, finite (:func:`~dragaware.errors.real_array`)."""
+        if (type(C) is np.ndarray and C.dtype == np.float64 and C.ndim == 2 and C.shape[1] == self.n_inputs
+                and C.size <= MAX_PREDICT_ENTRIES and np.isfinite(C).all()):
+            return C  # the planners' own arrays, checked without a copy
         C = np.atleast_2d(real_array(C, "decision vectors", MAX_PREDICT_ENTRIES))
         if C.ndim != 2 or C.shape[1] != self.n_inputs:
             raise InputError(f"the model takes decision vectors of length {self.n_inputs}, got shape {C.shape}")
@@ -177,7 +194,11 @@ class TrackingCostModel:
         from ..sim.closed_loop import closed_loop_from_dict
 
         try:
-            return closed_loop_from_dict(self.meta["closed_loop"])
+            key = json.dumps(self.meta["closed_loop"], sort_keys=True)
+            cached = self.__dict__.get("_closed_loop")
+            if cached is None or cached[0] != key:  # built once per recorded loop (a ClosedLoop is immutable)
+                cached = self.__dict__["_closed_loop"] = (key, closed_loop_from_dict(self.meta["closed_loop"]))
+            return cached[1]
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"the model's closed loop cannot be rebuilt: {exc}") from None
 

@@ -46,10 +46,15 @@ def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: 
     Pa, Ha = problem.P[:, :nc, :nc], problem.H[:, :nc, :nc]
     lam = np.linalg.eigvalsh(Pa @ Ha @ Pa)[:, -1]
     step = 1.0 / (2.0 * np.maximum(lam, 1e-300))
-    gv, gg = penalty.value_and_grad(C, d)
+    taped = hasattr(penalty, "value_and_tape")  # a learned model: the accepted trial's forward pass is kept
+    if taped:
+        gv, tape = penalty.value_and_tape(C, d)
+        gg = penalty.grad_from_tape(tape)
+    else:
+        gv, gg = penalty.value_and_grad(C, d)
     J = problem.snap(C) + weight * gv
     path = [C]
-    for _ in range(options.iterations):
+    for it in range(options.iterations):
         grad = 2.0 * np.einsum("bij,bj->bi", problem.H, C) + weight * gg
         direction = -np.einsum("bij,bj->bi", problem.P, grad)
         dd = np.einsum("bi,bi->b", direction, direction)
@@ -58,16 +63,29 @@ def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: 
         C_new, J_new = C.copy(), J.copy()
         for _ls in range(15):
             trial = C + t[:, None] * direction
-            Jt = problem.snap(trial) + weight * penalty.value(trial, d)  # may overflow far out: rejected below
+            if taped:
+                gt, trial_tape = penalty.value_and_tape(trial, d)
+            else:
+                gt = penalty.value(trial, d)
+            Jt = problem.snap(trial) + weight * gt  # may overflow far out: rejected below
             ok = ~accepted & np.isfinite(Jt) & (Jt <= J - 1e-4 * t * dd)
             C_new[ok], J_new[ok], step[ok] = trial[ok], Jt[ok], t[ok]
+            if taped:
+                for kept, new in zip(tape, trial_tape):
+                    kept[ok] = new[ok]
             accepted |= ok
             if accepted.all():
                 break
             t = np.where(accepted, t, 0.5 * t)
         C, J = C_new, J_new
         path.append(C)
-        gv, gg = penalty.value_and_grad(C, d)
+        if it + 1 == options.iterations:
+            break  # the last iterate's gradient is not used
+        if taped:
+            # rows that accepted no trial keep their tape: the forward pass at their unchanged C
+            gg = penalty.grad_from_tape(tape)
+        else:
+            gv, gg = penalty.value_and_grad(C, d)
     path = np.stack(path)
     path = path - np.einsum("bij,kbj->kbi", problem.A_pinv, np.einsum("bij,kbj->kbi", problem.A, path) - problem.b)
     C = path[-1]

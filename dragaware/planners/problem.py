@@ -17,6 +17,7 @@ import numpy as np
 from .. import spline
 from .minsnap import minsnap_coefficients
 
+_SOLVER_FIELDS = ("A", "N", "P", "A_pinv")  # what only the solvers use (PlanningProblem.take's light copies leave them out)
 MAX_ITERATIONS = 100_000  # of any planner's solver (PGD keeps every iterate: 1e5 of 96 floats a set)
 
 
@@ -52,10 +53,17 @@ class PlanningProblem:
     def m(self) -> int:
         return self.durations.shape[1]
 
-    def take(self, sets) -> "PlanningProblem":
-        """The problem of the keyframe sets ``sets`` (indices into the batch, repeats allowed)."""
+    def take(self, sets, light: bool = False) -> "PlanningProblem":
+        """The problem of the keyframe sets ``sets`` (indices into the batch, repeats allowed).
+        ``light``: without A, N, P and A_pinv (None), for judging plans by snap and flight alone:
+        verification takes a row per candidate, and copying the (n_c, n_c) matrices it does not use
+        would cost more than the judging."""
         sets = np.asarray(sets)
-        batched = {f.name: getattr(self, f.name)[sets] for f in dataclasses.fields(self) if f.name != "degree"}
+        batched = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name != "degree":
+                batched[f.name] = None if value is None or (light and f.name in _SOLVER_FIELDS) else value[sets]
         return PlanningProblem(degree=self.degree, **batched)
 
     def snap(self, c: np.ndarray) -> np.ndarray:

@@ -99,7 +99,9 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
     K, B, _ = candidates.shape
     rows = np.concatenate([candidates.reshape(K * B, -1), problem.c0])
     sets = np.concatenate([np.tile(np.arange(B), K), np.arange(B)])
-    true, _, flights = true_objective(problem.take(sets), rows, loop, rho_bar, weight)
+    flights = fly_noiseless(rows, problem.durations[sets], loop, rho_bar)  # true_objective, row by row
+    snap = np.concatenate([problem.snap(c) for c in candidates] + [problem.snap(problem.c0)])
+    true = snap + weight * flights.labels[:, 0]
     J, cost, err = (a.reshape(K + 1, B) for a in (true, flights.labels[:, 0], flights.position_error))
     better = (J[:K] < J[K]) & (err[:K] <= err[K])
     kept = best = np.where(better.any(axis=0), np.where(better, J[:K], np.inf).argmin(axis=0), -1)
@@ -116,7 +118,7 @@ def verified_choice(problem: PlanningProblem, candidates: np.ndarray, loop, rho_
         # whether the candidate saturates a rotor on the model (a blend kept in its place is judged as it)
         saturates = flights.saturated_fraction.reshape(K + 1, B)[np.maximum(kept, 0), np.arange(B)] > 0
         first = np.where(saturates[judged], max(noise_streams, noise_streams_at_limits), noise_streams)
-        check = _sequential_noise_check(problem.take(judged), C[judged], loop, std, first, max(noise_streams_max, first.max()))
+        check = _sequential_noise_check(problem.take(judged, light=True), C[judged], loop, std, first, max(noise_streams_max, first.max()))
         noisy[:, judged], streams[judged], rejected[judged] = check
         kept = np.where(rejected, -1, kept)
         C = np.where(rejected[:, None], problem.c0, C)
@@ -146,7 +148,7 @@ def ensemble_choice(problem: PlanningProblem, C: np.ndarray, kept: np.ndarray, J
     if judged.size == 0:
         return C, kept, {"alpha": alpha, "worst_ratio": worst, "rejected": np.zeros(B, bool), "vehicles": E}
     n = judged.size
-    both = _ensemble_errors(problem.take(np.concatenate([judged, judged])), np.concatenate([C[judged], problem.c0[judged]]),
+    both = _ensemble_errors(problem.take(np.concatenate([judged, judged]), light=True), np.concatenate([C[judged], problem.c0[judged]]),
                             ensemble, rho_bar)  # (E, 2n): the plans', then min-snap's, on every vehicle (one call each)
     base = both[:, n:]
     ratio = (both[:, :n] / base).max(axis=0)
@@ -154,11 +156,11 @@ def ensemble_choice(problem: PlanningProblem, C: np.ndarray, kept: np.ndarray, J
     worst[judged[ok]] = ratio[ok]
     failed = judged[~ok]
     if failed.size:
-        fsub, fbase = problem.take(failed), base[:, ~ok]
+        fsub, fbase = problem.take(failed, light=True), base[:, ~ok]
         n, A = failed.size, len(BLENDS) - 1
         blends = np.stack([fsub.c0 + a * (C[failed] - fsub.c0) for a in BLENDS[1:]])  # (A, n, n_c)
         rows = blends.reshape(A * n, -1)
-        many = fsub.take(np.tile(np.arange(n), A))
+        many = fsub.take(np.tile(np.arange(n), A), light=True)
         nominal_J, _, flights = true_objective(many, rows, loop, rho_bar, weight)
         nominal_ok = ((nominal_J.reshape(A, n) < J[-1, failed]) & (flights.position_error.reshape(A, n) <= err[-1, failed]))
         r = (_ensemble_errors(many, rows, ensemble, rho_bar).reshape(E, A, n) / fbase[:, None]).max(axis=0)
@@ -297,7 +299,7 @@ def _sequential_noise_check(problem: PlanningProblem, C: np.ndarray, loop, std: 
     sums, sum_d, sum_d2 = np.zeros((2, B)), np.zeros(B), np.zeros(B)
     todo, count = np.arange(B), np.asarray(first, int).copy()
     while todo.size:
-        e, owner = _paired_noisy_errors(problem.take(todo), C[todo], loop, std, n[todo], count)
+        e, owner = _paired_noisy_errors(problem.take(todo, light=True), C[todo], loop, std, n[todo], count)
         d = e[0] - e[1]
         np.add.at(sums, (slice(None), todo[owner]), e)
         np.add.at(sum_d, todo[owner], d)

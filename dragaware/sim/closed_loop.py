@@ -239,8 +239,12 @@ class ClosedLoop:
         }
 
     def digest(self) -> str:
-        """sha256 of :meth:`to_dict`."""
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+        """sha256 of :meth:`to_dict` (computed once: a closed loop is immutable)."""
+        digest = self.__dict__.get("_digest")
+        if digest is None:
+            digest = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+            object.__setattr__(self, "_digest", digest)
+        return digest
 
 
 PAPER_CLOSED_LOOP = ClosedLoop()
