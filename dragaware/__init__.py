@@ -6,7 +6,7 @@
     run.position_error, run.cost(0.1), run.crashed
 """
 
-from .api import Plan, Rollout, plan, simulate
+from .api import Plan, Rollout, plan, plan_batch, simulate
 from .control import NMPC, SE3, Controller, NMPCWeights, SE3Drag, SE3Gains
 from .errors import InputError
 from .sim.closed_loop import ClosedLoop
@@ -14,7 +14,7 @@ from .uncertainty import UNCERTAINTY_SETS, Perturbation, UncertaintySet
 from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
 
 __version__ = "0.1.0"
-__all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "simulate", "InputError", "Vehicle",
+__all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "plan_batch", "simulate", "InputError", "Vehicle",
            "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "ClosedLoop", "Controller", "SE3", "SE3Drag", "SE3Gains",
            "NMPC", "NMPCWeights", "Perturbation", "UncertaintySet", "UNCERTAINTY_SETS"]
 

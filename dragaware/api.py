@@ -230,12 +230,56 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     m/s, world frame: the exact planner plans for the closed loop flying in this constant wind (such
     as :func:`dragaware.calibration.calibrate` fits with ``fit_wind``); default still air.
     """
+    return _plan_sets([(points, yaw)], planner, model, v_avg, weight, verify, controller, iterations, form, hessian, start,
+                      smoothing, optimizer, v_max, yaw_rate_max, uncertainty, vehicle, robust, wind)[0]
+
+
+def plan_batch(keyframe_sets, planner: str = "minsnap", **options) -> list[Plan]:
+    """Plan many keyframe sets in one call: ``keyframe_sets`` a sequence of (points, yaw) pairs
+    (yaw None for zeros) or of points arrays; ``options`` those of :func:`plan`, shared by every set.
+    Returns the plans in order, each the plan :func:`plan` returns for its set alone, with the same
+    verdicts, up to the last bits of the solve (batched linear algebra sums in another order): the
+    planners and verification step all sets of one keyframe count together, their flights in one
+    call per judgement spread over the cores. A refusal :func:`plan` would give a set is raised for
+    the first set that earns one, naming it. ``solve_time_s`` in a status is the batch's time
+    shared equally between its sets."""
+    unknown = set(options) - set(_PLAN_OPTIONS)
+    if unknown:
+        raise InputError(f"plan_batch takes plan's options; unknown: {', '.join(sorted(unknown))}")
+    try:
+        sets = list(keyframe_sets)
+    except TypeError:
+        raise InputError("keyframe_sets must be a sequence of (points, yaw) pairs or of points arrays") from None
+    pairs = []
+    for i, item in enumerate(sets):
+        if isinstance(item, tuple) and len(item) == 2:
+            pairs.append(item)
+        else:
+            pairs.append((item, None))
+    if not pairs:
+        return []
+    return _plan_sets(pairs, planner, **{k: options.get(k, v) for k, v in _PLAN_OPTIONS.items()})
+
+
+_PLAN_OPTIONS = {"model": None, "v_avg": 2.0, "weight": None, "verify": None, "controller": None, "iterations": None,
+                 "form": None, "hessian": None, "start": None, "smoothing": "default", "optimizer": None, "v_max": None,
+                 "yaw_rate_max": None, "uncertainty": None, "vehicle": None, "robust": False, "wind": None}
+
+
+def _plan_sets(pairs, planner, model=None, v_avg=2.0, weight=None, verify=None, controller=None, iterations=None, form=None,
+               hessian=None, start=None, smoothing="default", optimizer=None, v_max=None, yaw_rate_max=None,
+               uncertainty=None, vehicle=None, robust=False, wind=None) -> list[Plan]:
+    """:func:`plan` for every (points, yaw) pair; sets of one keyframe count share one batch."""
     try:
         spec = get_planner(planner)
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    kf = validate_keyframes(points, yaw, v_avg)
-    d = spline.time_allocation(kf.points, kf.v_avg)
+    kfs = []
+    for i, (points, yaw) in enumerate(pairs):
+        try:
+            kfs.append(validate_keyframes(points, yaw, v_avg))
+        except InputError as exc:
+            raise (InputError(f"keyframe set {i}: {exc}") if len(pairs) > 1 else exc) from None
     if spec.penalty == "none" and (model is not None or weight is not None or verify):
         raise InputError("the min-snap planner takes no model, weight or verification")
     bounds = _bounds(v_max, yaw_rate_max)
@@ -259,50 +303,67 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
         options = spec.options_from_api(**given)
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    t0 = time.perf_counter()
-    problem = planning_problem(kf.points[None], kf.yaw[None], d[None],
-                               bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
-    loop, penalty, model_info = _penalty(spec, model, controller, len(d), vehicle)
-    if wind is not None:
-        loop, penalty = _windy(spec, loop, penalty, wind)
-        model_info.update(wind_m_s=list(loop.wind), closed_loop_digest=loop.digest())
-    if robust:
-        penalty = _robust_penalty(spec, penalty, loop, uncertainty)
-        model_info["mean_over"] = uncertainty.name
-    default = spec.default_weight
-    if spec.model_weight and isinstance(penalty.meta.get("default_weight"), dict):
-        default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
-    w = _weight(weight, default) if spec.penalty != "none" else 0.0
-    try:
-        C, statuses, _ = plan_problem(planner, problem, penalty, w, options, verify=bool(verify), loop=loop,
-                                      rho_bar=getattr(penalty, "rho_bar", 0.0), uncertainty=uncertainty)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-    status, chosen = statuses[0], C[0]
-    bounds_status = None
-    if bounds is not None:
-        active = bounded_minsnap_coefficients(kf.points[None], kf.yaw[None], d[None], **bounds)[1]
-        bounds_status = {**bounds, "active": {name: [int(i) for i in np.flatnonzero(active[0, v])]
-                                              for v, name in enumerate(("x", "y", "z", "yaw"))}}
-    if spec.penalty == "none":
-        status = {k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")}
-        status["solve_time_s"] = time.perf_counter() - t0
-        objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
-    elif spec.penalty == "exact":
-        objective = {"snap": status["snap"], "tracking_cost_predicted": None,
-                     "tracking_cost_true": status["tracking_cost_true"], "weight": w}
-    else:
-        snap, predicted = float(problem.snap(chosen[None])[0]), float(penalty.predict(chosen[None])[0])
-        status.update(snap=snap, tracking_cost_predicted=predicted, objective=snap + w * predicted)  # of the plan kept
-        objective = {"snap": snap, "tracking_cost_predicted": predicted, "weight": w}
-    if bounds_status is not None:
-        status["bounds"] = bounds_status
-    if loop is None and controller is not None:  # min-snap for a controller: the plan says which
-        loop = _closed_loop(controller)
-    result = Plan(planner, kf.points, kf.yaw, d, spline.vector_to_coefficients(chosen, len(d)), objective, status, model_info,
-                  loop)
-    _check_plan_flyable(result, kf.points)
-    return result
+    groups: dict[int, list[int]] = {}
+    for i, kf in enumerate(kfs):
+        groups.setdefault(len(kf.points), []).append(i)
+    out: list = [None] * len(kfs)
+    for rows in groups.values():
+        t0 = time.perf_counter()
+        pts = np.stack([kfs[i].points for i in rows])
+        yaws = np.stack([kfs[i].yaw for i in rows])
+        d = spline.time_allocation(pts, kfs[rows[0]].v_avg)
+        problem = planning_problem(pts, yaws, d, bounds=None if bounds is None else (bounds["v_max"], bounds["yaw_rate_max"]))
+        loop, penalty, model_info = _penalty(spec, model, controller, d.shape[1], vehicle)
+        if wind is not None:
+            loop, penalty = _windy(spec, loop, penalty, wind)
+            model_info.update(wind_m_s=list(loop.wind), closed_loop_digest=loop.digest())
+        if robust:
+            penalty = _robust_penalty(spec, penalty, loop, uncertainty)
+            model_info["mean_over"] = uncertainty.name
+        default = spec.default_weight
+        if spec.model_weight and isinstance(penalty.meta.get("default_weight"), dict):
+            default = float(penalty.meta["default_weight"]["weight"])  # the model's own, chosen when it was built
+        w = _weight(weight, default) if spec.penalty != "none" else 0.0
+        try:
+            C, statuses, _ = plan_problem(planner, problem, penalty, w, options, verify=bool(verify), loop=loop,
+                                          rho_bar=getattr(penalty, "rho_bar", 0.0), uncertainty=uncertainty)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+        active_bounds = None
+        if bounds is not None:
+            active_bounds = bounded_minsnap_coefficients(pts, yaws, d, **bounds)[1]
+        predicted = None
+        if spec.penalty == "learned":
+            predicted = penalty.predict(C)
+            snaps = problem.snap(C)
+        elapsed = time.perf_counter() - t0
+        for j, i in enumerate(rows):
+            status, chosen = statuses[j], C[j]
+            if spec.penalty == "none":
+                status = {k: status[k] for k in ("success", "fallback", "iterations", "solve_time_s", "message")}
+                status["solve_time_s"] = elapsed / len(rows)
+                objective = {"snap": float(problem.snap(chosen[None])[0]), "tracking_cost_predicted": None, "weight": 0.0}
+            elif spec.penalty == "exact":
+                objective = {"snap": status["snap"], "tracking_cost_predicted": None,
+                             "tracking_cost_true": status["tracking_cost_true"], "weight": w}
+            else:
+                snap, pred = float(snaps[j]), float(predicted[j])
+                status.update(snap=snap, tracking_cost_predicted=pred, objective=snap + w * pred)  # of the plan kept
+                objective = {"snap": snap, "tracking_cost_predicted": pred, "weight": w}
+            if active_bounds is not None:
+                status["bounds"] = {**bounds, "active": {name: [int(k) for k in np.flatnonzero(active_bounds[j, v])]
+                                                         for v, name in enumerate(("x", "y", "z", "yaw"))}}
+            plan_loop = loop
+            if plan_loop is None and controller is not None:  # min-snap for a controller: the plan says which
+                plan_loop = _closed_loop(controller)
+            result = Plan(planner, kfs[i].points, kfs[i].yaw, d[j], spline.vector_to_coefficients(chosen, d.shape[1]),
+                          objective, status, None if model_info is None else dict(model_info), plan_loop)
+            try:
+                _check_plan_flyable(result, kfs[i].points)
+            except InputError as exc:
+                raise (InputError(f"keyframe set {i}: {exc}") if len(kfs) > 1 else exc) from None
+            out[i] = result
+    return out
 
 
 def _check_plan_flyable(plan: Plan, points: np.ndarray) -> None:

@@ -310,3 +310,34 @@ def test_the_paper_codes_planner_is_an_entry_verified_like_the_others():
     assert verified.status["verify"]["candidates"] == 100  # every iterate judged, as for pgd
     if verified.status["verify"]["kept"] == "minsnap":
         np.testing.assert_array_equal(verified.vector(), da.plan(kf[0], kf[1]).vector())
+
+
+def test_plan_batch_hands_out_the_plans_plan_does_in_order():
+    """da.plan_batch: the plans and verdicts da.plan gives set by set (the solves up to the last bits),
+    sets of different keyframe counts batched apart and returned in the order given."""
+    kf = [sample_keyframes(SamplerConfig.test_set(), 7322, i) for i in range(4)]
+    sets = [(p, y) for p, y in kf] + [np.asarray(KF)]
+    batch = da.plan_batch(sets, planner="pgd", uncertainty="nominal")
+    assert len(batch) == 5
+    for item, got in zip(sets, batch):
+        points, yaw = item if isinstance(item, tuple) else (item, None)
+        one = da.plan(points, yaw, planner="pgd", uncertainty="nominal")
+        np.testing.assert_array_equal(got.waypoints, one.waypoints)
+        np.testing.assert_allclose(got.vector(), one.vector(), rtol=1e-9, atol=1e-9 * np.abs(one.vector()).max())
+        assert got.status["verify"]["kept"] == one.status["verify"]["kept"]
+        assert got.status["fallback"] == one.status["fallback"]
+    five = np.vstack([KF, [[1.0, 1.0, 1.0]]])  # another keyframe count: its own batch
+    points = [kf[0][0], five, kf[1][0]]
+    minsnap = da.plan_batch(points, planner="minsnap")
+    assert [len(p.waypoints) for p in minsnap] == [4, 5, 4]
+    for p, got in zip(points, minsnap):
+        np.testing.assert_array_equal(got.vector(), da.plan(p, planner="minsnap").vector())
+    assert da.plan_batch([], planner="pgd") == []
+
+
+def test_plan_batch_names_the_set_it_refuses():
+    kf = [sample_keyframes(SamplerConfig.test_set(), 7323, i) for i in range(2)]
+    with pytest.raises(InputError, match="keyframe set 1:"):
+        da.plan_batch([kf[0], (np.full((4, 3), np.nan), None)], planner="minsnap")
+    with pytest.raises(InputError, match="unknown: colour"):
+        da.plan_batch([kf[0]], planner="minsnap", colour="red")
