@@ -1,12 +1,21 @@
-"""Time per plan of the drag-aware planners, side by side in one run (after warm-up).
+"""Time per plan through the public API (``da.plan`` one set at a time, ``da.plan_batch`` many), the
+figures the README quotes; and, with ``--solvers``, the solvers themselves side by side.
 
-Learned planners (the default): prints one JSON line: median seconds per plan for IPOPT (each form
-and Hessian option on the network as trained from min-snap; the reduced form on the ReLU-smoothed
-network from min-snap and from PGD; one plan at a time) and for PGD at the paper's 30 and at 100
-iterations, both one plan at a time (B = 1) and batched over all sets (time / B); the exact planner
-(default optimiser) on the first --exact-n sets; plus the objective relative to min-snap.
+Default: on unseen sets of the paper's test distribution and of the shifted one (2 m/s), each
+planner configuration below plans every set one at a time through ``da.plan`` after a warm-up plan
+(median and 90th percentile), then all sets in one ``da.plan_batch`` call (plans per second); each
+figure also as a multiple of one noiseless flight of the plan (summaries only, as verification flies
+them) timed in the same run, to compare across machines; and the median ratio of the plan's noiseless
+position error to min-snap's, flown in the model's closed loop (the plan's quality). For the
+one-at-a-time figures run it on one core (``DRAGAWARE_THREADS=1 taskset -c 0``); the batched ones
+use every core the process may run on. Prints a table and, last, one JSON line.
 
-    .venv/bin/python benchmarks/planner.py [--model DIR] [--n 50] [--weight W]
+    .venv/bin/python benchmarks/planner.py [--n 30] [--only pgd,exact] [--quick]
+
+The solvers alone (IPOPT's forms and Hessian options, PGD at 30 and 100 iterations, one plan at a
+time and batched; the exact planner's default optimiser on the first --exact-n sets):
+
+    .venv/bin/python benchmarks/planner.py --solvers [--model DIR] [--n 50] [--weight W]
 
 The exact planner's two optimisers (``--exact``, see benchmarks/exact_planner.py):
 
@@ -28,11 +37,69 @@ from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.planners.ipopt import HESSIANS, IPOPT_FORMS, IPOPT_STARTS
 from dragaware.sim.closed_loop import PAPER_CLOSED_LOOP
 
+API_CONFIGS = {  # name: da.plan keywords
+    "pgd": {"planner": "pgd"},  # the default: verified on the crazyflie set's corners
+    "pgd unverified": {"planner": "pgd", "verify": False},
+    "ipopt": {"planner": "ipopt"},
+    "exact": {"planner": "exact"},
+}
+DISTRIBUTIONS = {"paper": ({}, 6161), "shifted": ({"steps": "sphere", "spacing_m": (1.0, 3.0)}, 6262)}
+
+
+def api_timings(n: int, only: list[str]) -> dict:
+    """The through-the-API figures (module doc) for the configurations ``only``."""
+    import dragaware as da
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.sim.rollout import SUMMARY_ONLY, rollout
+
+    out = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+                       "threads": os.environ.get("DRAGAWARE_THREADS", "all")}, "sets": n, "configs": {}}
+    loop = load_model(None).closed_loop()
+    for dist, (kw, seed) in DISTRIBUTIONS.items():
+        pts, yaw, _ = evaluation_sets(n + 1, seed, SamplerConfig.test_set(**kw))
+        sets = [(pts[i], yaw[i]) for i in range(1, n + 1)]
+        minsnap = [da.plan(p, y) for p, y in sets]
+        fly = lambda plan: rollout(plan.coefficients, plan.durations, loop, None, (0.0,), SUMMARY_ONLY)  # noqa: E731
+        fly(minsnap[0])
+        base, flight = [], []
+        for plan in minsnap:
+            t0 = time.perf_counter()
+            base.append(float(fly(plan).position_error[0]))
+            flight.append(time.perf_counter() - t0)
+        one_flight = float(np.median(flight))
+        out[f"one_flight_ms/{dist}"] = round(one_flight * 1e3, 3)
+        for name in only:
+            kwargs = API_CONFIGS[name]
+            da.plan(pts[0], yaw[0], **kwargs)  # warm-up: compiled code loaded, caches filled
+            times, ratios = [], []
+            for (p, y), b in zip(sets, base):
+                t0 = time.perf_counter()
+                plan = da.plan(p, y, **kwargs)
+                times.append(time.perf_counter() - t0)
+                ratios.append(float(fly(plan).position_error[0]) / b)
+            t0 = time.perf_counter()
+            da.plan_batch(sets, **kwargs)
+            batch_s = time.perf_counter() - t0
+            med, p90 = float(np.median(times)), float(np.percentile(times, 90))
+            out["configs"][f"{name}/{dist}"] = {
+                "median_ms": round(med * 1e3, 2), "p90_ms": round(p90 * 1e3, 2),
+                "median_flights": round(med / one_flight, 1), "p90_flights": round(p90 / one_flight, 1),
+                "batched_plans_per_s": round(n / batch_s, 1), "median_error_over_minsnap": round(float(np.median(ratios)), 4)}
+    return out
+
+
+def print_table(out: dict) -> None:
+    print("| planner / sets | median | p90 | median in flights | batched | median error / min-snap's |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for key, r in out["configs"].items():
+        print(f"| {key} | {r['median_ms']} ms | {r['p90_ms']} ms | {r['median_flights']} | {r['batched_plans_per_s']} plans/s "
+              f"| {r['median_error_over_minsnap']} |")
+
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--model", default=None)
-    ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--n", type=int, default=None, help="keyframe sets (default 30 a distribution; --solvers 50)")
     ap.add_argument("--weight", type=float, default=pl.LEARNED_DEFAULT_WEIGHT)
     ap.add_argument("--ipopt-iterations", type=int, default=pl.IpoptOptions().max_iter)
     ap.add_argument("--exact-n", type=int, default=10, help="sets for the exact planner's row")
@@ -40,12 +107,25 @@ def main():
     ap.add_argument("--quality-n", type=int, default=200, help="--exact: sets for the quality comparison")
     ap.add_argument("--seed", type=int, default=5151, help="--exact: seed of the test sets")
     ap.add_argument("--out", default="out/benchmarks/exact_planner", help="--exact: folder for the table and figure")
+    ap.add_argument("--solvers", action="store_true", help="the solvers themselves, not the API")
+    ap.add_argument("--only", default=",".join(API_CONFIGS), help=f"API configurations, of {', '.join(API_CONFIGS)}")
+    ap.add_argument("--quick", action="store_true", help="2 sets a distribution (the test suite's size)")
     args = ap.parse_args()
+    if not args.solvers and not args.exact:
+        only = [c.strip() for c in args.only.split(",") if c.strip()]
+        unknown = [c for c in only if c not in API_CONFIGS]
+        if unknown:
+            ap.error(f"unknown configuration(s) {', '.join(unknown)}; use {', '.join(API_CONFIGS)}")
+        out = api_timings(2 if args.quick else (30 if args.n is None else args.n), only)
+        print_table(out)
+        print(json.dumps(out))
+        return
     if args.exact:
         from exact_planner import run
 
-        run(args.n, args.quality_n, args.seed, args.out)
+        run(50 if args.n is None else args.n, args.quality_n, args.seed, args.out)
         return
+    args.n = 50 if args.n is None else args.n
     model = load_model(args.model)
     kf = [sample_keyframes(SamplerConfig.test_set(), 4242, i) for i in range(args.n)]
     pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
