@@ -10,7 +10,9 @@ position error to min-snap's, flown in the model's closed loop (the plan's quali
 one-at-a-time figures run it on one core (``DRAGAWARE_THREADS=1 taskset -c 0``); the batched ones
 use every core the process may run on. Prints a table and, last, one JSON line.
 
-    .venv/bin/python benchmarks/planner.py [--n 30] [--only pgd,exact] [--quick]
+    DRAGAWARE_THREADS=1 taskset -c 0 .venv/bin/python benchmarks/planner.py --skip-batch [--n 30] [--only pgd,exact]
+    .venv/bin/python benchmarks/planner.py --batch-only [--n 30]        # batched, every core
+    .venv/bin/python benchmarks/planner.py --quick
 
 The solvers alone (IPOPT's forms and Hessian options, PGD at 30 and 100 iterations, one plan at a
 time and batched; the exact planner's default optimiser on the first --exact-n sets):
@@ -46,8 +48,10 @@ API_CONFIGS = {  # name: da.plan keywords
 DISTRIBUTIONS = {"paper": ({}, 6161), "shifted": ({"steps": "sphere", "spacing_m": (1.0, 3.0)}, 6262)}
 
 
-def api_timings(n: int, only: list[str]) -> dict:
-    """The through-the-API figures (module doc) for the configurations ``only``."""
+def api_timings(n: int, only: list[str], single: bool = True, batch: bool = True) -> dict:
+    """The through-the-API figures (module doc) for the configurations ``only``: ``single`` one plan
+    at a time, ``batch`` all sets in one call (skipped where the code timed has no ``da.plan_batch``,
+    an earlier checkout)."""
     import dragaware as da
     from dragaware.experiments.paper_setup import evaluation_sets
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
@@ -71,20 +75,22 @@ def api_timings(n: int, only: list[str]) -> dict:
         for name in only:
             kwargs = API_CONFIGS[name]
             da.plan(pts[0], yaw[0], **kwargs)  # warm-up: compiled code loaded, caches filled
-            times, ratios = [], []
-            for (p, y), b in zip(sets, base):
+            row = out["configs"][f"{name}/{dist}"] = {}
+            if single:
+                times, ratios = [], []
+                for (p, y), b in zip(sets, base):
+                    t0 = time.perf_counter()
+                    plan = da.plan(p, y, **kwargs)
+                    times.append(time.perf_counter() - t0)
+                    ratios.append(float(fly(plan).position_error[0]) / b)
+                med, p90 = float(np.median(times)), float(np.percentile(times, 90))
+                row.update(median_ms=round(med * 1e3, 2), p90_ms=round(p90 * 1e3, 2), median_flights=round(med / one_flight, 1),
+                           p90_flights=round(p90 / one_flight, 1), median_error_over_minsnap=round(float(np.median(ratios)), 4))
+            if batch and hasattr(da, "plan_batch"):
+                da.plan_batch(sets[:2], **kwargs)
                 t0 = time.perf_counter()
-                plan = da.plan(p, y, **kwargs)
-                times.append(time.perf_counter() - t0)
-                ratios.append(float(fly(plan).position_error[0]) / b)
-            t0 = time.perf_counter()
-            da.plan_batch(sets, **kwargs)
-            batch_s = time.perf_counter() - t0
-            med, p90 = float(np.median(times)), float(np.percentile(times, 90))
-            out["configs"][f"{name}/{dist}"] = {
-                "median_ms": round(med * 1e3, 2), "p90_ms": round(p90 * 1e3, 2),
-                "median_flights": round(med / one_flight, 1), "p90_flights": round(p90 / one_flight, 1),
-                "batched_plans_per_s": round(n / batch_s, 1), "median_error_over_minsnap": round(float(np.median(ratios)), 4)}
+                da.plan_batch(sets, **kwargs)
+                row["batched_plans_per_s"] = round(n / (time.perf_counter() - t0), 1)
     return out
 
 
@@ -92,8 +98,8 @@ def print_table(out: dict) -> None:
     print("| planner / sets | median | p90 | median in flights | batched | median error / min-snap's |")
     print("| --- | --- | --- | --- | --- | --- |")
     for key, r in out["configs"].items():
-        print(f"| {key} | {r['median_ms']} ms | {r['p90_ms']} ms | {r['median_flights']} | {r['batched_plans_per_s']} plans/s "
-              f"| {r['median_error_over_minsnap']} |")
+        print(f"| {key} | {r.get('median_ms', '-')} ms | {r.get('p90_ms', '-')} ms | {r.get('median_flights', '-')} "
+              f"| {r.get('batched_plans_per_s', '-')} plans/s | {r.get('median_error_over_minsnap', '-')} |")
 
 
 def main():
@@ -110,13 +116,16 @@ def main():
     ap.add_argument("--solvers", action="store_true", help="the solvers themselves, not the API")
     ap.add_argument("--only", default=",".join(API_CONFIGS), help=f"API configurations, of {', '.join(API_CONFIGS)}")
     ap.add_argument("--quick", action="store_true", help="2 sets a distribution (the test suite's size)")
+    ap.add_argument("--skip-batch", action="store_true", help="one plan at a time only (for a run pinned to one core)")
+    ap.add_argument("--batch-only", action="store_true", help="da.plan_batch only (for a run on every core)")
     args = ap.parse_args()
     if not args.solvers and not args.exact:
         only = [c.strip() for c in args.only.split(",") if c.strip()]
         unknown = [c for c in only if c not in API_CONFIGS]
         if unknown:
             ap.error(f"unknown configuration(s) {', '.join(unknown)}; use {', '.join(API_CONFIGS)}")
-        out = api_timings(2 if args.quick else (30 if args.n is None else args.n), only)
+        out = api_timings(2 if args.quick else (30 if args.n is None else args.n), only, single=not args.batch_only,
+                          batch=not args.skip_batch)
         print_table(out)
         print(json.dumps(out))
         return

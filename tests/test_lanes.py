@@ -195,3 +195,21 @@ def test_a_statement_that_is_not_an_assignment_is_refused():
                 "  casadi_real a0;\n  if (casadi_f1(arg, res, iw, w, 0)) return 1;\n  return 0;\n}"
     with pytest.raises(ValueError, match="no lane form"):
         lane_source(generated, "casadi_f0", "STEP_LANES")
+
+
+def test_a_flight_alone_flies_as_it_does_among_others():
+    """A group of one flight takes the scalar step, a larger one the lanes: the same bits either way."""
+    from dragaware.planners import planning_problem
+
+    kf = [sample_keyframes(SamplerConfig.test_set(), 8102, i) for i in range(6)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    d = spline.time_allocation(pts, 2.0 + np.arange(6)[:, None] * 0.8)
+    C = spline.vector_to_coefficients(planning_problem(pts, yaw, d).c0, d.shape[1])
+    for noise in (None, MotorNoise(300.0, 9)):
+        whole = rollout(C, d, PAPER_CLOSED_LOOP, noise, (0.0, 0.5))
+        for i in range(6):
+            alone = rollout(C[i:i + 1], d[i:i + 1], PAPER_CLOSED_LOOP,
+                            None if noise is None else MotorNoise(300.0, 9, flight_index=[i]), (0.0, 0.5))
+            np.testing.assert_array_equal(alone.labels[0], whole.labels[i])
+            np.testing.assert_array_equal(alone.states[0], whole.states[i, :alone.states.shape[1]])
+            assert alone.crashed[0] == whole.crashed[i]

@@ -62,7 +62,7 @@ class CompiledFlyer:
         self.threads = threads  # None: default_threads() at every call
         self.limits = (loop.speed_limit, loop.rate_limit)
         defines = {
-            "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
+            "STEP_FN": f.name(), "N_STATE": N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_RHO": MAX_RHO,
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"], "IDX_SATURATED": SAMPLE["saturated"],
             "MAX_COEF": f.nnz_in(1),

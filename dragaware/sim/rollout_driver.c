@@ -6,9 +6,10 @@
  * Flights fly LANES at a time through STEP_LANES, the step's lane form (dragaware/sim/lanes.py:
  * every lane computes what the scalar step computes for it, bit for bit), in lockstep sample by
  * sample; a lane whose flight has ended (or a spare lane of the last group) keeps computing on
- * its last inputs and is ignored. Groups are independent, so they run in parallel (OpenMP); a
- * flight's result depends on nothing but its own inputs. Prepended at build time: the generated
- * functions, STEP_LANES, the #defines N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT,
+ * its last inputs and is ignored; a group of a single flight goes through the scalar step STEP_FN
+ * instead. Groups are independent, so they run in parallel (OpenMP); a flight's result depends on
+ * nothing but its own inputs. Prepended at build time: the generated
+ * functions, STEP_LANES, the #defines STEP_FN, N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT,
  * IDX_POSITION_ERROR, IDX_SATURATED, MAX_RHO, MAX_COEF, and crash_rule.c
  * (backends.compile_driver). */
 #include <math.h>
@@ -29,6 +30,13 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
     const casadi_real* arg[4] = {in_x, in_coef, in_tau, in_noise};
     casadi_real* res[2] = {out_x, out_smp};
     double x[LANES][N_STATE], smp[N_SAMPLE], last_cost[LANES][MAX_RHO], last_pos[LANES];
+    /* a group of one flight: the scalar step (the same bits, a quarter of the work) */
+    const casadi_real* one_arg[SZ_ARG];
+    casadi_real* one_res[SZ_RES];
+    casadi_int iw[SZ_IW > 0 ? SZ_IW : 1];
+    casadi_real w[SZ_W > 0 ? SZ_W : 1];
+    double one_x[N_STATE], one_smp[N_SAMPLE];
+    static const double zero_noise[4] = {0, 0, 0, 0};
     long long g;
     #pragma omp for schedule(dynamic, 4)
     for (g = 0; g < n_groups; ++g) {
@@ -47,17 +55,26 @@ int dragaware_rollout(long long n_flights, int threads, int m, int n_coef, const
         }
       }
       for (long long k = 0; k < k_end; ++k) {
-        for (int l = 0; l < LANES; ++l) {
-          long long b = first + (l < n_lanes ? l : 0);
-          long long kk = k < n_total[b] ? k : n_total[b] - 1;  /* an ended flight repeats its last inputs */
-          if (kk < 0) kk = 0;
-          const double* c = coef + (b * m + segment[b * k_max + kk]) * n_coef;
-          for (int j = 0; j < N_STATE; ++j) in_x[j * LANES + l] = x[l][j];
-          for (int j = 0; j < n_coef; ++j) in_coef[j * LANES + l] = c[j];
-          in_tau[l] = local_time[b * k_max + kk];
-          if (noise) for (int j = 0; j < 4; ++j) in_noise[j * LANES + l] = noise[(b * k_max + kk) * 4 + j];
+        if (n_lanes == 1) {
+          one_arg[0] = x[0]; one_arg[1] = coef + (first * m + segment[first * k_max + k]) * n_coef;
+          one_arg[2] = local_time + first * k_max + k; one_arg[3] = noise ? noise + (first * k_max + k) * 4 : zero_noise;
+          one_res[0] = one_x; one_res[1] = one_smp;
+          STEP_FN(one_arg, one_res, iw, w, 0);
+          for (int j = 0; j < N_STATE; ++j) out_x[j * LANES] = one_x[j];
+          for (int j = 0; j < N_SAMPLE; ++j) out_smp[j * LANES] = one_smp[j];
+        } else {
+          for (int l = 0; l < LANES; ++l) {
+            long long b = first + (l < n_lanes ? l : 0);
+            long long kk = k < n_total[b] ? k : n_total[b] - 1;  /* an ended flight repeats its last inputs */
+            if (kk < 0) kk = 0;
+            const double* c = coef + (b * m + segment[b * k_max + kk]) * n_coef;
+            for (int j = 0; j < N_STATE; ++j) in_x[j * LANES + l] = x[l][j];
+            for (int j = 0; j < n_coef; ++j) in_coef[j * LANES + l] = c[j];
+            in_tau[l] = local_time[b * k_max + kk];
+            if (noise) for (int j = 0; j < 4; ++j) in_noise[j * LANES + l] = noise[(b * k_max + kk) * 4 + j];
+          }
+          STEP_LANES(arg, res);
         }
-        STEP_LANES(arg, res);
         int any_live = 0;
         for (int l = 0; l < n_lanes; ++l) {
           if (!live[l]) continue;
