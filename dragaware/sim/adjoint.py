@@ -110,7 +110,8 @@ class FlightGradients:
         self.threads = threads  # None: default_threads() at every call
         step, adj = loop.step_function(degree), adjoint_step(loop, degree)
         defines = {
-            "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE, "MAX_COEF": step.nnz_in(1),
+            "STEP_FN": step.name(), "ADJ_FN": adj.name(), "N_STATE": dynamics.N_STATE, "N_SAMPLE": N_SAMPLE,
+            "MAX_COEF": step.nnz_in(1),
             "IDX_TRACKING": SAMPLE["tracking"], "IDX_EFFORT": SAMPLE["effort"],
             "IDX_POSITION_ERROR": SAMPLE["position_error"],
         }

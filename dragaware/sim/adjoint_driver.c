@@ -9,8 +9,9 @@
  * Flights go LANES at a time through the lane forms STEP_LANES and ADJ_LANES of the two functions
  * (dragaware/sim/lanes.py: each lane computes what the scalar function computes for it, bit for bit),
  * in lockstep forwards and backwards; a lane outside its flight's counted samples computes on
- * stand-in inputs and is ignored (its lambda stays 0). Prepended at build time: the generated
- * functions, their lane forms, the #defines N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT,
+ * stand-in inputs and is ignored (its lambda stays 0); a group of a single flight goes through the
+ * scalar functions STEP_FN and ADJ_FN instead. Prepended at build time: the generated functions,
+ * their lane forms, the #defines STEP_FN, ADJ_FN, N_STATE, N_SAMPLE, IDX_TRACKING, IDX_EFFORT,
  * IDX_POSITION_ERROR, MAX_COEF, and crash_rule.c. */
 #include <math.h>
 #include <stdlib.h>
@@ -37,10 +38,17 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
     const casadi_real* adj_arg[6] = {in_x, in_coef, in_tau, in_rho, in_lam, in_w};
     casadi_real* adj_res[2] = {out_adj_x, out_adj_c};
     double smp[N_SAMPLE], lam[LANES][N_STATE];
+    /* a group of one flight: the scalar functions (the same bits, a quarter of the work) */
+    const casadi_real* one_arg[SZ_ARG];
+    casadi_real* one_res[SZ_RES];
+    casadi_int iw[SZ_IW > 0 ? SZ_IW : 1];
+    double* w = (double*)malloc(sizeof(double) * (SZ_W > 0 ? SZ_W : 1));
+    double one_a[N_STATE > MAX_COEF ? N_STATE : MAX_COEF], one_b[N_SAMPLE > MAX_COEF ? N_SAMPLE : MAX_COEF];
+    static const double zero_noise[4] = {0, 0, 0, 0};
     double cost[LANES], pos[LANES], last_cost[LANES], last_pos[LANES];
     long long flown[LANES], k_stop[LANES], last_counted[LANES], extra[LANES];
     long long g;
-    if (!xs || !counted) failed = 1;
+    if (!xs || !counted || !w) failed = 1;
     memset(in_noise, 0, sizeof(in_noise));
     for (int l = 0; l < LANES; ++l) in_rho[l] = sqrt_rho;
     #pragma omp for schedule(dynamic, 1)
@@ -58,18 +66,27 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
       }
       /* forwards: every lane's states, sample by sample */
       for (long long k = 0; k < k_end; ++k) {
-        for (int l = 0; l < LANES; ++l) {
-          long long b = first + (l < n_lanes ? l : 0);
-          long long kk = k < n_total[b] ? k : n_total[b] - 1;
-          if (kk < 0) kk = 0;
-          const double* c = coef + (b * m + segment[b * k_max + kk]) * n_coef;
-          const double* x = xs + (k * LANES + l) * N_STATE;
-          for (int j = 0; j < N_STATE; ++j) in_x[j * LANES + l] = x[j];
-          for (int j = 0; j < n_coef; ++j) in_coef[j * LANES + l] = c[j];
-          in_tau[l] = local_time[b * k_max + kk];
-          counted[k * LANES + l] = 0;
+        for (int l = 0; l < LANES; ++l) counted[k * LANES + l] = 0;
+        if (n_lanes == 1) {
+          one_arg[0] = xs + k * LANES * N_STATE; one_arg[1] = coef + (first * m + segment[first * k_max + k]) * n_coef;
+          one_arg[2] = local_time + first * k_max + k; one_arg[3] = zero_noise;
+          one_res[0] = one_a; one_res[1] = one_b;
+          if (STEP_FN(one_arg, one_res, iw, w, 0)) { failed = 1; break; }
+          for (int j = 0; j < N_STATE; ++j) out_x[j * LANES] = one_a[j];
+          for (int j = 0; j < N_SAMPLE; ++j) out_smp[j * LANES] = one_b[j];
+        } else {
+          for (int l = 0; l < LANES; ++l) {
+            long long b = first + (l < n_lanes ? l : 0);
+            long long kk = k < n_total[b] ? k : n_total[b] - 1;
+            if (kk < 0) kk = 0;
+            const double* c = coef + (b * m + segment[b * k_max + kk]) * n_coef;
+            const double* x = xs + (k * LANES + l) * N_STATE;
+            for (int j = 0; j < N_STATE; ++j) in_x[j * LANES + l] = x[j];
+            for (int j = 0; j < n_coef; ++j) in_coef[j * LANES + l] = c[j];
+            in_tau[l] = local_time[b * k_max + kk];
+          }
+          STEP_LANES(step_arg, step_res);
         }
-        STEP_LANES(step_arg, step_res);
         for (int l = 0; l < LANES; ++l) {
           double* next = xs + ((k + 1) * LANES + l) * N_STATE;
           for (int j = 0; j < N_STATE; ++j) next[j] = out_x[j * LANES + l];
@@ -116,7 +133,18 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
       memset(lam, 0, sizeof(lam));
       /* backwards: a sample that was not counted (non-finite) carries no cost; after a flight's
          last counted one nothing is counted, so nothing flows back from there */
-      for (long long k = k_back; k >= 0; --k) {
+      for (long long k = k_back; k >= 0 && !failed; --k) {
+        if (n_lanes == 1) {
+          double weight = counted[k * LANES] ? 1.0 + (k == last_counted[0] ? (double)extra[0] : 0.0) : 0.0;
+          one_arg[0] = xs + k * LANES * N_STATE; one_arg[1] = coef + (first * m + segment[first * k_max + k]) * n_coef;
+          one_arg[2] = local_time + first * k_max + k; one_arg[3] = &sqrt_rho; one_arg[4] = lam[0]; one_arg[5] = &weight;
+          one_res[0] = one_a; one_res[1] = one_b;
+          if (ADJ_FN(one_arg, one_res, iw, w, 0)) { failed = 1; break; }
+          double* g_seg = grad_coef + (first * m + segment[first * k_max + k]) * n_coef;
+          for (int i = 0; i < n_coef; ++i) g_seg[i] += one_b[i];
+          memcpy(lam[0], one_a, sizeof(lam[0]));
+          continue;
+        }
         for (int l = 0; l < LANES; ++l) {
           long long b = first + (l < n_lanes ? l : 0);
           long long kk = k < n_total[b] ? k : n_total[b] - 1;
@@ -142,6 +170,7 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
     }
     free(xs);
     free(counted);
+    free(w);
   }
   return failed;
 }
