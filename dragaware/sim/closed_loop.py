@@ -114,6 +114,12 @@ def _sample_counts(dt: float, duration_s) -> np.ndarray:
 
 def _schedule(dt: float, d: np.ndarray) -> Schedule:
     d2 = d.reshape(-1, d.shape[-1])
+    if d.ndim > 1 and len(d2) > 1:
+        unique, inverse = np.unique(d2, axis=0, return_inverse=True)
+        if len(unique) < len(d2):  # verification flies many plans on one set's durations: each row once
+            s = _schedule(dt, unique)
+            inverse = inverse.ravel()
+            return Schedule(s.segment[inverse], s.tau[inverse], s.n_samples[inverse], s.knots[inverse])
     knots = spline.knot_times(d2)
     n = _sample_counts(dt, knots[:, -1])
     K = int(n.max())
