@@ -40,6 +40,8 @@ from dragaware.planners.ipopt import HESSIANS, IPOPT_FORMS, IPOPT_STARTS
 from dragaware.sim.closed_loop import PAPER_CLOSED_LOOP
 
 API_CONFIGS = {  # name: da.plan keywords
+    "minsnap": {"planner": "minsnap"},
+    "pgd paper-recipe": {"planner": "pgd", "model": "paper:0"},  # the paper's recipe for the learned penalty
     "pgd": {"planner": "pgd"},  # the default: verified on the crazyflie set's corners
     "pgd unverified": {"planner": "pgd", "verify": False},
     "ipopt": {"planner": "ipopt"},

@@ -198,7 +198,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     up to 1024) as min-snap is with the same streams, its mean position error is no larger
     (else min-snap;
     :func:`~dragaware.planners.verdict.verified_choice`); the default (None) verifies the learned
-    planners' plans (PGD: 47 flights; 159 where the candidate saturates a rotor), so no plan they
+    planners' plans (PGD: 67 flights on the default uncertainty set; 179 where the candidate
+    saturates a rotor), so no plan they
     hand out flies worse than min-snap in the simulator
     (``verify=False`` to skip); the exact planner's result is always judged by the simulator
     (noiselessly). ``iterations``: PGD iterations (default
