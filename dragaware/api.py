@@ -237,7 +237,8 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
 
 def plan_batch(keyframe_sets, planner: str = "minsnap", **options) -> list[Plan]:
     """Plan many keyframe sets in one call: ``keyframe_sets`` a sequence of (points, yaw) pairs
-    (yaw None for zeros) or of points arrays; ``options`` those of :func:`plan`, shared by every set.
+    (yaw None for zeros; a 2-tuple is read as such a pair) or of points arrays; ``options`` those of
+    :func:`plan`, shared by every set.
     Returns the plans in order, each the plan :func:`plan` returns for its set alone, with the same
     verdicts, up to the last bits of the solve (batched linear algebra sums in another order): the
     planners and verification step all sets of one keyframe count together, their flights in one
@@ -251,12 +252,7 @@ def plan_batch(keyframe_sets, planner: str = "minsnap", **options) -> list[Plan]
         sets = list(keyframe_sets)
     except TypeError:
         raise InputError("keyframe_sets must be a sequence of (points, yaw) pairs or of points arrays") from None
-    pairs = []
-    for i, item in enumerate(sets):
-        if isinstance(item, tuple) and len(item) == 2:
-            pairs.append(item)
-        else:
-            pairs.append((item, None))
+    pairs = [item if isinstance(item, tuple) and len(item) == 2 else (item, None) for item in sets]
     if not pairs:
         return []
     return _plan_sets(pairs, planner, **{k: options.get(k, v) for k, v in _PLAN_OPTIONS.items()})

@@ -27,9 +27,9 @@ import numpy as np
 BACKENDS = ("auto", "compiled", "casadi")
 CFLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp", "-fno-math-errno"]
 # the simulator's drivers: no fused multiply-add, so that a step's lane form computes what its
-# scalar form and CasADi's evaluator do, bit for bit (dragaware/sim/lanes.py), and every machine the
-# same bits. -ffp-contract=off alone is not enough: GCC 12's vectoriser still fuses some products
-# and sums where the CPU has FMA, so on x86-64 the instructions are switched off too.
+# scalar form and CasADi's evaluator do, bit for bit (dragaware/sim/lanes.py), on CPUs with FMA and
+# without. -ffp-contract=off alone is not enough: GCC 12.2's SLP vectoriser still fused products and
+# sums in the adjoint step where the CPU has FMA, so on x86-64 the instructions are switched off too.
 DRIVER_CFLAGS = CFLAGS + ["-ffp-contract=off"] + (["-mno-fma"] if platform.machine().lower() in ("x86_64", "amd64") else [])
 _DRIVER_VERSION = "1"
 
