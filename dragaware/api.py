@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import json
 import math
 import os
@@ -245,7 +246,7 @@ def plan_batch(keyframe_sets, planner: str = "minsnap", **options) -> list[Plan]
     call per judgement spread over the cores. A refusal :func:`plan` would give a set is raised for
     the first set that earns one, naming it. ``solve_time_s`` in a status is the batch's time
     shared equally between its sets."""
-    unknown = set(options) - set(_PLAN_OPTIONS)
+    unknown = set(options) - _PLAN_OPTIONS
     if unknown:
         raise InputError(f"plan_batch takes plan's options; unknown: {', '.join(sorted(unknown))}")
     try:
@@ -255,12 +256,7 @@ def plan_batch(keyframe_sets, planner: str = "minsnap", **options) -> list[Plan]
     pairs = [item if isinstance(item, tuple) and len(item) == 2 else (item, None) for item in sets]
     if not pairs:
         return []
-    return _plan_sets(pairs, planner, **{k: options.get(k, v) for k, v in _PLAN_OPTIONS.items()})
-
-
-_PLAN_OPTIONS = {"model": None, "v_avg": 2.0, "weight": None, "verify": None, "controller": None, "iterations": None,
-                 "form": None, "hessian": None, "start": None, "smoothing": "default", "optimizer": None, "v_max": None,
-                 "yaw_rate_max": None, "uncertainty": None, "vehicle": None, "robust": False, "wind": None}
+    return _plan_sets(pairs, planner, **options)
 
 
 def _plan_sets(pairs, planner, model=None, v_avg=2.0, weight=None, verify=None, controller=None, iterations=None, form=None,
@@ -361,6 +357,9 @@ def _plan_sets(pairs, planner, model=None, v_avg=2.0, weight=None, verify=None, 
                 raise (InputError(f"keyframe set {i}: {exc}") if len(kfs) > 1 else exc) from None
             out[i] = result
     return out
+
+
+_PLAN_OPTIONS = set(inspect.signature(_plan_sets).parameters) - {"pairs", "planner"}  # plan's, shared by plan_batch
 
 
 def _check_plan_flyable(plan: Plan, points: np.ndarray) -> None:

@@ -46,7 +46,7 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
     double one_a[N_STATE > MAX_COEF ? N_STATE : MAX_COEF], one_b[N_SAMPLE > MAX_COEF ? N_SAMPLE : MAX_COEF];
     static const double zero_noise[4] = {0, 0, 0, 0};
     double cost[LANES], pos[LANES], last_cost[LANES], last_pos[LANES];
-    long long flown[LANES], k_stop[LANES], last_counted[LANES], extra[LANES];
+    long long flown[LANES], last_counted[LANES], extra[LANES];
     long long g;
     if (!xs || !counted || !w) failed = 1;
     memset(in_noise, 0, sizeof(in_noise));
@@ -60,7 +60,7 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
         long long b = first + (l < n_lanes ? l : 0);  /* a spare lane flies a copy of the first */
         memcpy(xs + l * N_STATE, x0 + b * N_STATE, sizeof(double) * N_STATE);
         cost[l] = 0.0; pos[l] = 0.0; last_cost[l] = UNFLOWN_SAMPLE_COST; last_pos[l] = UNFLOWN_SAMPLE_COST;
-        flown[l] = 0; last_counted[l] = -1; extra[l] = 0; k_stop[l] = n_total[b];
+        flown[l] = 0; last_counted[l] = -1; extra[l] = 0;
         live[l] = l < n_lanes && n_total[b] > 0;
         if (l < n_lanes) { crashed[b] = 0; if (n_total[b] > k_end) k_end = n_total[b]; }
       }
@@ -113,7 +113,6 @@ int dragaware_adjoint(long long n_flights, int threads, int m, int n_coef, const
             cost[l] += last_cost[l] * (double)extra[l];
             pos[l] += last_pos[l] * (double)extra[l];
             crashed[b] = 1;
-            k_stop[l] = k + 1;
             live[l] = 0;
             continue;
           }
