@@ -14,8 +14,9 @@ use every core the process may run on. Prints a table and, last, one JSON line.
     .venv/bin/python benchmarks/planner.py --batch-only [--n 30]        # batched, every core
     .venv/bin/python benchmarks/planner.py --quick
 
-The solvers alone (IPOPT's forms and Hessian options, PGD at 30 and 100 iterations, one plan at a
-time and batched; the exact planner's default optimiser on the first --exact-n sets):
+The solvers alone (IPOPT's forms and Hessian options, and the default on CasADi's graph of the
+network instead of the compiled objective; PGD at 30 and 100 iterations, one plan at a time and
+batched; the exact planner's default optimiser on the first --exact-n sets):
 
     .venv/bin/python benchmarks/planner.py --solvers [--model DIR] [--n 50] [--weight W]
 
@@ -45,6 +46,7 @@ API_CONFIGS = {  # name: da.plan keywords
     "pgd": {"planner": "pgd"},  # the default: verified on the crazyflie set's corners
     "pgd unverified": {"planner": "pgd", "verify": False},
     "ipopt": {"planner": "ipopt"},
+    "ipopt from-minsnap": {"planner": "ipopt", "start": "minsnap"},
     "exact": {"planner": "exact"},
 }
 DISTRIBUTIONS = {"paper": ({}, 6161), "shifted": ({"steps": "sphere", "spacing_m": (1.0, 3.0)}, 6262)}
@@ -94,6 +96,13 @@ def api_timings(n: int, only: list[str], single: bool = True, batch: bool = True
                 da.plan_batch(sets, **kwargs)
                 row["batched_plans_per_s"] = round(n / (time.perf_counter() - t0), 1)
     return out
+
+
+class GraphOnly:
+    """The model as a penalty without its compiled objective: IPOPT then works on CasADi's graph."""
+
+    def __init__(self, model):
+        self.value, self.value_and_grad, self.casadi_function = model.value, model.value_and_grad, model.casadi_function
 
 
 def print_table(out: dict) -> None:
@@ -161,11 +170,16 @@ def main():
     variants += [(f"ipopt/reduced/{hess}/softplus{beta:g}/from-{start}",
                   pl.IpoptOptions("reduced", hess, args.ipopt_iterations, start, beta))
                  for start in IPOPT_STARTS for hess in HESSIANS]
-    for name, options in variants:
-        pl.solve_ipopt(single[0], model, args.weight, options)  # warm-up
+    variants = [(name, options, model) for name, options in variants]
+    # the default on CasADi's graph of the network (what IPOPT used before the compiled objective), side by side
+    variants += [(f"ipopt/reduced/exact/softplus{beta:g}/from-{start}/casadi-graph",
+                  pl.IpoptOptions("reduced", "exact", args.ipopt_iterations, start, beta), GraphOnly(model))
+                 for start in IPOPT_STARTS]
+    for name, options, penalty in variants:
+        pl.solve_ipopt(single[0], penalty, args.weight, options)  # warm-up
         Cs, infos = [], []
         for p in single:  # one plan at a time, PGD start included
-            C, info = pl.solve_ipopt(p, model, args.weight, options)
+            C, info = pl.solve_ipopt(p, penalty, args.weight, options)
             Cs.append(C[0])
             infos.append(info)
         info = {k: np.concatenate([i[k] for i in infos]) for k in infos[0]}

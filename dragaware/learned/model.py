@@ -15,7 +15,8 @@ only for the problem it was trained on (:meth:`TrackingCostModel.check_fits`).
 The layers are written once (:meth:`TrackingCostModel.log_cost`) over two backends: float64 NumPy
 for ``predict`` and CasADi for ``to_casadi`` (:mod:`dragaware.learned.to_casadi`); the activations
 come from one table (:mod:`dragaware.learned.activations`) that training in torch uses too. A model
-is a penalty of the planners (``value``, ``value_and_grad``, ``casadi_function``).
+is a penalty of the planners (``value``, ``value_and_grad``, ``casadi_function``, and for IPOPT
+``subspace_objective``, the objective compiled with its exact Hessian).
 """
 
 from __future__ import annotations
@@ -145,6 +146,19 @@ class TrackingCostModel:
         if smoothing not in cache:
             cache[smoothing] = self.to_casadi(smoothing=smoothing)
         return cache[smoothing]
+
+    def subspace_objective(self, K: int, smoothing="default"):
+        """The compiled objective of IPOPT's planner on a K-dimensional subspace
+        (:class:`~dragaware.learned.network_objective.SubspaceObjective`), with the smoothing of
+        :meth:`casadi_function`; built once per (K, smoothing) and kept with the model."""
+        from .network_objective import SubspaceObjective
+
+        if smoothing == "default":
+            smoothing = DEFAULT_SMOOTHING if get_activation(self.activation).has_kink else None
+        cache = self.__dict__.setdefault("_subspace_objectives", {})
+        if (K, smoothing) not in cache:
+            cache[K, smoothing] = SubspaceObjective(self, smoothing, K)
+        return cache[K, smoothing]
 
     def _inputs(self, C) -> np.ndarray:
         """C as a float64 (n, n_inputs) array: real, unmasked, finite (:func:`~dragaware.errors.real_array`)."""
