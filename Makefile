@@ -46,8 +46,10 @@ docs: $(DOCS_STAMP)
 	env -u MPLBACKEND $(BIN)/mkdocs build --site-dir out/site
 	$(BIN)/python -m pytest -q tests/test_docs_site.py
 
+# The test files spread over the cores (at most 4), each file's tests in one process, so that a
+# module's solved fixtures are built once.
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile
 
 # The long checks `make test` leaves out (marked slow in tests/): a few minutes more.
 test-slow: venv

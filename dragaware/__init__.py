@@ -16,7 +16,9 @@ from .vehicle import CRAZYFLIE_PAPER, HUMMINGBIRD, Vehicle, get_vehicle
 __version__ = "0.1.0"
 __all__ = ["Dataset", "TrackingCostModel", "bundled_model", "Plan", "Rollout", "plan", "plan_batch", "simulate", "InputError", "Vehicle",
            "get_vehicle", "CRAZYFLIE_PAPER", "HUMMINGBIRD", "ClosedLoop", "Controller", "SE3", "SE3Drag", "SE3Gains",
-           "NMPC", "NMPCWeights", "Perturbation", "UncertaintySet", "UNCERTAINTY_SETS"]
+           "NMPC", "NMPCWeights", "Perturbation", "UncertaintySet", "UNCERTAINTY_SETS", "solve_full", "solve_relaxed",
+           "rho_sweep", "OCPSolution"]
+_OCP = {"solve_full": "full", "solve_relaxed": "relaxed", "rho_sweep": "relaxed", "OCPSolution": "solution"}
 
 
 def __getattr__(name):  # the learning parts load only when asked for
@@ -28,6 +30,10 @@ def __getattr__(name):  # the learning parts load only when asked for
         from .learned.model import TrackingCostModel
 
         return TrackingCostModel
+    if name in _OCP:  # the OCPs (dragaware.ocp): the full one, its relaxations, a sweep over rho, a solution
+        import importlib
+
+        return getattr(importlib.import_module(f".ocp.{_OCP[name]}", __name__), name)
     raise AttributeError(f"module 'dragaware' has no attribute {name!r}")
 
 

@@ -31,6 +31,16 @@ def _finite_float(text: str) -> float:
     return v
 
 
+def _rho_list(text: str) -> list[float]:
+    """``--rho``: one weight or a comma-separated list of them (a sweep), each positive and finite."""
+    values = [_finite_float(part.strip()) for part in text.split(",")]
+    if any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"every rho must be positive: {text!r}")
+    if len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"a rho is given twice: {text!r}")
+    return values
+
+
 MAX_SEED = 2**63 - 1
 
 
@@ -146,7 +156,9 @@ def _build_parser() -> argparse.ArgumentParser:
     oc = sub.add_parser("ocp", help="solve the full (or relaxed layered) nonlinear OCP through keyframes with IPOPT")
     oc.add_argument("keyframes", help="KEYFRAMES.json")
     oc.add_argument("--relaxed", action="store_true", help="the relaxed layered OCP (a reference r, the gap to the states penalised)")
-    oc.add_argument("--rho", type=_finite_float, default=None, help="weight of the reference gap (relaxed only; default 100)")
+    oc.add_argument("--rho", type=_rho_list, default=None,
+                    help="weight of the reference gap (relaxed only; default 100); a comma-separated list solves a sweep, "
+                         "each rho started from its neighbour's solution and written to its own file (OUT with _rho<R> added)")
     oc.add_argument("--reference", choices=REFERENCES, default=None,
                     help="relaxed only: r free on the grid (exact in the limit) or a spline through the keyframes, "
                          "A c = b (the paper's planning form; the default)")
@@ -155,6 +167,10 @@ def _build_parser() -> argparse.ArgumentParser:
     oc.add_argument("--guess", choices=GUESSES, default="exact",
                     help="initial guess: the SE(3) loop flying the exact planner's plan (the default) or min-snap, "
                          "or hover along straight lines")
+    oc.add_argument("--warm-start", default=None, metavar="OCP.json",
+                    help="start from an earlier solution of the same keyframes and grid (any kind, any rho)")
+    oc.add_argument("--cold", action="store_true",
+                    help="relaxed, grid reference: start from the guess rather than from the full OCP's solution, solved first")
     oc.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     oc.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s")
     oc.add_argument("--vehicle", choices=sorted(PRESETS), default="crazyflie-paper")
@@ -364,38 +380,65 @@ def _train(args) -> None:
 
 def _ocp(args) -> None:
     from . import io
+    from .ocp.solution import OCPSolution
 
-    io.check_output(args.out, [args.keyframes])  # refuse a bad target before the solve
+    rhos = [100.0] if args.rho is None else args.rho
+    outputs = [args.out] if len(rhos) == 1 else [_sweep_path(args.out, rho) for rho in rhos]
+    inputs = [args.keyframes] + ([args.warm_start] if args.warm_start else [])
+    for out in outputs:
+        io.check_output(out, inputs)  # refuse a bad target before the solve
     kf = io.read_keyframes(args.keyframes)
     v_avg = args.v_avg if args.v_avg is not None else kf.v_avg
     if args.max_iter < 1:
         raise InputError("--max-iter must be at least 1")
+    warm = OCPSolution.load(args.warm_start) if args.warm_start else None
     common = {"vehicle": args.vehicle, "v_avg": v_avg, "guess": args.guess, "max_iter": args.max_iter,
               "verbose": not args.quiet}
     if args.relaxed:
-        from .ocp.relaxed import solve_relaxed
+        from .ocp.relaxed import rho_sweep
 
-        rho = 100.0 if args.rho is None else args.rho
-        if rho <= 0:
-            raise InputError("--rho must be positive")
-        solution = solve_relaxed(kf.points, kf.yaw, rho, reference=args.reference or "spline",
-                                 penalty=args.penalty or "quadratic", **common)
+        reference, penalty = args.reference or "spline", args.penalty or "quadratic"
+        written = dict(zip(rhos, outputs))
+
+        def save(rho, solution, k, n):
+            solution.save(written[rho], inputs=inputs)
+            _report(solution, written[rho], f"[{k}/{n}] " if n > 1 else "")
+
+        rho_sweep(kf.points, kf.yaw, rhos, warm_start=warm, reference=reference, penalty=penalty,
+                  continuation=not args.cold, on_solve=save, **common)
     else:
         for name in ("rho", "reference", "penalty"):
             if getattr(args, name) is not None:
                 raise InputError(f"--{name} needs --relaxed")
+        if args.cold:
+            raise InputError("--cold needs --relaxed")
         from .ocp.full import solve_full
 
-        solution = solve_full(kf.points, kf.yaw, **common)
-    solution.save(args.out, inputs=[args.keyframes])
+        solution = solve_full(kf.points, kf.yaw, warm_start=warm, **common)
+        solution.save(args.out, inputs=inputs)
+        _report(solution, args.out, "")
+    print("  objective: the paper's snap, yaw-rate and effort terms of the flown states (docs/interfaces.md); "
+          "IPOPT's log shows it divided by its value at the initial guess")
+
+
+def _sweep_path(out: str, rho: float) -> str:
+    """A sweep's file for one rho: OUT with ``_rho<R>`` before its suffix (``sweep.json`` -> ``sweep_rho1e6.json``)."""
+    from pathlib import Path
+
+    p = Path(out)
+    tag = f"{rho:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+    return str(p.with_name(f"{p.stem}_rho{tag}{p.suffix or '.json'}"))
+
+
+def _report(solution, out: str, prefix: str) -> None:
     st = solution.status
     verdict = "converged" if st["success"] else f"NOT converged ({st['message']})"
     obj = solution.objective
     own = "" if solution.kind == "full" else f" (its own objective, gap included: {obj['value']:.6g})"
-    print(f"{solution.kind} OCP {verdict} in {st['iterations']} iterations, {st['solve_time_s']:.1f} s: "
-          f"objective {obj['objective']:.6g}{own}, keyframe miss {st['keyframe_miss_m']:.2e} m -> {args.out}")
-    print("  objective: the paper's snap, yaw-rate and effort terms of the flown states (docs/interfaces.md); "
-          "IPOPT's log shows it divided by its value at the initial guess")
+    rho = "" if solution.kind == "full" else f" rho={solution.rho:g}"
+    start = f", started from {st.get('warm_start') or 'guess ' + st['guess']}" if solution.kind == "relaxed" else ""
+    print(f"{prefix}{solution.kind} OCP{rho} {verdict} in {st['iterations']} iterations, {st['solve_time_s']:.1f} s{start}: "
+          f"objective {obj['objective']:.6g}{own}, keyframe miss {st['keyframe_miss_m']:.2e} m -> {out}", flush=True)
 
 
 def _say(line: str) -> None:

@@ -13,6 +13,7 @@ TINY = {  # script (and a label where it runs twice): its smallest arguments
     "cluster.py": ["--n", "200", "--shard-size", "100"],
     "collect.py": ["--n", "200", "--workers", "1"],
     "integrator_accuracy.py": ["--n", "4"],
+    "ocp_command_line.py": ["--quick"],
     "oracle_agreement.py": ["--n", "2"],
     "planner.py": ["--quick"],
     "planner.py --solvers": ["--solvers", "--n", "2", "--exact-n", "1"],

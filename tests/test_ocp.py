@@ -179,6 +179,8 @@ def test_ocp_cli_writes_the_contract_and_reports_non_convergence(tmp_path, capsy
                  "--quiet", "--out", str(out)]) == 0
     rel = json.loads(out.read_text())
     assert rel["objective"]["relaxed"]["reference"] == "grid" and rel["objective"]["relaxed"]["penalty"] == "l1"
+    first = rel["status"]["continuation"]  # the full OCP solved first (coarse and fine, 2 iterations each), then this
+    assert first["iterations"] == 4 and rel["status"]["iterations"] == 4 + 2 and "full OCP" in rel["status"]["guess"]
     assert len(rel["reference"]["p"]) == N + 1 and "segments" not in rel and "segments" not in rel["reference"]
     assert main(["ocp", str(kf), "--rho", "10", "--out", str(out)]) == 2
     assert "error: --rho needs --relaxed" in capsys.readouterr().err
@@ -294,3 +296,48 @@ def test_the_default_sub_steps_start_from_the_simulator_s_and_meet_rotorpy_close
     assert "then the 2-sub-step solution" in full.status["guess"]
     assert full.objective["value"] == pytest.approx(coarse.objective["value"], rel=1e-2)
     assert _worst_defects(full)[1] < 0.5 * _worst_defects(coarse)[1]  # velocity: RK4's error falls as h^4
+
+
+def test_an_ocp_json_read_back_is_the_solution_that_was_written(full, tmp_path):
+    from dragaware.ocp.solution import OCPSolution
+
+    full.save(tmp_path / "full.json")
+    back = OCPSolution.load(tmp_path / "full.json")
+    assert back.kind == "full" and back.rho is None
+    for name in ("points", "yaw", "X", "U"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(full, name))
+    np.testing.assert_array_equal(back.extra["reference"], full.extra["reference"])
+    np.testing.assert_array_equal(back.grid.intervals, full.grid.intervals)
+    np.testing.assert_allclose(back.grid.durations, full.grid.durations, rtol=1e-14)
+    assert back.objective == json.loads(json.dumps(full.objective)) and back.status["success"] == full.status["success"]
+    obj = json.loads((tmp_path / "full.json").read_text())
+    for broken in ({**obj, "format": "dragaware.plan/1"}, {**obj, "t": obj["t"][:-1]}, {**obj, "kind": "other"},
+                   {k: v for k, v in obj.items() if k != "state"}):
+        with pytest.raises(InputError):
+            OCPSolution.from_dict(broken)
+
+
+def test_ocp_cli_warm_starts_sweeps_and_refuses_another_problem_s_solution(full, tmp_path, capsys):
+    kf, other = tmp_path / "kf.json", tmp_path / "other.json"
+    kf.write_text(json.dumps({"points": POINTS.tolist(), "yaw": YAW.tolist()}))
+    other.write_text(json.dumps({"points": (POINTS + 0.1).tolist()}))
+    full.save(tmp_path / "full.json")
+    warm = ["--warm-start", str(tmp_path / "full.json")]
+    assert main(["ocp", str(other), "--relaxed", *warm, "--out", str(tmp_path / "x.json")]) == 2
+    assert "error: the warm start was solved through other keyframes" in capsys.readouterr().err
+    assert main(["ocp", str(kf), "--v-avg", "1.5", *warm, "--out", str(tmp_path / "x.json")]) == 2
+    assert "is on another grid" in capsys.readouterr().err
+    assert main(["ocp", str(kf), "--relaxed", "--rho", "10,10", "--out", str(tmp_path / "x.json")]) == 2
+    assert "a rho is given twice" in capsys.readouterr().err
+    assert main(["ocp", str(kf), "--cold", "--out", str(tmp_path / "x.json")]) == 2
+    assert "--cold needs --relaxed" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
+    # a sweep of the grid form, from the largest rho down, the first from the warm start
+    assert main(["ocp", str(kf), "--relaxed", "--reference", "grid", "--rho", "10,1e3", "--max-iter", "2", "--quiet",
+                 *warm, "--out", str(tmp_path / "sweep.json")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("[1/2] relaxed OCP rho=1000 ") and "started from the given warm start" in lines[0]
+    assert lines[1].startswith("[2/2] relaxed OCP rho=10 ") and "started from the solution at rho=1000" in lines[1]
+    for rho, name in ((10, "sweep_rho10.json"), (1000, "sweep_rho1000.json")):
+        obj = json.loads((tmp_path / name).read_text())
+        assert obj["rho"] == rho and obj["kind"] == "relaxed" and obj["status"]["iterations"] == 2

@@ -141,8 +141,9 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
     ``reference`` grid | spline, ``penalty`` quadratic | l1) through keyframes ``points`` (n, 3) m,
     ``yaw`` (n,) rad (module doc).
 
-    warm_start: a solution of the same keyframes to start from (its states, commands and
-    reference; a spline reference's coefficients are fitted to it where it has none); else
+    warm_start: a solution of the same keyframes and grid to start from (its states, commands and
+    reference; a spline reference's coefficients are fitted to it where it has none; another
+    solution is an InputError); else
     ``guess`` (.guess), its flown spline as the reference (with ``substeps`` above
     ``COARSE_SUBSTEPS``, through a first solve at ``COARSE_SUBSTEPS``, the second started at the end of
     IPOPT's barrier path, ``FINE_STAGE_OPTIONS``; ``status["coarse"]``, and
@@ -171,6 +172,8 @@ def solve_layered(points, yaw=None, kind: str = "full", rho: float | None = None
         warm_start = coarse
     d = spline.time_allocation(kf.points, kf.v_avg)
     grid = keyframe_grid(d)
+    if warm_start is not None:
+        warm_start.check_fits(kf.points, kf.yaw, grid)
     N, m = grid.N, grid.m
     omega = time_weights(grid)
     tr = multiple_shooting(vehicle, grid, substeps, compiled)
