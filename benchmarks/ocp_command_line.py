@@ -52,7 +52,7 @@ def one_set(i: int, points, yaw, work: Path, rhos: str, max_iter: int) -> dict:
     out = {"set": i, "V_F": V_F, "rho_star": rho_star, "full_converged": full["status"]["success"], "time_s": times}
     for penalty in ("quadratic", "l1"):
         rows = []
-        for path in sorted(folder.glob(f"{penalty}_rho*.json")):
+        for path in sorted(folder.glob(f"{penalty}_rho*.json")) or [folder / f"{penalty}.json"]:  # one rho: OUT itself
             s = json.loads(path.read_text())
             rows.append({"rho": s["rho"], "value": s["objective"]["value"], "converged": s["status"]["success"],
                          "iterations": s["status"]["iterations"], "time_s": s["status"]["solve_time_s"]})
