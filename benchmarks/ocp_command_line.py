@@ -15,6 +15,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -77,7 +78,9 @@ def main():
     ap.add_argument("--seed", type=int, default=3900, help="their seed (the project's experiments use 3000)")
     ap.add_argument("--workers", type=int, default=2, help="sets solved at once")
     ap.add_argument("--max-iter", type=int, default=3000)
-    ap.add_argument("--work", default="out/benchmarks/ocp_command_line", help="folder for the keyframes and OCP.json files")
+    ap.add_argument("--work", default=None,
+                    help="folder for the keyframes and OCP.json files (default out/benchmarks/ocp_command_line; "
+                         "with --quick a temporary folder)")
     ap.add_argument("--quick", action="store_true", help="one short set, rho 1e6 only, 5 iterations a solve")
     args = ap.parse_args()
     from dragaware.experiments.ocp_comparison import keyframe_sets
@@ -86,7 +89,8 @@ def main():
         sets, rhos, args.max_iter = [(np.array([[0.0, 0, 1], [0.6, 0.3, 1.1], [1.2, 0, 1]]), np.zeros(3))], "1e6", 5
     else:
         sets, rhos = keyframe_sets(args.n, args.seed), RHOS
-    work = Path(args.work)
+    scratch = tempfile.TemporaryDirectory(prefix="ocp_command_line_") if args.quick and args.work is None else None
+    work = Path(scratch.name if scratch else args.work or "out/benchmarks/ocp_command_line")
     with ThreadPoolExecutor(max(1, args.workers)) as pool:
         results = list(pool.map(lambda a: one_set(a[0], *a[1], work, rhos, args.max_iter), enumerate(sets)))
     print("| set | V_F | rho* | quadratic: converged, max V_G/V_F, nondecreasing | l1: converged, max V/V_F, above rho* | time (full, quadratic, l1) |")
@@ -99,6 +103,8 @@ def main():
               f"{r['time_s']['full']}, {r['time_s']['quadratic']}, {r['time_s']['l1']} s |")
     print(json.dumps({"machine": f"{platform.machine()}, {os.cpu_count()} cores", "seed": args.seed, "rhos": rhos,
                       "results": results}))
+    if scratch:
+        scratch.cleanup()
 
 
 if __name__ == "__main__":
