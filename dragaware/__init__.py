@@ -55,5 +55,8 @@ def bundled_model(rho_bar: float = 0.0, recipe: str = "planner-aware"):
         if recipe == "robust":
             raise InputError(f"no bundled robust model for rho_bar = {rho_bar:g} (bundled: 0; rebuild with "
                              "python -m dragaware.learned.bundle --recipe robust)")
-        raise InputError(f"no bundled {recipe} model for rho_bar = {rho_bar:g} (bundled: 0, 0.1, 0.5, 1; rebuild with make models)")
+        if rho_bar in (0.0, 0.1, 0.5, 1.0):
+            raise InputError(f"the bundled {recipe} model for rho_bar = {rho_bar:g} is missing (make models rebuilds it)")
+        raise InputError(f"no bundled {recipe} model for rho_bar = {rho_bar:g}: the bundled ones are for 0, 0.1, 0.5 and 1 "
+                         f"(for another, train one: dragaware train DATASET --rho-bar {rho_bar:g} --out DIR)")
     return path

@@ -51,6 +51,15 @@ class Plan:
     closed_loop: ClosedLoop | None = None  # the loop it was planned for (None: min-snap, planned for none)
     closed_loop_record: dict | None = field(default=None, repr=False)  # as read, where it cannot be rebuilt
 
+    def __repr__(self) -> str:
+        """One line: the planner, the keyframes, the flight time and what the planner reported (the
+        coefficients are ``plan.coefficients``)."""
+        st = self.status or {}
+        told = [f"{k}={st[k]!r}" for k in ("fallback", "iterations") if k in st]
+        m = len(self.durations)
+        return (f"Plan(planner={self.planner!r}, {m + 1} keyframes, {m} segment{'s' if m != 1 else ''}, "
+                f"{self.duration:.3g} s{', ' if told else ''}{', '.join(told)})")
+
     @property
     def t_keyframes(self) -> np.ndarray:
         """Keyframe times, s, starting at 0."""

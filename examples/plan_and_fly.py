@@ -18,5 +18,5 @@ for name, plan in plans.items():
     noisy = da.simulate(plan)  # the preset's 100 rad/s motor noise, seed 0
     print(f"{name:17s} position error {nominal.position_error:7.3f} m^2 noiseless, {noisy.position_error:7.3f} m^2 with noise; "
           f"rotors saturated {nominal.saturated_fraction:.0%} of the flight")
-plans["drag-aware (PGD)"].save("plan.json", crazyflie_csv="plan.csv")
-print("wrote plan.json and plan.csv (the Crazyflie's piecewise-polynomial format)")
+plans["drag-aware (PGD)"].save("out/plan.json", crazyflie_csv="out/plan.csv")  # out/ is made where missing
+print("wrote out/plan.json and out/plan.csv (the Crazyflie's piecewise-polynomial format)")

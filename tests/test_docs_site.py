@@ -103,3 +103,14 @@ def test_no_page_runs_a_list_into_its_paragraph():
         paragraphs = re.findall(r"<p>(.*?)</p>", re.sub(r"<(pre|code)\b.*?</\1>", "", html, flags=re.S), re.S)
         runs = [p[:80] for p in paragraphs if re.search(r"\n(- |\* )\S", p)]
         assert not runs, (page.relative_to(SITE), runs)
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+def test_no_page_shows_an_escaped_pipe_or_a_raw_equation_label():
+    """A table cell's ``\\|`` renders as a backslash and a bar on the site; the paper's equations are
+    cited by their numbers, not their LaTeX labels."""
+    for page in SITE.rglob("index.html"):
+        text = re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8"))
+        assert "\\|" not in text, (page.relative_to(SITE), "an escaped pipe")
+        labels = re.findall(r"eq\. [a-z]+(?:-[a-z]+)+", text)
+        assert not labels, (page.relative_to(SITE), labels)

@@ -264,3 +264,13 @@ def test_worker_counts_are_bounded(here, capsys):
         refused(capsys, ["collect", "--n", "10", "--workers", n, "--out", "d"])
         refused(capsys, ["reproduce", "--quick", "--workers", n, "--out", "r"])
     assert os.listdir(here) == []
+
+
+def test_a_bundled_model_that_does_not_exist_says_how_to_get_one():
+    with pytest.raises(da.InputError, match="bundled ones are for 0, 0.1, 0.5 and 1.*dragaware train"):
+        da.bundled_model(0.3)
+
+
+def test_a_plan_prints_as_one_short_line():
+    text = repr(da.plan([[0.0, 0, 1], [1.0, 0, 1], [2.0, 1, 1]]))
+    assert "\n" not in text and len(text) < 120 and text.startswith("Plan(planner='minsnap', 3 keyframes, 2 segments")

@@ -13,7 +13,7 @@
 # The paper starts from an optimal control problem on the quadrotor itself (its eq.
 # quad-master-problem): choose the rotor commands so that the flown position passes the keyframes,
 # minimising the snap of the flown path, the yaw rate and the effort. Solving it is the ground truth.
-# Its eq. relaxed-problem relaxes it: a reference r takes over the keyframes and the trajectory cost,
+# Its eq. (3) relaxes it: a reference r takes over the keyframes and the trajectory cost,
 # and the gap between r and the flight is penalised with weight rho. The layered architecture
 # (planner + fixed tracking controller) is the limit in which the inner problem is solved by the
 # controller and its cost learned as g(c).

@@ -1,4 +1,4 @@
-"""The paper's quadrotor OCP (eq. quad-master-problem), solved by multiple shooting and IPOPT.
+"""The paper's quadrotor OCP (eq. (11)), solved by multiple shooting and IPOPT.
 
     minimise   C_h(y(x)) + E(u)          C_h: snap and yaw rate, E: effort (.objective)
     subject to X_{k+1} = F_h(X_k, U_k)   k = 0..N-1   (.transcription)

@@ -1,4 +1,4 @@
-"""The paper's objective (its OCP, eq. quad-master-problem) on a trajectory given on the grid.
+"""The paper's objective (its OCP, eq. (11)) on a trajectory given on the grid.
 
     J = C + E,   C = sum_t h_t |snap_t|^2 + sum_t h_t yaw_rate_t^2,   E = sum_t |u_t|^2
 

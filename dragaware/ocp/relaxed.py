@@ -1,4 +1,4 @@
-"""The relaxed layered OCP (the paper's eq. relaxed-problem on the quadrotor), solved by IPOPT.
+"""The relaxed layered OCP (the paper's eq. (3) on the quadrotor), solved by IPOPT.
 
     minimise   C_h(r) + E(u) + rho G(r, y(x))
     subject to r in R_h (grid) or r = M c with A c = b (spline)
