@@ -32,12 +32,17 @@ notebooks: $(NOTEBOOKS_STAMP)
 		--settings-file $(VENV)/etc/jupyter-dragaware/labconfig/default_setting_overrides.json set-default-viewer python
 	JUPYTER_CONFIG_DIR=$(VENV)/etc/jupyter-dragaware $(BIN)/jupyter lab --notebook-dir=docs/tutorials $(LAB_ARGS)
 
-# The static site in out/site: the front page, the README as the guide, the tutorials executed, the
+# The static site in out/site: the front page, the README as the guide's first page (its links
+# rewritten for the site), the guide's pages, the tutorials executed, the
 # results pages (results/ and experiments/results/ with their figures), the API reference.
 # No MPLBACKEND here: the notebooks' kernel draws with its inline backend, so their figures are kept
 # (under Agg, plt.show() draws nothing and the pages had no figure).
 docs: $(DOCS_STAMP)
-	cp README.md docs/guide.md
+	sed -e 's#](docs/guide/#](#g' -e 's#](docs/tutorials/)#](../tutorials/01_quickstart.py)#g' -e 's#](docs/#](../#g' \
+		-e 's#](experiments/results/README.md)#](../results/experiments/index.md)#g' \
+		-e 's#](results/README.md)#](../results/paper/index.md)#g' \
+		-e 's#\[the benchmarks\](benchmarks/README.md)#the benchmarks (`benchmarks/README.md` in the repository)#g' \
+		README.md > docs/guide/index.md
 	rm -rf docs/results && mkdir -p docs/results/paper/ocp_comparison docs/results/experiments
 	cp results/README.md docs/results/paper/index.md && cp results/*.png docs/results/paper/
 	cp results/ocp_comparison/*.png docs/results/paper/ocp_comparison/

@@ -10,7 +10,18 @@ theme:
     - navigation.sections
 nav:
   - Home: index.md
-  - Guide (the README): guide.md
+  - Guide:
+      - Getting started (the README): guide/index.md
+      - Install, run, test: guide/install.md
+      - The code: guide/architecture.md
+      - Data: guide/data.md
+      - The learned penalty: guide/learned_penalty.md
+      - Planning: guide/planning.md
+      - Plans that hold on another vehicle: guide/robustness.md
+      - Controller or planner: guide/controller_or_planner.md
+      - The OCPs: guide/ocp.md
+      - Reproducing the paper: guide/reproduction.md
+      - The simulator and its checks: guide/simulator.md
   - Tutorials:
       - 1. Quickstart: tutorials/01_quickstart.py
       - 2. The vehicle and the closed loop: tutorials/02_vehicle_and_closed_loop.py

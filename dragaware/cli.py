@@ -186,8 +186,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="fit a constant wind too (recorded as wind_m_s; plan --planner exact --wind takes it)")
     ca_.add_argument("--out", required=True, help="CALIBRATION.json to write (the fitted vehicle; plan --vehicle reads it)")
 
-    de = sub.add_parser("demo", help="plan the bundled keyframes with min-snap, PGD and IPOPT, fly them, write a report")
-    de.add_argument("--out", default="out/demo")
+    de = sub.add_parser("demo", help="plan the bundled keyframes (or your own) with min-snap, PGD and IPOPT, fly them, "
+                                     "write figures and a report")
+    de.add_argument("keyframes", nargs="?", default=None, help="KEYFRAMES.json of 4 keyframes (default: the bundled example)")
+    de.add_argument("--out", default="out/demo", help="folder for the plans, figures and report.md")
 
     rp = sub.add_parser("reproduce", help="regenerate the paper's figures 1a, 1b, 2a, 2b and the comparison tables")
     rp.add_argument("--quick", action="store_true",
@@ -514,7 +516,7 @@ def _run(args) -> None:
     elif args.command == "demo":
         from .demo import run_demo
 
-        run_demo(args.out)
+        run_demo(args.out, keyframes=args.keyframes)
     elif args.command == "reproduce":
         from .experiments.paper_setup import SIZES
         from .experiments.reproduce import reproduce

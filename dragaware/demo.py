@@ -1,4 +1,4 @@
-"""``make demo``: plan the bundled keyframes with min-snap and with both drag-aware planners, PGD (the
+"""``make demo``: plan the bundled keyframes (or your own) with min-snap and with both drag-aware planners, PGD (the
 paper's) and IPOPT (ours), on the bundled rho_bar = 0 model, and with PGD verified on the model alone;
 fly the plans with ``se3`` (and min-snap once more with ``se3-drag``, the controller-side fix), print
 a comparison table and what verification decided, and write figures and a report to the output
@@ -28,8 +28,9 @@ def example_keyframes_path() -> Path:
     return Path(str(resources.files("dragaware").joinpath("data", EXAMPLE)))
 
 
-def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
-    """Run the demo; returns the summaries by controller. Figures need matplotlib (a dependency)."""
+def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | Path | None = None) -> dict:
+    """Run the demo on the bundled keyframes or on a KEYFRAMES.json of four keyframes (the learned
+    penalty's three segments); returns the summaries by controller."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -41,7 +42,11 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     except OSError as exc:
         raise InputError(f"cannot create output folder {str(out)!r}: {exc}") from None
     t_start = time.perf_counter()
-    kf = io.read_keyframes(example_keyframes_path())
+    kf = io.read_keyframes(example_keyframes_path() if keyframes is None else keyframes)
+    if len(kf.points) != 4:
+        raise InputError(f"the demo's learned planners need 4 keyframes (the bundled penalty's 3 segments), got {len(kf.points)}; "
+                         "dragaware plan --planner minsnap or exact takes any number")
+    which = "the bundled keyframes" if keyframes is None else f"the keyframes of {Path(keyframes).name}"
     plans = {"minsnap": api.plan(kf.points, kf.yaw, v_avg=kf.v_avg)}
     for name in DRAG_AWARE:
         plans[name] = api.plan(kf.points, kf.yaw, planner=name, v_avg=kf.v_avg)
@@ -95,7 +100,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
     ax.set_box_aspect(np.ptp(every, axis=0) + 1e-3)  # equal scale on the three axes
     ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     ax.locator_params(nbins=5)
-    ax.set_title(f"The example keyframes: references and flights (motor noise {runs['min-snap + se3'].motor_noise:g} rad/s)")
+    ax.set_title(f"{which[0].upper() + which[1:]}: references and flights (motor noise {runs['min-snap + se3'].motor_noise:g} rad/s)")
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=9, frameon=False)
     fig.subplots_adjust(bottom=0.1, top=0.97)
     io.save_figure(fig, out / "path_3d.png", dpi=120, bbox_inches="tight")
@@ -132,7 +137,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0) -> dict:
 
     report = [
         "# dragaware demo", "",
-        f"Min-snap, PGD and IPOPT (bundled rho_bar = 0 model, w = {weight:g}) through the bundled keyframes "
+        f"Min-snap, PGD and IPOPT (bundled rho_bar = 0 model, w = {weight:g}) through {which} "
         f"({plan.duration:.2f} s), flown by the paper's Crazyflie with motor noise {runs['min-snap + se3'].motor_noise:g} rad/s "
         f"(seed {seed}); min-snap is also flown by the drag-compensated controller.", "",
         "Keyframes (m): " + "; ".join(f"{j}: ({x:g}, {y:g}, {z:g})" for j, (x, y, z) in enumerate(kf.points))

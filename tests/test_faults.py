@@ -288,6 +288,26 @@ def test_a_corrupt_compiled_library_is_rebuilt_and_a_cache_that_cannot_be_used_f
     assert private.parent != tmp_path / "afile" and private.read_bytes() == whole
 
 
+def test_a_compile_says_so_where_a_person_watches_and_nowhere_else(tmp_path, monkeypatch, capsys):
+    from dragaware.sim import backends
+
+    monkeypatch.setattr(backends, "_ANNOUNCED", [])
+    monkeypatch.setenv("DRAGAWARE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("DRAGAWARE_PROGRESS", raising=False)
+    backends.compiled_path("double dragaware_quiet_probe(double x) { return x; }\n", "quiet_probe")
+    assert capsys.readouterr().err == ""  # captured: no terminal, so no line
+    monkeypatch.setattr(backends, "_ANNOUNCED", [])
+    monkeypatch.setenv("DRAGAWARE_PROGRESS", "1")
+    backends.compiled_path("double dragaware_said_probe(double x) { return x; }\n", "said_probe")
+    backends.compiled_path("double dragaware_said_again(double x) { return x; }\n", "said_again")  # a short one, after the first
+    big = "static const double big[] = {" + ",".join(["1.0"] * 60_000) + "};\ndouble dragaware_big(int i) { return big[i]; }\n"
+    backends.compiled_path(big, "big_probe")
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("dragaware: compiling said_probe for this machine, once") and len(err) == 3
+    assert err[1].startswith("dragaware: compiling big_probe") and "few minutes" in err[1]
+    assert err[2].startswith("dragaware: compiled big_probe in ")
+
+
 def test_compiler_failures_are_one_line():
     from dragaware.sim.backends import _first_error
 

@@ -18,6 +18,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -32,6 +33,9 @@ CFLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp", "-fno-math-err
 # sums in the adjoint step where the CPU has FMA, so on x86-64 the instructions are switched off too.
 DRIVER_CFLAGS = CFLAGS + ["-ffp-contract=off"] + (["-mno-fma"] if platform.machine().lower() in ("x86_64", "amd64") else [])
 _DRIVER_VERSION = "1"
+# C sources above this size take long enough to compile (the OCP's derivatives: about 6 MB, 100 s;
+# a flight function's drivers: 15 s) that a line on stderr says what the wait is
+ANNOUNCE_SOURCE_BYTES = 200_000
 
 
 def cache_dir() -> Path:
@@ -103,6 +107,12 @@ def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Pa
     target = folder / f"{stem}_{key}.so"
     if _intact(target):
         return target
+    long_wait = len(source) > ANNOUNCE_SOURCE_BYTES
+    if long_wait or not _ANNOUNCED:
+        _ANNOUNCED.append(stem)
+        wait = "a wait of up to a few minutes" if long_wait else "a second or two per vehicle and controller"
+        _say(f"dragaware: compiling {stem} for this machine, once ({wait}; kept in {folder})")
+    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         src = Path(tmp) / f"{stem}.c"
         src.write_text(source)
@@ -119,7 +129,26 @@ def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Pa
         stamp.write_text(f"{len(data)} {hashlib.sha256(data).hexdigest()}\n")
         os.replace(lib, target)
         os.replace(stamp, _stamp(target))  # after the library: a stamp always describes a whole file
+    if long_wait:
+        _say(f"dragaware: compiled {stem} in {time.perf_counter() - t0:.0f} s")
     return target
+
+
+_ANNOUNCED: list[str] = []  # what this process has said it compiles (the first compile, and every long one, say so)
+
+
+def _say(line: str) -> None:
+    """A progress line on stderr where a person watches it (a terminal, or ``DRAGAWARE_PROGRESS=1``);
+    nothing where stderr is captured or cannot be written."""
+    import sys
+
+    try:
+        if not (os.environ.get("DRAGAWARE_PROGRESS") == "1" or sys.stderr.isatty()):
+            return
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def _stamp(library: Path) -> Path:
