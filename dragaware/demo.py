@@ -18,6 +18,8 @@ import numpy as np
 
 from . import api, io
 from .errors import InputError
+from .plotstyle import REFERENCE_LINE, WIDTH_IN, colour
+from .plotstyle import apply as apply_style
 from .sim.closed_loop import SAMPLE_PERIOD_S
 
 EXAMPLE = "example_keyframes.json"
@@ -36,6 +38,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    apply_style()
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -78,13 +81,21 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
     print(table)
     verdicts = [f"{name}: {plans[name].status['message'] or 'its own plan kept'}" for name in DRAG_AWARE]
     print("verification (the default: the model and the corners of the uncertainty set crazyflie): " + "; ".join(verdicts))
+    drag = runs["min-snap + se3-drag"]
+    why_drag = ""
+    if drag.position_error > base:
+        why_drag = (f"The drag-compensated controller tracks min-snap worse than SE(3) alone here ({drag.position_error / base:.2f} "
+                    f"of its error): compensating the drag asks the rotors for thrust they do not have where the reference "
+                    f"already saturates them (rotors saturated {drag.saturated_fraction:.0%} of the flight), the paper's "
+                    "figure 1b. Changing the plan is what keeps the reference inside the rotors' range.")
+        print(why_drag)
 
     # path_3d.png: each plan's reference dotted and its flights solid in the plan's colour; min-snap's
     # two controllers in two shades; keyframes numbered in black; equal axes; the legend below
-    colours = {"min-snap + se3": "tab:blue", "min-snap + se3-drag": "tab:cyan"}
-    colours.update({f"{name} (drag-aware) + se3": c for name, c in zip(DRAG_AWARE, ("tab:green", "tab:orange"))})
-    colours["pgd verified on the model only + se3"] = "tab:purple"
-    fig = plt.figure(figsize=(8, 7))
+    colours = {"min-snap + se3": colour("minsnap"), "min-snap + se3-drag": colour("minsnap+drag"),
+               "pgd verified on the model only + se3": colour("pgd-model-only")}
+    colours.update({f"{name} (drag-aware) + se3": colour(name) for name in DRAG_AWARE})
+    fig = plt.figure(figsize=(WIDTH_IN, 6.5))
     ax = fig.add_subplot(projection="3d")
     for name, p in plans.items():
         r = p.evaluate(np.arange(0, p.duration + 1e-9, SAMPLE_PERIOD_S))[:, :3]
@@ -106,11 +117,13 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
     io.save_figure(fig, out / "path_3d.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.5))
     for c, r in runs.items():
-        ax.plot(r.t, r.sample("position_error"), label=c)
-    for tk in plan.t_keyframes:
-        ax.axvline(tk, color="0.8", lw=0.8)
+        ax.plot(r.t, r.sample("position_error"), color=colours[c], label=c)
+    for j, tk in enumerate(plan.t_keyframes):
+        ax.axvline(tk, color=REFERENCE_LINE, lw=0.8, ls="--", label="keyframe times" if j == 0 else None)
+        ax.annotate(f"{j}", (tk, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10), textcoords="offset points",
+                    color=REFERENCE_LINE, fontsize=9)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("|p - p_ref|^2 (m^2)")
     ax.set_title("position error over time")
@@ -118,7 +131,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
     io.save_figure(fig, out / "position_error.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
-    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.4 * len(runs)), sharex=True)
+    fig, axes = plt.subplots(len(runs), 1, figsize=(WIDTH_IN, 2.2 * len(runs)), sharex=True)
     v = next(iter(runs.values())).vehicle
     for ax, (c, r) in zip(axes, runs.items()):
         for j in range(4):
@@ -126,10 +139,10 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
         for bound, name in ((v.rotor_speed_max, "upper"), (v.rotor_speed_min, "lower")):
             ax.axhline(bound, color="r", ls="--", lw=0.9)
             ax.annotate(f"{name} limit {bound:g} rad/s", (1.0, bound), xycoords=("axes fraction", "data"), xytext=(4, 0),
-                        textcoords="offset points", va="center", fontsize=8, color="r")
+                        textcoords="offset points", va="center", fontsize=9, color="r")
         ax.set_ylabel("rad/s")
         ax.set_title(c, fontsize=10)
-    axes[0].legend(loc="lower left", bbox_to_anchor=(0, 1.25), ncol=4, fontsize=8, frameon=False)
+    axes[0].legend(loc="lower left", bbox_to_anchor=(0, 1.25), ncol=4, fontsize=9, frameon=False)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Rotor speeds of every flight, with the rotors' range", y=1.02)
     io.save_figure(fig, out / "rotor_speeds.png", dpi=120, bbox_inches="tight")
@@ -146,6 +159,7 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
         "samples with a rotor command clipped to the rotors' range.", "",
         "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0]),
         *["| " + " | ".join(r) + " |" for r in rows[1:]], "",
+        *([why_drag, ""] if why_drag else []),
         "Verification (the default: on the model and on the corners of the uncertainty set `crazyflie`, a plan "
         "must fly no worse than min-snap on each): " + "; ".join(verdicts) + ". The last row is PGD verified on "
         "the model alone (`uncertainty=\"nominal\"`).", "",

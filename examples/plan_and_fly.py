@@ -2,7 +2,9 @@
 
     .venv/bin/python examples/plan_and_fly.py            (from the repository's root)
 
-position error: the sum over the 100 Hz samples of |p - p_ref|^2 (m^2), the paper's metric.
+position error: the sum over the 100 Hz samples of |p - p_ref|^2 (m^2), the paper's metric. A flight
+with motor noise can track a little better than the noiseless one: the noise is one random stream,
+and where the rotors saturate it can as well push the vehicle toward its reference as away from it.
 """
 
 from pathlib import Path

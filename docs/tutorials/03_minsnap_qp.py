@@ -37,8 +37,8 @@ print("durations", d.round(3), "s;  H", H.shape, " A", A.shape, " rank A", np.li
 # %% [markdown]
 # The optimality conditions of an equality-constrained QP are one linear system, the KKT system:
 #
-#     [2H  A'] [c     ]   [0]
-#     [A   0 ] [lambda] = [b]
+# $$\begin{bmatrix} 2H & A^\top \\ A & 0 \end{bmatrix} \begin{bmatrix} c \\ \lambda \end{bmatrix}
+#   = \begin{bmatrix} 0 \\ b \end{bmatrix}.$$
 #
 # Solved directly here in float64. (The library solves the same system per variable, in each
 # segment's normalised time so the powers of tau stay well scaled, and batched over keyframe sets.)
