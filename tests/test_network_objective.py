@@ -153,3 +153,31 @@ def test_without_a_compiler_ipopt_plans_on_casadis_graph_with_a_warning(monkeypa
     finally:
         network_objective._library.cache_clear()
     np.testing.assert_allclose(got.vector(), expect.vector(), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("activation", ["relu", "softplus", "tanh"])
+def test_compiled_pgd_takes_the_numpy_loop_s_steps(activation):
+    """The same rule in C and in NumPy: the same iterates to rounding, until a trial step lands on
+    the line search's boundary within rounding and the two take different steps from then on (late,
+    and by little: then the objectives still agree)."""
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.learned.sampling import SamplerConfig
+    from dragaware.planners.pgd import solve_pgd
+
+    model = random_model(activation, [48, 32, 8], seed=21)
+    pts, yaw, durations = evaluation_sets(6, 9400, SamplerConfig.test_set())
+    problem = planning_problem(pts, yaw, durations)
+    model.input_mean, model.input_std = problem.c0.mean(axis=0), problem.c0.std(axis=0) + 1e-3
+
+    class NumpyOnly:  # the model without its compiled objective: PGD's NumPy loop
+        value, value_and_grad = model.value, model.value_and_grad
+        value_and_tape, grad_from_tape = model.value_and_tape, model.grad_from_tape
+
+    for weight in (1.0, 300.0):
+        C, info = solve_pgd(problem, model, weight)
+        C_np, info_np = solve_pgd(problem, NumpyOnly(), weight)
+        scale = np.abs(info_np["path"]).max()
+        np.testing.assert_allclose(info["path"][:6], info_np["path"][:6], rtol=0, atol=1e-9 * scale)
+        J, J_np = objective(problem, model, weight, C)[0], objective(problem, model, weight, C_np)[0]
+        np.testing.assert_allclose(J, J_np, rtol=1e-6)
+        assert (info["success"] == info_np["success"]).all()

@@ -293,3 +293,66 @@ int HF(const double** arg, double** res, casadi_int* iw, double* w, int mem) {
     FLUSH_END
     return status;
 }
+
+/* ---- the paper's PGD (dragaware/planners/pgd.py) on this network, for K = n_c (z = c) ----
+ * B keyframe sets, each from c0 with its snap matrix H (K, K), projector P (K, K) and first step;
+ * the same rule as the NumPy loop: grad = 2 H c + w grad g, direction -P grad, Armijo backtracking
+ * (factor 0.5, at most 15 halvings, decrease 1e-4 t |d|^2) from twice the last accepted step; a set
+ * whose trials all fail keeps its iterate and gradient. Writes path ((iterations + 1), B, K), the
+ * final objective J (B) and the step (B, updated). The network must be bound with c0 = 0, N = I. */
+static double snap_full(const double* H, const double* c, double* Hc) {
+    double v = 0;
+    for (int i = 0; i < K; i++) {
+        double s = dot(H + (size_t)i * K, c, K);
+        if (Hc) Hc[i] = s;
+        v += c[i] * s;
+    }
+    return v;
+}
+
+int CAT(NAME, _pgd)(int B, int iterations, const double* c0, const double* H, const double* P, double* step,
+                    double weight, double* path, double* J_out) {
+    if (total_hidden() > MAX_HIDDEN) return 1;
+    FLUSH_BEGIN
+    double C[K], trial[K], gg[K], grad[K], dir[K], Hc[K], glog[K];
+    for (int b = 0; b < B; b++) {
+        const double* Hb = H + (size_t)b * K * K;
+        const double* Pb = P + (size_t)b * K * K;
+        memcpy(C, c0 + (size_t)b * K, K * sizeof(double));
+        double gv = exp(forward(C, s_pre, s_d1, s_d2));
+        backward(s_d1, s_hbar, glog);
+        for (int j = 0; j < K; j++) gg[j] = gv * glog[j];
+        double J = snap_full(Hb, C, 0) + weight * gv;
+        memcpy(path + (size_t)b * K, C, K * sizeof(double));
+        for (int it = 0; it < iterations; it++) {
+            snap_full(Hb, C, Hc);
+            for (int j = 0; j < K; j++) grad[j] = 2.0 * Hc[j] + weight * gg[j];
+            double dd = 0;
+            for (int j = 0; j < K; j++) { dir[j] = -dot(Pb + (size_t)j * K, grad, K); }
+            for (int j = 0; j < K; j++) dd += dir[j] * dir[j];
+            double t = 2.0 * step[b];
+            int accepted = 0;
+            double g_acc = 0;
+            for (int ls = 0; ls < 15; ls++) {
+                for (int j = 0; j < K; j++) trial[j] = C[j] + t * dir[j];
+                double gt = exp(forward(trial, s_pre, s_d1, s_d2));
+                double Jt = snap_full(Hb, trial, 0) + weight * gt;
+                if (isfinite(Jt) && Jt <= J - 1e-4 * t * dd) {
+                    memcpy(C, trial, K * sizeof(double));
+                    J = Jt; step[b] = t; accepted = 1; g_acc = gt;
+                    break;
+                }
+                t *= 0.5;
+            }
+            memcpy(path + ((size_t)(it + 1) * B + b) * K, C, K * sizeof(double));
+            if (it + 1 == iterations) break;  /* the last iterate's gradient is not used */
+            if (accepted) {  /* s_d1 holds the accepted trial's forward pass */
+                backward(s_d1, s_hbar, glog);
+                for (int j = 0; j < K; j++) gg[j] = g_acc * glog[j];
+            }
+        }
+        J_out[b] = J;
+    }
+    FLUSH_END
+    return 0;
+}

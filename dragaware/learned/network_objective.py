@@ -47,7 +47,10 @@ def _library(K: int):
     setter.restype = ctypes.c_int
     setter.argtypes = [ctypes.c_int, _P, _P, _P, _P, _P, _P, _P, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                        ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double, ctypes.c_double, _P]
-    return lib, setter, ca.external(name, str(path))
+    pgd = getattr(lib, f"{name}_pgd")
+    pgd.restype = ctypes.c_int
+    pgd.argtypes = [ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, ctypes.c_double, _P, _P]
+    return lib, setter, pgd, ca.external(name, str(path))
 
 
 class SubspaceObjective:
@@ -66,7 +69,7 @@ class SubspaceObjective:
             raise ValueError(f"no compiled objective for a network of layers {sizes}")
         self.model, self.K, self.code = model, K, _ACTIVATION_CODES[key]
         self.beta = float(smoothing) if smoothing is not None else 0.0
-        self._lib, self._set, self.function = _library(K)
+        self._lib, self._set, self._pgd, self.function = _library(K)
         W = [np.ascontiguousarray(W, float) for W, _ in model.weights[1:]]
         b = [np.ascontiguousarray(b, float) for _, b in model.weights[1:]]
         self._W, self._b = W, b
@@ -77,6 +80,7 @@ class SubspaceObjective:
         padded = -(-K // 4) * 4  # the library's tangent rows are padded to whole vectors of four
         self._work = np.empty(max(sum(hidden) + max(hidden), 2 * max(hidden) * padded))
         self._bound = None
+        self._identity = None  # the arrays of c = z (PGD's binding), built once
 
     def bind(self, c0: np.ndarray, N: np.ndarray, H: np.ndarray, weight: float, J0: float) -> None:
         """Point the functions at one set: c = c0 + N z (c0 (n_c,), N (n_c, K)), snap c'Hc (H (n_c, n_c)),
@@ -88,11 +92,38 @@ class SubspaceObjective:
         HN = H @ N
         arrays = {"a1_0": np.ascontiguousarray(W1 @ x0 + b1), "A1": np.ascontiguousarray(W1 @ M),
                   "Hs": np.ascontiguousarray(2.0 * N.T @ HN), "gs": np.ascontiguousarray(2.0 * HN.T @ c0)}
-        s0 = float(c0 @ H @ c0)
+        self._point(arrays, float(c0 @ H @ c0), weight, J0)
+        self._bound = arrays  # kept alive while the library points at them
+
+    def _point(self, arrays: dict, s0: float, weight: float, J0: float) -> None:
+        m = self.model
         status = self._set(len(self._W), self._width.ctypes.data, self._Wp, self._bp, arrays["a1_0"].ctypes.data,
                            arrays["A1"].ctypes.data, arrays["Hs"].ctypes.data, arrays["gs"].ctypes.data, s0,
                            float(weight), float(J0), float(m.output_std), float(m.output_mean), self.code, self.beta,
                            SOFTPLUS_THRESHOLD, self._work.ctypes.data)
         if status != 0:
             raise RuntimeError("the compiled objective refused the network's shape")
-        self._bound = arrays  # kept alive while the library points at them
+
+    def pgd(self, c0: np.ndarray, H: np.ndarray, P: np.ndarray, step: np.ndarray, weight: float, iterations: int):
+        """The paper's PGD (:mod:`dragaware.planners.pgd`, the same rule as its NumPy loop) on this
+        network as trained, compiled, for B sets at once: c0 (B, K) the starts, H and P (B, K, K)
+        the snap matrices and null-space projectors, step (B,) the first steps (updated in place).
+        Needs K = n_c. Returns (path (iterations + 1, B, K), J (B,)), the iterates before the final
+        projection onto A c = b."""
+        K = self.K
+        if K != self.model.n_inputs:
+            raise ValueError(f"PGD runs on the decision vector itself: K must be {self.model.n_inputs}, not {K}")
+        if self._identity is None:
+            self.bind(np.zeros(K), np.eye(K), np.zeros((K, K)), 1.0, 1.0)
+            self._identity = self._bound
+        else:  # the same arrays as the first binding: only the pointers are set again
+            self._bound = self._identity
+            self._point(self._identity, 0.0, 1.0, 1.0)
+        c0, H, P = (np.ascontiguousarray(a, float) for a in (c0, H, P))
+        B = len(c0)
+        path = np.empty((iterations + 1, B, K))
+        J = np.empty(B)
+        if self._pgd(B, iterations, c0.ctypes.data, H.ctypes.data, P.ctypes.data, step.ctypes.data, float(weight),
+                     path.ctypes.data, J.ctypes.data) != 0:
+            raise RuntimeError("the compiled PGD refused the network's shape")
+        return path, J

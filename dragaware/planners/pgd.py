@@ -46,6 +46,10 @@ def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: 
     Pa, Ha = problem.P[:, :nc, :nc], problem.H[:, :nc, :nc]
     lam = np.linalg.eigvalsh(Pa @ Ha @ Pa)[:, -1]
     step = 1.0 / (2.0 * np.maximum(lam, 1e-300))
+    compiled = _compiled(penalty, problem)
+    if compiled is not None:  # a learned model: the same loop in C (dragaware/learned/network_objective.c)
+        path, J = compiled.pgd(C, problem.H, problem.P, step, weight, options.iterations)
+        return _finish(problem, path, J, options, t0)
     taped = hasattr(penalty, "value_and_tape")  # a learned model: the accepted trial's forward pass is kept
     if taped:
         gv, tape = penalty.value_and_tape(C, d)
@@ -86,7 +90,26 @@ def _solve_pgd(problem: PlanningProblem, penalty, weight: float = 1.0, options: 
             gg = penalty.grad_from_tape(tape)
         else:
             gv, gg = penalty.value_and_grad(C, d)
-    path = np.stack(path)
+    return _finish(problem, np.stack(path), J, options, t0)
+
+
+def _compiled(penalty, problem: PlanningProblem):
+    """The penalty's compiled objective on the whole decision vector (the network as trained), or
+    None where it has none or nothing compiles here (then the NumPy loop, with a warning)."""
+    make = getattr(penalty, "subspace_objective", None)
+    if make is None:
+        return None
+    try:
+        return make(problem.c0.shape[1], None)
+    except (RuntimeError, OSError) as exc:
+        import warnings
+
+        warnings.warn(f"PGD runs in NumPy: {exc}", RuntimeWarning, stacklevel=4)
+        return None
+
+
+def _finish(problem: PlanningProblem, path: np.ndarray, J: np.ndarray, options: PGDOptions, t0: float):
+    """The iterates projected onto A c = b, and the solver's report."""
     path = path - np.einsum("bij,kbj->kbi", problem.A_pinv, np.einsum("bij,kbj->kbi", problem.A, path) - problem.b)
     C = path[-1]
     info = new_info(problem.B)
