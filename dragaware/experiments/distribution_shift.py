@@ -103,21 +103,40 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
                          "share_of_exact_improvement": float((1 - np.median(r)) / exact_gain),
                          "median_plan_time_s": float(np.median([p[name][1] for p in plans]))})
     table = write_tables(rows, out / "table.md", out / "rows.csv")
+    per_set = {dist: {name: ratios[(dist, name)].tolist() for name in names[1:]} for dist in DISTRIBUTIONS}
     write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "workers": workers,
                                       "motor_noise": VEHICLE.motor_noise_std, "recheck_above": RECHECK_ABOVE,
-                                      "recheck_streams": RECHECK_STREAMS, "rows": rows, "rechecked": rechecked})
-    fig, axes = plt.subplots(1, len(DISTRIBUTIONS), figsize=(15, 4.8), sharey=True)
-    for ax, dist in zip(axes, DISTRIBUTIONS):
-        ax.boxplot([ratios[(dist, k)] for k in names[1:]], whis=(5, 95), showfliers=False)
-        ax.set_xticks(range(1, len(names)), names[1:], rotation=30, ha="right")
-        ax.axhline(1.0, color="gray", lw=0.8)
-        ax.set_title(f"({'abc'[list(DISTRIBUTIONS).index(dist)]}) {dist} keyframes, {n} sets")
-    axes[0].set_ylabel("position error / min-snap's (noiseless)")
-    fig.suptitle("Learned penalties of both recipes and the exact planner (boxes: quartiles; whiskers: 5th-95th percentile)")
-    fig.tight_layout()
+                                      "recheck_streams": RECHECK_STREAMS, "rows": rows, "rechecked": rechecked,
+                                      "ratios": per_set})
+    fig = draw_ratios(per_set, n)
     save_figure(fig, out / "ratios.png", dpi=130)
     plt.close(fig)
     return rows, table
+
+
+def draw_ratios(per_set: dict, n: int):
+    """The ratios' boxplots, one panel per distribution, stacked, drawn for the site's width
+    (:mod:`dragaware.plotstyle`); ``per_set[distribution][method]``: each set's ratio (the results
+    file's ``ratios``), so the figure can be drawn again from a run's file."""
+    import matplotlib.pyplot as plt
+
+    from dragaware import plotstyle
+
+    plotstyle.apply()
+    fig, axes = plt.subplots(len(per_set), 1, figsize=(plotstyle.WIDTH_IN, 2.6 * len(per_set)), sharex=True)
+    for k, (ax, (dist, by_method)) in enumerate(zip(np.atleast_1d(axes), per_set.items())):
+        names = list(by_method)
+        ax.boxplot([by_method[m] for m in names], whis=(5, 95), showfliers=False, orientation="horizontal", widths=0.6)
+        ax.set_yticks(range(1, len(names) + 1), names)
+        ax.invert_yaxis()
+        ax.axvline(1.0, color=plotstyle.REFERENCE_LINE, lw=0.9, ls="--")
+        ax.annotate("min-snap", (1.0, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -11), textcoords="offset points",
+                    color=plotstyle.REFERENCE_LINE, fontsize=9)
+        ax.set_title(f"({'abc'[k]}) {dist} keyframes, {n} sets", loc="left")
+    np.atleast_1d(axes)[-1].set_xlabel("position error / min-snap's, flown noiselessly\n"
+                                       "(boxes: quartiles; whiskers: 5th to 95th percentile)")
+    fig.tight_layout()
+    return fig
 
 
 def recheck(C, C_minsnap, d, ratio, seed: int, first_stream: int):
