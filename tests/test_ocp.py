@@ -310,6 +310,8 @@ def test_an_ocp_json_read_back_is_the_solution_that_was_written(full, tmp_path):
     np.testing.assert_array_equal(back.grid.intervals, full.grid.intervals)
     np.testing.assert_allclose(back.grid.durations, full.grid.durations, rtol=1e-14)
     assert back.objective == json.loads(json.dumps(full.objective)) and back.status["success"] == full.status["success"]
+    assert back.extra["multipliers"]["tie_max"] == full.extra["multipliers"]["tie_max"]
+    np.testing.assert_array_equal(back.extra["multipliers"]["tie"], full.extra["multipliers"]["tie"])
     obj = json.loads((tmp_path / "full.json").read_text())
     for broken in ({**obj, "format": "dragaware.plan/1"}, {**obj, "t": obj["t"][:-1]}, {**obj, "kind": "other"},
                    {k: v for k, v in obj.items() if k != "state"}):
@@ -341,3 +343,21 @@ def test_ocp_cli_warm_starts_sweeps_and_refuses_another_problem_s_solution(full,
     for rho, name in ((10, "sweep_rho10.json"), (1000, "sweep_rho1000.json")):
         obj = json.loads((tmp_path / name).read_text())
         assert obj["rho"] == rho and obj["kind"] == "relaxed" and obj["status"]["iterations"] == 2
+
+
+def test_an_l1_solve_above_the_threshold_that_ends_above_its_exact_start_returns_the_start(full):
+    import copy
+
+    from dragaware.ocp.relaxed import _keep_the_exact_start
+
+    rho = 2 * max(full.extra["multipliers"]["tie_max"].values())
+    V_F = full.objective["value"]
+    drifted = copy.deepcopy(full)  # stands in for an IPOPT result 1e-5 above the start
+    drifted.objective["value"] = V_F * (1 + 1e-5)
+    kept = _keep_the_exact_start(POINTS, YAW, rho, full, drifted, None, {})
+    assert kept.kind == "relaxed" and kept.status["success"] and "a minimiser of the l1 relaxation" in kept.status["message"]
+    assert abs(kept.objective["value"] - V_F) <= 1e-6 * V_F and kept.status["ipopt"]["value"] == drifted.objective["value"]
+    np.testing.assert_allclose(kept.X, full.X, atol=1e-6)
+    lower = copy.deepcopy(drifted)
+    lower.objective["value"] = V_F * (1 - 1e-9)
+    assert _keep_the_exact_start(POINTS, YAW, rho, full, lower, None, {}) is lower

@@ -16,7 +16,9 @@ of its state trajectory (.objective), so it can be set beside the full OCP's.
 Where the solves start. Without a warm start, the grid form starts from the full OCP's solution,
 solved first (**continuation**, the default): from the guess, IPOPT can stop with a numerical
 error at a large quadratic rho, and the l1 form can land above V_F where it should equal it. The l1
-solve then starts on IPOPT's barrier path at that optimum (``FROM_OPTIMUM_OPTIONS``). The spline
+solve then starts on IPOPT's barrier path at that optimum (``FROM_OPTIMUM_OPTIONS``); above the full
+OCP's largest multiplier of r = y(x) that optimum is a minimiser of the l1 form, and it is kept
+where IPOPT, started there, ends higher. The spline
 form starts from the guess. :func:`rho_sweep` solves a list of rho, each from its neighbour's
 solution: the grid form from the largest rho down (the first from the full OCP), the spline form
 from the smallest up (from the grid solution at a large rho IPOPT settles in a poorer local
@@ -55,6 +57,8 @@ def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str =
         ipopt_options = {**FROM_OPTIMUM_OPTIONS, **(ipopt_options or {})}
     solution = solve_layered(points, yaw, "relaxed", rho, reference, penalty, warm_start=warm_start,
                              ipopt_options=ipopt_options, **kw)
+    if penalty == "l1" and reference == "grid" and _exact_above_threshold(warm_start, rho):
+        solution = _keep_the_exact_start(points, yaw, rho, warm_start, solution, ipopt_options, kw)
     if full is not None:
         st = solution.status
         st["continuation"] = {k: full.status[k] for k in ("success", "message", "iterations", "solve_time_s")}
@@ -62,6 +66,38 @@ def solve_relaxed(points, yaw=None, rho: float = 100.0, vehicle: Vehicle | str =
         st["iterations"] += full.status["iterations"]
         st["solve_time_s"] += full.status["solve_time_s"]
     return solution
+
+
+def _exact_above_threshold(start: OCPSolution | None, rho: float) -> bool:
+    """Whether ``start`` is a converged full OCP solution whose largest multiplier of r = y(x) lies
+    below rho: then it is a local minimiser of the grid form's l1 relaxation (the exact penalty)."""
+    if start is None or start.kind != "full" or not start.status.get("success", False):
+        return False
+    tie_max = start.extra.get("multipliers", {}).get("tie_max")
+    return bool(tie_max) and rho > max(tie_max.values())
+
+
+def _keep_the_exact_start(points, yaw, rho, full: OCPSolution, solution: OCPSolution, ipopt_options, kw) -> OCPSolution:
+    """The l1 solve from the full OCP's solution above the exactness threshold: IPOPT's result where
+    it is no higher than the start's objective (V_F, the gap being zero there), else the start
+    itself, as the relaxed problem's solution with IPOPT's result in ``status["ipopt"]``. (IPOPT,
+    started there, has left that minimiser for a higher point on a few sets at rho far above the
+    threshold: benchmarks/README.md.)"""
+    V_F = full.objective["value"]
+    if solution.objective["value"] <= V_F * (1 + 1e-12):
+        return solution
+    ran = {k: solution.status[k] for k in ("success", "message", "iterations", "solve_time_s")}
+    ran["value"] = solution.objective["value"]
+    options = {**FROM_OPTIMUM_OPTIONS, **(ipopt_options or {})}  # the slacks left on their bounds, not pushed in
+    kept = solve_layered(points, yaw, "relaxed", rho, "grid", "l1", warm_start=full, ipopt_options=options,
+                         **dict(kw, max_iter=0))  # the start, evaluated in the relaxed problem
+    rho_star = max(full.extra["multipliers"]["tie_max"].values())
+    st = kept.status
+    st.update(success=True, iterations=ran["iterations"] + st["iterations"], ipopt=ran,
+              solve_time_s=ran["solve_time_s"] + st["solve_time_s"],
+              message=(f"the full OCP's solution, a minimiser of the l1 relaxation above rho* = {rho_star:.4g}; IPOPT, "
+                       f"started there, ended {ran['value'] / V_F - 1:.1e} above it"))
+    return kept
 
 
 def _is_optimum(solution: OCPSolution) -> bool:

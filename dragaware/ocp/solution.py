@@ -127,6 +127,19 @@ class OCPSolution:
             if R.shape != (10, N + 1):
                 raise InputError(f"{source} is malformed: its reference must hold p, v, a, yaw and omega on the grid")
             extra["reference"] = R
+        mult = obj.get("multipliers")
+        if isinstance(mult, dict):
+            try:
+                got = {k: real_array(mult[k], f"{source}: multipliers.{k}", 3 * n) for k in ("keyframes", "rest")}
+                if "tie_max" in mult:
+                    got["tie_max"] = {k: float(real_array(mult["tie_max"][k], f"{source}: multipliers.tie_max", 1))
+                                      for k in ("p", "v", "a", "yaw")}
+                if "tie" in mult:
+                    got["tie"] = np.vstack([real_array(mult["tie"][k], f"{source}: multipliers.tie.{k}",
+                                                       3 * (N + 1)).reshape(N + 1, -1).T for k in ("p", "v", "a", "yaw")])
+            except (KeyError, TypeError, ValueError):
+                raise InputError(f"{source} is malformed: its multipliers must hold keyframes, rest and the tie's") from None
+            extra["multipliers"] = got
         segs = obj.get("segments")
         if segs is not None:
             try:
