@@ -31,7 +31,9 @@ import casadi as ca
 import numpy as np
 
 from dragaware import planners as pl
+from dragaware import plotstyle
 from dragaware.experiments.paper_setup import evaluation_sets
+from dragaware.io import save_figure
 from dragaware.planners import EXACT_DEFAULT_WEIGHT
 from dragaware.planners.verdict import fly_noiseless
 from dragaware.processes import process_pool
@@ -198,24 +200,26 @@ def run(n: int = 50, quality_n: int = 200, seed: int = 5151, out="out/benchmarks
     (out / "table.md").write_text(f"Machine: {res['machine']}; seed {seed}; w = {WEIGHT:g}\n\n" + table)
     (out / "results.json").write_text(json.dumps(res, indent=1))
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    plotstyle.apply()
+    fig, axes = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 7))
     bins = np.logspace(np.log10(min(min(v["times"]) for v in timing.values()) * 0.8),
                        np.log10(max(max(v["times"]) for v in timing.values()) * 1.2), 30)
-    for (name, v), colour in zip(timing.items(), ("tab:blue", "tab:orange")):
-        axes[0].hist(v["times"], bins=bins, alpha=0.7, label=name, color=colour)
+    for k, (name, v) in enumerate(timing.items()):
+        axes[0].hist(v["times"], bins=bins, alpha=0.7, label=name, color=plotstyle.series(k))
     axes[0].set_xscale("log")
     axes[0].set_xlabel("plan time, one core (s)")
     axes[0].set_ylabel("keyframe sets")
     axes[0].set_title(f"Exact planner: time per plan ({n} sets)")
     axes[0].legend()
     rel = np.sort(J_new / J_old)
-    axes[1].plot(np.arange(1, quality_n + 1) / quality_n, rel, ".", ms=3)
-    axes[1].axhline(1.0, color="gray", lw=0.8)
+    axes[1].plot(np.arange(1, quality_n + 1) / quality_n, rel, ".", ms=3, color=plotstyle.series(0), label="a set")
+    axes[1].axhline(1.0, color=plotstyle.INK, lw=0.8, label="equal")
     axes[1].set_xlabel("fraction of sets")
     axes[1].set_ylabel("true objective, new / old")
     axes[1].set_title(f"Plan quality, sorted ({quality_n} sets)")
+    axes[1].legend()
     fig.tight_layout()
-    fig.savefig(out / "times.png", dpi=130)
+    save_figure(fig, out / "times.png", dpi=130)
     plt.close(fig)
     print(table)
     return res

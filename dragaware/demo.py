@@ -18,7 +18,7 @@ import numpy as np
 
 from . import api, io
 from .errors import InputError
-from .plotstyle import REFERENCE_LINE, WIDTH_IN, colour
+from .plotstyle import INK, LIMIT, REFERENCE_LINE, WIDTH_IN, colour
 from .plotstyle import apply as apply_style
 from .sim.closed_loop import SAMPLE_PERIOD_S
 
@@ -104,9 +104,9 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
         ax.plot(*r.T, ":", color=colours[key], lw=1.6, label=f"reference: {'min-snap' if name == 'minsnap' else name}")
     for c, r in runs.items():
         ax.plot(*r.states[:, :3].T, color=colours[c], lw=1.2, label=f"flown: {c}")
-    ax.scatter(*kf.points.T, c="k", marker="o", s=30, depthshade=False, label="keyframes (in order)")
+    ax.scatter(*kf.points.T, color=INK, marker="o", s=30, depthshade=False, label="keyframes (in order)")
     for j, pt in enumerate(kf.points):
-        ax.text(*pt, f"  {j}", color="k", fontsize=10)
+        ax.text(*pt, f"  {j}", color=INK, fontsize=10)
     every = np.concatenate([kf.points] + [r.states[:, :3] for r in runs.values()])
     ax.set_box_aspect(np.ptp(every, axis=0) + 1e-3)  # equal scale on the three axes
     ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
@@ -137,9 +137,9 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, keyframes: str | P
         for j in range(4):
             ax.plot(r.t, r.states[:, 13 + j], lw=0.8, label=f"rotor {j + 1}")
         for bound, name in ((v.rotor_speed_max, "upper"), (v.rotor_speed_min, "lower")):
-            ax.axhline(bound, color="r", ls="--", lw=0.9)
+            ax.axhline(bound, color=LIMIT, ls="--", lw=0.9)
             ax.annotate(f"{name} limit {bound:g} rad/s", (1.0, bound), xycoords=("axes fraction", "data"), xytext=(4, 0),
-                        textcoords="offset points", va="center", fontsize=9, color="r")
+                        textcoords="offset points", va="center", fontsize=9, color=LIMIT)
         ax.set_ylabel("rad/s")
         ax.set_title(c, fontsize=10)
     axes[0].legend(loc="lower left", bbox_to_anchor=(0, 1.25), ncol=4, fontsize=9, frameon=False)

@@ -247,9 +247,15 @@ def _folders_locked(folders):
 
 def save_figure(fig, path, **savefig_kwargs) -> Path:
     """Save a matplotlib figure (the format from the target's suffix, default PNG) as
-    :func:`write_files` writes, so an interrupted run never leaves half a picture."""
+    :func:`write_files` writes, so an interrupted run never leaves half a picture. A PNG records
+    the size of its smallest text (:func:`dragaware.plotstyle.png_metadata`)."""
     buf = _io.BytesIO()
-    fig.savefig(buf, format=(Path(path).suffix or ".png")[1:], **savefig_kwargs)
+    fmt = (Path(path).suffix or ".png")[1:]
+    if fmt == "png":
+        from .plotstyle import png_metadata
+
+        savefig_kwargs["metadata"] = {**png_metadata(fig), **savefig_kwargs.get("metadata", {})}
+    fig.savefig(buf, format=fmt, **savefig_kwargs)
     return write_files([(path, buf.getvalue())])[0]
 
 

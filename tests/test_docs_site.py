@@ -18,9 +18,9 @@ def test_every_tutorial_page_shows_its_figures(name):
     page = SITE / "tutorials" / name / "index.html"
     html = page.read_text(encoding="utf-8")
     source = (ROOT / "docs" / "tutorials" / f"{name}.py").read_text()
-    expected = source.count("plt.show()")
+    expected = source.count("plotstyle.show(")
     shown = len(re.findall(r'<img[^>]*src="data:image/png;base64', html))  # the notebook's own outputs
-    assert shown >= expected, f"{name}: {shown} figures on the page, {expected} plt.show() in the source"
+    assert shown >= expected, f"{name}: {shown} figures on the page, {expected} plotstyle.show() in the source"
 
 
 @pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
@@ -114,3 +114,37 @@ def test_no_page_shows_an_escaped_pipe_or_a_raw_equation_label():
         assert "\\|" not in text, (page.relative_to(SITE), "an escaped pipe")
         labels = re.findall(r"eq\. [a-z]+(?:-[a-z]+)+", text)
         assert not labels, (page.relative_to(SITE), labels)
+
+
+def _pngs_on(page: Path):
+    """(name, PIL image) of every PNG a built page shows: by relative path or inline (a notebook's)."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    html = page.read_text(encoding="utf-8")
+    for k, data in enumerate(re.findall(r'<img[^>]*src="data:image/png;base64,([^"]+)"', html)):
+        yield f"inline figure {k + 1}", Image.open(io.BytesIO(base64.b64decode(data)))
+    for path in _images_shown(page):
+        if path.suffix == ".png":
+            yield path.name, Image.open(path)
+
+
+@pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
+def test_no_figure_shows_text_smaller_than_9_pt_at_the_sites_width():
+    from dragaware import plotstyle
+
+    small, seen = [], 0
+    for page in SITE.rglob("index.html"):
+        for name, im in _pngs_on(page):
+            seen += 1
+            where = f"{page.relative_to(SITE).parent}: {name}"
+            if plotstyle.TEXT_KEY not in im.info:
+                small.append(f"{where} does not record its text size (save it with dragaware.io.save_figure)")
+                continue
+            shown = plotstyle.display_text_pt(float(im.info[plotstyle.TEXT_KEY]), im.size[0], im.info["dpi"][0])
+            if shown < plotstyle.MIN_DISPLAY_PT - 1e-6:
+                small.append(f"{where}: smallest text {shown:.1f} pt at the site's width")
+    assert seen >= 20, f"only {seen} figures found on the site"
+    assert not small, "\n".join(small)

@@ -23,6 +23,7 @@
 import matplotlib.pyplot as plt
 
 import dragaware as da
+from dragaware import plotstyle
 
 points = [[0.0, 0.0, 0.0], [2.0, 1.0, 2.0], [3.5, -1.0, 0.0], [5.0, 1.0, 2.0]]  # m
 yaw = [0.0, 0.0, 0.0, 0.0]  # rad
@@ -46,16 +47,18 @@ for name, run in flights.items():
           f"crashed {run.crashed}")
 
 # %%
-fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.5))
-for name, run in flights.items():
-    ax1.plot(run.t, run.sample("position_error"), label=name)
-    ax2.plot(run.t, run.states[:, 13:17].max(axis=1), label=name)
-ax2.axhline(da.CRAZYFLIE_PAPER.rotor_speed_max, color="k", ls="--", lw=0.8, label="rotor limit")
-ax1.set(xlabel="t (s)", ylabel="|p - p_ref|^2 (m^2)", title="tracking error")
+plotstyle.apply()
+fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 5), sharex=True)
+for (name, run), method in zip(flights.items(), ("minsnap", "ipopt")):
+    ax1.plot(run.t, run.sample("position_error"), color=plotstyle.colour(method), label=name)
+    ax2.plot(run.t, run.states[:, 13:17].max(axis=1), color=plotstyle.colour(method), label=name)
+ax2.axhline(da.CRAZYFLIE_PAPER.rotor_speed_max, color=plotstyle.LIMIT, ls="--", lw=0.8, label="rotor limit")
+ax1.set(ylabel="|p - p_ref|^2 (m^2)", title="tracking error")
 ax2.set(xlabel="t (s)", ylabel="fastest rotor (rad/s)", title="rotor speed")
 ax1.legend()
-ax2.legend()
-plt.show()
+ax2.legend(loc="lower right")
+fig.tight_layout()
+plotstyle.show(fig)
 
 # %% [markdown]
 # The plan is a file: ``plan.save`` writes the JSON of the public interface and, for a real

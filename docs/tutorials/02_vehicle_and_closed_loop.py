@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import dragaware as da
-from dragaware import io
+from dragaware import io, plotstyle
 from dragaware.demo import example_keyframes_path
 from dragaware.sim.rollout import SUMMARY_ONLY, MotorNoise, rollout
 
@@ -60,17 +60,20 @@ for label, vehicle in (("with drag", v), ("drag removed", no_drag)):
     print(f"{label:13s}: position error {batch.position_error[0]:7.3f} m^2, saturated {batch.saturated_fraction[0]:5.1%}")
 
 # %%
-fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 3.6))
-for label, batch in runs.items():
+plotstyle.apply()
+fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 5), sharex=True)
+for k, (label, batch) in enumerate(runs.items()):
     n = int(batch.n_flown[0])
-    ax1.plot(batch.t[:n], batch.states[0, :n, 13:17].max(axis=1), label=label)
-    ax2.plot(batch.t[:n], np.linalg.norm(batch.states[0, :n, 0:3] - plan.evaluate(batch.t[:n])[:, :3], axis=1), label=label)
-ax1.axhline(v.rotor_speed_max, color="k", ls="--", lw=0.8, label="limit")
-ax1.set(xlabel="t (s)", ylabel="fastest rotor (rad/s)")
+    ax1.plot(batch.t[:n], batch.states[0, :n, 13:17].max(axis=1), color=plotstyle.series(k), label=label)
+    ax2.plot(batch.t[:n], np.linalg.norm(batch.states[0, :n, 0:3] - plan.evaluate(batch.t[:n])[:, :3], axis=1),
+             color=plotstyle.series(k), label=label)
+ax1.axhline(v.rotor_speed_max, color=plotstyle.LIMIT, ls="--", lw=0.8, label="rotor limit")
+ax1.set(ylabel="fastest rotor (rad/s)")
 ax2.set(xlabel="t (s)", ylabel="|p - p_ref| (m)")
 ax1.legend()
 ax2.legend()
-plt.show()
+fig.tight_layout()
+plotstyle.show(fig)
 
 # %% [markdown]
 # Motor noise (100 rad/s on every rotor at every step, the preset's) makes each flight a draw;

@@ -24,7 +24,7 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from dragaware import spline
+from dragaware import plotstyle, spline
 from dragaware.planners.minsnap import minsnap_coefficients
 
 points = np.array([[0.0, 0.0, 1.0], [1.5, 1.0, 2.0], [3.0, -0.5, 1.5], [4.0, 0.5, 1.0]])
@@ -70,14 +70,18 @@ for scale in (0.0, 5.0, 50.0):
 C = spline.vector_to_coefficients(c_lib, 3)
 tk = spline.knot_times(d)
 t = np.linspace(0, tk[-1], 400)
-fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+plotstyle.apply()
+fig, axes = plt.subplots(3, 1, figsize=(plotstyle.WIDTH_IN, 6.5), sharex=True)
 for order, ax, label in zip((0, 1, 4), axes, ("position (m)", "velocity (m/s)", "snap (m/s^4)")):
-    ax.plot(t, spline.evaluate(C, tk, t, order)[:, :3])
-    for x in tk:
-        ax.axvline(x, color="0.8", lw=0.8)
-    ax.set(xlabel="t (s)", ylabel=label)
-axes[0].legend(["x", "y", "z"])
-plt.show()
+    for k, axis in enumerate("xyz"):
+        ax.plot(t, spline.evaluate(C, tk, t, order)[:, k], color=plotstyle.series(k), label=axis)
+    for j, x in enumerate(tk):
+        ax.axvline(x, color=plotstyle.REFERENCE_LINE, lw=0.8, ls=":", label="knot times" if j == 0 else None)
+    ax.set(ylabel=label)
+axes[-1].set(xlabel="t (s)")
+axes[0].legend(ncol=4, loc="upper left", bbox_to_anchor=(0, 1.3), frameon=False)
+fig.tight_layout()
+plotstyle.show(fig)
 
 # %% [markdown]
 # Time allocation matters: the same keyframes flown faster cost far more snap (c'Hc scales as

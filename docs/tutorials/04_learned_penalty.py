@@ -32,6 +32,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
+from dragaware import plotstyle
 from dragaware.learned.collect import CollectConfig, collect
 from dragaware.learned.dataset import Dataset
 from dragaware.learned.training import TrainConfig, train
@@ -56,12 +57,15 @@ log_err = np.log(pred) - np.log(true)
 print(f"test flights: median |log error| {np.median(np.abs(log_err)):.3f}, "
       f"Spearman rank correlation {np.corrcoef(np.argsort(np.argsort(pred)), np.argsort(np.argsort(true)))[0, 1]:.3f}")
 
+plotstyle.apply()
 fig, ax = plt.subplots(figsize=(4.5, 4.5))
-ax.loglog(true, pred, ".", ms=3, alpha=0.6)
+ax.loglog(true, pred, ".", ms=3, alpha=0.6, color=plotstyle.series(0), label="a test flight")
 lims = [min(true.min(), pred.min()), max(true.max(), pred.max())]
-ax.loglog(lims, lims, "k", lw=0.8)
+ax.loglog(lims, lims, color=plotstyle.INK, lw=0.8, label="predicted = true")
 ax.set(xlabel="true cost(0) (simulated)", ylabel="predicted", title="40 epochs, 4000 flights")
-plt.show()
+ax.legend()
+fig.tight_layout()
+plotstyle.show(fig)
 
 # %% [markdown]
 # The planners need g as a CasADi graph (exact derivatives, no Python callbacks). ``to_casadi``

@@ -30,7 +30,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import dragaware as da
-from dragaware import io
+from dragaware import io, plotstyle
 from dragaware.demo import example_keyframes_path
 
 kf = io.read_keyframes(example_keyframes_path())
@@ -58,11 +58,14 @@ for w in weights:
     p = da.plan(kf.points, kf.yaw, planner="pgd", weight=w)
     errors.append(da.simulate(p, controller="se3", motor_noise=0).position_error)
 base = da.simulate(plans["minsnap"], controller="se3", motor_noise=0).position_error
+plotstyle.apply()
 fig, ax = plt.subplots(figsize=(5, 3.2))
-ax.semilogx(weights, np.array(errors) / base, "o-")
-ax.axhline(1.0, color="k", lw=0.8)
+ax.semilogx(weights, np.array(errors) / base, "o-", color=plotstyle.colour("pgd"), label="PGD, verified")
+ax.axhline(1.0, color=plotstyle.INK, lw=0.8, label="min-snap")
 ax.set(xlabel="weight w", ylabel="position error / min-snap's", title="PGD on the bundled example")
-plt.show()
+ax.legend()
+fig.tight_layout()
+plotstyle.show(fig)
 
 # %% [markdown]
 # **Safety rules.** A solve that fails, returns non-finite numbers or does not lower the objective

@@ -46,18 +46,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import dragaware as da
-from dragaware.experiments.relaxation_limit import L1_IPOPT_OPTIONS
-from dragaware.ocp.full import solve_full
+from dragaware import plotstyle
 from dragaware.ocp.guess import fly_on_grid
 from dragaware.ocp.objective import paper_objective
-from dragaware.ocp.relaxed import solve_relaxed
 
 points = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.3], [1.5, 0.8, 1.3], [2.3, 1.0, 1.0]])  # three short, brisk segments
 yaw = np.zeros(4)
 SUBSTEPS = 2  # RK4 sub-steps per interval: the simulator's, to keep this page quick (the OCPs' default, 3, is closer to RotorPy)
 
 t0 = time.perf_counter()
-full = solve_full(points, yaw, substeps=SUBSTEPS)
+full = da.solve_full(points, yaw, substeps=SUBSTEPS)
 V_F = full.objective["value"]
 rho_star = max(full.extra["multipliers"]["tie_max"].values())
 print(f"full OCP: {full.status['message']} in {full.status['iterations']} iterations, {time.perf_counter() - t0:.1f} s; "
@@ -73,7 +71,7 @@ print("largest multipliers of r = y(x) per unit l1 weight:",
 rhos = (1e6, 1e5, 1e4)
 grid, last = {}, full
 for rho in rhos:
-    grid[rho] = last = solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, substeps=SUBSTEPS)
+    grid[rho] = last = da.solve_relaxed(points, yaw, rho, reference="grid", warm_start=last, substeps=SUBSTEPS)
 for rho in sorted(grid):
     s = grid[rho]
     print(f"rho {rho:7.0e}: V_G / V_F = {s.objective['value'] / V_F:.6f}   (V_F - V_G) / V_F = {1 - s.objective['value'] / V_F:.2e}   "
@@ -83,12 +81,12 @@ for rho in sorted(grid):
 # V_G stays below V_F and climbs to it, its error falling about tenfold per decade of rho: the
 # 1/rho rate of a quadratic penalty. The l1 gap needs no limit: below rho* it is still a
 # relaxation, above it the full OCP's solution itself. (Each l1 solve starts at the full optimum,
-# with IPOPT started on its barrier path there, `L1_IPOPT_OPTIONS`: with IPOPT's defaults it leaves
+# and `solve_relaxed` starts IPOPT on its barrier path there, since with IPOPT's defaults it leaves
 # that start and can settle in a neighbouring local optimum.)
 
 # %%
-l1 = {f: solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full, substeps=SUBSTEPS,
-                       ipopt_options=L1_IPOPT_OPTIONS) for f in (0.5, 2.0)}
+l1 = {f: da.solve_relaxed(points, yaw, f * rho_star, reference="grid", penalty="l1", warm_start=full, substeps=SUBSTEPS)
+      for f in (0.5, 2.0)}
 for f, s in l1.items():
     print(f"l1, rho = {f:3.1f} rho*: V / V_F = {s.objective['value'] / V_F:.9f}   {s.status['message']}")
 
@@ -101,8 +99,8 @@ for f, s in l1.items():
 # reached 8,876: a spline cannot follow a grid trajectory.)
 
 # %%
-spline_form = {1e4: solve_relaxed(points, yaw, 1e4, reference="spline", substeps=SUBSTEPS)}
-spline_form[1e6] = solve_relaxed(points, yaw, 1e6, reference="spline", warm_start=spline_form[1e4], substeps=SUBSTEPS)
+spline_form = {1e4: da.solve_relaxed(points, yaw, 1e4, reference="spline", substeps=SUBSTEPS)}
+spline_form[1e6] = da.solve_relaxed(points, yaw, 1e6, reference="spline", warm_start=spline_form[1e4], substeps=SUBSTEPS)
 v = da.CRAZYFLIE_PAPER
 for rho, s in spline_form.items():
     at_limit = np.mean((s.U <= v.rotor_speed_min + 1e-3) | (s.U >= v.rotor_speed_max - 1e-3))
@@ -126,27 +124,28 @@ for name, kwargs in {"minsnap": {}, "pgd": {"planner": "pgd"}, "exact": {"planne
     print(f"{name:8s} flown: paper objective {layered[name]:10.5g} = {layered[name] / V_F:.3f} V_F; rotors saturated {saturated.mean():.0%} of the time")
 
 # %%
-fig, (near, wide) = plt.subplots(1, 2, figsize=(12, 4.5))
+plotstyle.apply()
+fig, (near, wide) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 8.5), sharex=True)
 G = sorted(grid)
 for ax in (near, wide):
-    ax.plot(G, [grid[r].objective["value"] / V_F for r in G], "o-", label="grid reference, quadratic gap: V_G")
+    ax.plot(G, [grid[r].objective["value"] / V_F for r in G], "o-", color=plotstyle.colour("ocp-grid"),
+            label="grid reference, quadratic gap: V_G")
     ax.plot([f * rho_star for f in l1], [s.objective["value"] / V_F for s in l1.values()], "^", ms=10, mfc="none",
-            color="tab:green", label="grid reference, l1 gap")
-    ax.axvline(rho_star, color="gray", ls=":", lw=1, label="rho*: the full OCP's largest multiplier")
-    ax.axhline(1.0, color="k", lw=1.5, label="full OCP: V_F")
+            color=plotstyle.colour("ocp-grid-l1"), label="grid reference, l1 gap")
+    ax.axvline(rho_star, color=plotstyle.REFERENCE_LINE, ls=":", lw=1, label="rho*: the full OCP's largest multiplier")
+    ax.axhline(1.0, color=plotstyle.INK, lw=1.5, label="full OCP: V_F")
     ax.set_xscale("log")
-    ax.set_xlabel("rho (gap weight)")
+wide.set_xlabel("rho (gap weight)")
 near.set(ylabel="optimal value / V_F", ylim=(0.8, 1.02), title="near the full OCP: V_G below V_F, l1 exact above rho*")
 wide.plot(sorted(spline_form), [spline_form[r].objective["value"] / V_F for r in sorted(spline_form)], "s--",
-          label="spline reference: V_S")
+          color=plotstyle.colour("ocp-spline"), label="spline reference: V_S")
 for name, value in layered.items():
-    wide.axhline(value / V_F, ls="-.", lw=1, color={"minsnap": "tab:red", "pgd": "tab:blue", "exact": "tab:purple"}[name],
-                 label=f"{name}, flown by SE(3)")
+    wide.axhline(value / V_F, ls="-.", lw=1.2, color=plotstyle.colour(name), label=f"{name}, flown by SE(3)")
 wide.set(yscale="log", ylabel="objective / V_F", title="all of them: the spline form and the layered planners above")
-near.legend(fontsize=8, loc="lower right")
-wide.legend(fontsize=8, loc="center right")
+near.legend(loc="lower right")
+wide.legend(loc="upper left", ncol=2)
 fig.tight_layout()
-plt.show()
+plotstyle.show(fig)
 
 # %% [markdown]
 # `experiments/relaxation_limit.py` runs the same sweep in steps of sqrt(10) from 1e6 down to 1 on

@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import dragaware as da
-from dragaware import io
+from dragaware import io, plotstyle
 from dragaware.demo import example_keyframes_path
 
 kf = io.read_keyframes(example_keyframes_path())
@@ -71,22 +71,20 @@ for name, (plan, controller) in combos.items():
 # simulator they cost a few hundred floating-point operations.
 
 # %%
-from dragaware.experiments.controller_vs_planner import METHODS  # the experiment's order: the same colours
+from dragaware.experiments.controller_vs_planner import METHODS
 
-colours = {name: plt.get_cmap("tab10")(i) for i, (name, _, _) in enumerate(METHODS)}
-fig, ax = plt.subplots(figsize=(9, 5.6))
+plotstyle.apply()
+colours = {name: plotstyle.colour_of(plan, controller) for name, plan, controller in METHODS}
+fig, ax = plt.subplots(figsize=(plotstyle.WIDTH_IN, 5.5))
 for name, run in runs.items():
     ax.semilogy(run.t, np.sqrt(run.sample("position_error")), color=colours[name], label=name, lw=1.4)
-for tk in minsnap.t_keyframes[1:-1]:
-    ax.axvline(tk, color="gray", lw=0.7, ls=":")
+for j, tk in enumerate(minsnap.t_keyframes[1:-1]):
+    ax.axvline(tk, color=plotstyle.REFERENCE_LINE, lw=0.8, ls=":", label="keyframe times" if j == 0 else None)
 ax.set_ylim(1e-3, 1)
-ax.set_xlabel("time, s (dotted: keyframe times)", fontsize=12)
-ax.set_ylabel("distance to the reference, m", fontsize=12)
-ax.set_title("The example keyframes, one noise stream", fontsize=13)
-ax.tick_params(labelsize=11)
-ax.legend(fontsize=11, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.15), frameon=False)
+ax.set(xlabel="time, s", ylabel="distance to the reference, m", title="The example keyframes, one noise stream")
+ax.legend(ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
 fig.tight_layout()
-plt.show()
+plotstyle.show(fig)
 
 # %% [markdown]
 # **The vehicle you fly is not the one you modelled.** Every controller and planner above knew the

@@ -234,21 +234,25 @@ def run(n: int = 200, seed: int = 3600, workers: int = 2, out="out/experiments/c
 
 
 def figure(rows: list[dict], dists: list[str], path: Path) -> None:
-    """Three panels stacked to be read at page width: the median ratio to min-snap + SE(3) per method
-    and distribution on the nominal (a) and the mismatched vehicle (b), lines to the 90th percentile;
-    (c) each method's compute per plan and per control step (nominal vehicle, all distributions)."""
+    """Three panels stacked, drawn for the site's width (:mod:`dragaware.plotstyle`): the median
+    ratio to min-snap + SE(3) per method and distribution on the nominal (a) and the mismatched
+    vehicle (b), lines to the 90th percentile; (c) each method's compute per plan and per control
+    step (nominal vehicle, all distributions). ``rows``: the results file's ``rows``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from dragaware import plotstyle
     from dragaware.io import save_figure
 
+    plotstyle.apply()
     names = [m[0] for m in METHODS]
-    colours = plt.get_cmap("tab10")(np.arange(len(names)))
-    fig = plt.figure(figsize=(9.5, 14.5))
+    colours = [plotstyle.colour_of(plan, controller) for _, plan, controller in METHODS]
+    fig = plt.figure(figsize=(plotstyle.WIDTH_IN, 12))
     # placed by hand: panel (c)'s method names need a left margin that (a) and (b) do not
-    axes = [fig.add_axes((0.1, 0.62, 0.87, 0.22)), fig.add_axes((0.1, 0.34, 0.87, 0.22)), fig.add_axes((0.37, 0.07, 0.6, 0.2))]
+    axes = [fig.add_axes((0.12, 0.66, 0.85, 0.19)), fig.add_axes((0.12, 0.41, 0.85, 0.19)),
+            fig.add_axes((0.45, 0.08, 0.52, 0.25))]
     width = 0.8 / len(names)
     for ax, vname, title in zip(axes[:2], ("nominal", "mismatched"),
                                 ("(a) the vehicle as modelled", "(b) drag x1.5, mass +10%; every model nominal")):
@@ -258,36 +262,36 @@ def figure(rows: list[dict], dists: list[str], path: Path) -> None:
             p90 = np.array([x["p90_ratio"] for x in r])
             xs = np.arange(len(dists)) + (j - (len(names) - 1) / 2) * width
             ax.bar(xs, med, width, color=colours[j], label=name)
-            ax.errorbar(xs, med, yerr=[np.zeros_like(med), p90 - med], fmt="none", ecolor="black", elinewidth=0.8, capsize=1.5)
-        ax.axhline(1.0, color="gray", lw=0.8)
+            ax.errorbar(xs, med, yerr=[np.zeros_like(med), p90 - med], fmt="none", ecolor=plotstyle.INK, elinewidth=0.8,
+                        capsize=1.5)
+        ax.axhline(1.0, color=plotstyle.INK, lw=0.8)
         ax.set_yscale("log")
-        ax.set_xticks(range(len(dists)), dists, fontsize=13)
-        ax.set_title(title, fontsize=14)
-        ax.set_ylabel("error / min-snap + SE(3)'s", fontsize=13)
-        ax.tick_params(labelsize=12)
+        ax.set_xticks(range(len(dists)), dists)
+        ax.set_title(title)
+        ax.set_ylabel("error / min-snap + SE(3)'s")
         ax.grid(True, axis="y", which="major", alpha=0.3)
-    axes[0].legend(fontsize=11, ncol=3, loc="lower center", bbox_to_anchor=(0.45, 1.1), frameon=False)
+    axes[0].legend(ncol=2, loc="lower center", bbox_to_anchor=(0.45, 1.1), frameon=False)
     ax = axes[2]
     nominal = [x for x in rows if x["vehicle"] == "nominal"]
     for j, name in enumerate(names):
         rs = [x for x in nominal if x["method"] == name]
         y = len(names) - 1 - j
-        ax.scatter(float(np.median([x["plan_median_s"] for x in rs])) * 1e3, y, color=colours[j], marker="s", s=80, zorder=3,
-                   label="median plan time" if j == 0 else None)
+        ax.scatter(float(np.median([x["plan_median_s"] for x in rs])) * 1e3, y, color=colours[j], marker="s", s=60, zorder=3)
         step = [x["step_median_ms"] for x in rs if x["step_median_ms"] is not None]
         if step:
-            ax.scatter(np.median(step), y, color=colours[j], s=80, zorder=3, label="solve per control step" if j == 3 else None)
+            ax.scatter(np.median(step), y, color=colours[j], s=60, zorder=3)
             ax.plot([np.median(step), max(x["step_p99_ms"] for x in rs)], [y, y], color=colours[j], lw=2)
-    ax.set_yticks(range(len(names)), names[::-1], fontsize=12)
+    ax.set_yticks(range(len(names)), names[::-1])
     ax.set_xscale("log")
-    ax.set_xlabel("ms, one core; dot: median solve per step, line to the largest p99\n"
-                  "(SE(3) laws: microseconds per step, not drawn)", fontsize=12)
-    ax.set_title("(c) what each change costs", fontsize=14)
-    ax.tick_params(axis="x", labelsize=12)
+    ax.set_xlabel("ms, one core; dot: median solve per step,\nline to the largest p99 "
+                  "(SE(3) laws: microseconds\nper step, not drawn)")
+    ax.set_title("(c) what each change costs")
     ax.grid(True, axis="x", which="both", alpha=0.3)
-    ax.legend(fontsize=11, loc="upper right")
-    fig.suptitle("Change your controller or your planner?\nThe same sets, the same noise streams (100 rad/s)", fontsize=15, y=0.985)
-    save_figure(fig, path, dpi=100)
+    ax.scatter([], [], color=plotstyle.REFERENCE_LINE, marker="s", s=60, label="median plan time")
+    ax.scatter([], [], color=plotstyle.REFERENCE_LINE, s=60, label="solve per control step")
+    ax.legend(loc="upper right")
+    fig.suptitle("Change your controller or your planner?\nThe same sets, the same noise streams (100 rad/s)", y=0.985)
+    save_figure(fig, path, dpi=130)
     plt.close(fig)
 
 

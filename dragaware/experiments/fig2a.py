@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import plotstyle
 from ..io import write_json
 from .cli_common import figure_main
 from .paper_setup import FULL, TEXT, Profile, RunSize, fly, minsnap_baseline, ours, save_figure, use_agg
-from .showcase import STYLE, pick_extreme, showcase, summary
+from .showcase import METHOD, pick_extreme, showcase, summary
 
 
 def _saturating_sets(size: RunSize, models, profile: Profile = TEXT) -> dict:
@@ -52,27 +53,29 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, v
     err = sc.flights["ours"].position_error
     reduction = {b: 1.0 - err / sc.flights[b].position_error for b in ("minsnap", "minsnap+drag")}
     spread = _saturating_sets(size, models, profile)
-    # left: all three on a log axis (minsnap+drag can be orders of magnitude off); right: min-snap and
-    # ours on a linear axis, where the difference the figure is about can be read
-    fig, (ax, lin) = plt.subplots(1, 2, figsize=(12, 4.2))
+    # above: all three on a log axis (minsnap+drag can be orders of magnitude off); below: min-snap
+    # and ours on a linear axis, where the difference the figure is about can be read
+    plotstyle.apply()
+    fig, (ax, lin) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 7.5), sharex=True)
     for name, f in sc.flights.items():
         cum = np.cumsum(f.position_error_per_sample)
-        ax.plot(f.t, cum, color=STYLE[name][1], label=f"{name}: {cum[-1]:.3g} m^2")
+        colour = plotstyle.colour(METHOD[name])
+        ax.plot(f.t, cum, color=colour, label=f"{name}: {cum[-1]:.3g} m^2")
         if name != "minsnap+drag":
-            lin.plot(f.t, cum, color=STYLE[name][1], label=f"{name}: {cum[-1]:.3g} m^2")
+            lin.plot(f.t, cum, color=colour, label=f"{name}: {cum[-1]:.3g} m^2")
     for a in (ax, lin):
-        for tk in sc.t_keyframes:
-            a.axvline(tk, color="0.85", lw=0.8, zorder=0)
-        a.set_xlabel("t (s); grey lines: keyframe times")
-        a.legend(fontsize=9, loc="upper left")
+        for j, tk in enumerate(sc.t_keyframes):
+            a.axvline(tk, color=plotstyle.REFERENCE_LINE, lw=0.8, ls=":", zorder=0, label="keyframe times" if j == 0 else None)
+        a.legend(loc="upper left")
+    lin.set_xlabel("t (s)")
     ax.set_ylabel("cumulative position error (m^2)")
     ax.set_yscale("log")
     ax.set_ylim(bottom=1e-4)
-    ax.set_title("all three flights (log scale)", fontsize=10)
+    ax.set_title("all three flights (log scale)")
     lin.set_ylabel("cumulative position error (m^2)")
-    lin.set_title(f"min-snap and ours (linear): ours {reduction['minsnap']:.0%} below min-snap", fontsize=10)
-    fig.suptitle(f"Figure 2a: test set {sc.index}, flown with the SE(3) controller; "
-                 f"ours {reduction['minsnap+drag']:.0%} below minsnap+drag", fontsize=11)
+    lin.set_title(f"min-snap and ours (linear): ours {reduction['minsnap']:.0%} below min-snap")
+    fig.suptitle(f"Figure 2a: test set {sc.index}, flown with the SE(3) controller;\n"
+                 f"ours {reduction['minsnap+drag']:.0%} below minsnap+drag")
     fig.tight_layout()
     files = save_figure(fig, out, "fig2a")
     res = dict(summary(sc), reduction_vs=reduction, saturating_sets=spread, files=files)

@@ -24,12 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import plotstyle
 from ..io import write_json
 from .cli_common import figure_main
 from .paper_setup import FULL, RHO_BARS, SEED, TEXT, Profile, RunSize, fly, minsnap_baseline, ours, save_figure, use_agg
-
-COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
-
 
 def _stats(ratio, base_cost):
     low = base_cost <= np.median(base_cost)
@@ -76,32 +74,34 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
                              crashes=int(flown.crashed.sum()), minsnap_crashes=int(base.crashed.sum()),
                              fallbacks=int(sum(s["fallback"] for s in status)))
     planner = {"pgd": "PGD (30 iterations)", "accelerated-pgd": "accelerated PGD (100 iterations)"}.get(profile.planner, profile.planner)
-    fig, (ax1, ax3, ax2) = plt.subplots(1, 3, figsize=(19, 5.2), gridspec_kw={"width_ratios": (1, 1, 1.15)})
+    plotstyle.apply()
+    fig, (ax1, ax3, ax2) = plt.subplots(3, 1, figsize=(plotstyle.WIDTH_IN, 13.5), gridspec_kw={"height_ratios": (1, 1, 1.25)})
+    ticks = [f"rho_bar = {r:g}" for r in RHO_BARS]
     ax1.boxplot([ratios[r][0] for r in RHO_BARS], whis=(0, 100))  # whiskers at the extremes, as the paper
-    ax1.set_xticks(range(1, len(RHO_BARS) + 1), [f"rho_bar = {r:g}" for r in RHO_BARS])
-    ax1.axhline(1.0, color="k", lw=0.8)
+    ax1.set_xticks(range(1, len(RHO_BARS) + 1), ticks)
+    ax1.axhline(1.0, color=plotstyle.INK, lw=0.8)
     ax1.set_yscale("log")
-    ax1.set_ylabel("tracking cost cost(rho_bar), ours / min-snap")
-    ax1.set_title(f"ours: cost(rho_bar), the same noise for both\n{size.test_sets} test sets ({profile.name} profile), "
-                  f"{planner}, w = {profile.weight:g}\n(boxes: quartiles and median; whiskers: min and max)", fontsize=10)
+    ax1.set_ylabel("tracking cost cost(rho_bar),\nours / min-snap")
+    ax1.set_title(f"(a) ours: cost(rho_bar), the same noise for both; {size.test_sets} test sets\n({profile.name} profile), "
+                  f"{planner}, w = {profile.weight:g}; boxes: quartiles and median,\nwhiskers: min and max")
     ax3.boxplot([code_ratios[r][iqr_kept(code_ratios[r])] for r in RHO_BARS], whis=(0, 100))
-    ax3.set_xticks(range(1, len(RHO_BARS) + 1), [f"rho_bar = {r:g}" for r in RHO_BARS])
-    ax3.axhline(1.0, color="k", lw=0.8)
-    ax3.set_ylabel("summed squared position error, ours / min-snap")
+    ax3.set_xticks(range(1, len(RHO_BARS) + 1), ticks)
+    ax3.axhline(1.0, color=plotstyle.INK, lw=0.8)
+    ax3.set_ylabel("summed squared position error,\nours / min-snap")
     removed = ", ".join(f"{per[f'{r:g}']['paper_code_metric']['removed']}" for r in RHO_BARS)
-    ax3.set_title("the paper's code's: position error, noise of its own for each\n"
-                  f"outliers removed by the 1.5 IQR rule ({removed} of {size.test_sets} per box)\n"
-                  "(whiskers: the extremes of what is left)", fontsize=10)
-    for r, colour in zip(RHO_BARS, COLOURS):
-        ax2.loglog(ratios[r][1], ratios[r][0], ".", color=colour, ms=4, alpha=0.7, label=f"rho_bar = {r:g}")
-    ax2.axhline(1.0, color="k", lw=0.8)
+    ax3.set_title("(b) the paper's code's: position error, noise of its own for each;\n"
+                  f"outliers removed by the 1.5 IQR rule ({removed} of {size.test_sets} per box);\n"
+                  "whiskers: the extremes of what is left")
+    for k, r in enumerate(RHO_BARS):
+        ax2.loglog(ratios[r][1], ratios[r][0], ".", color=plotstyle.series(k), ms=4, alpha=0.7, label=f"rho_bar = {r:g}")
+    ax2.axhline(1.0, color=plotstyle.INK, lw=0.8)
     ax2.set_xlabel("min-snap's tracking cost cost(rho_bar): the sum over the 100 Hz samples of\n"
-                   "|p - p_ref|^2 (m^2) + |v - v_ref|^2 ((m/s)^2) + yaw error^2 (rad^2) + rho_bar x effort (N^2)")
+                   "|p - p_ref|^2 (m^2) + |v - v_ref|^2 ((m/s)^2) + yaw error^2 (rad^2)\n+ rho_bar x effort (N^2)")
     ax2.set_ylabel("tracking cost, ours / min-snap")
-    ax2.set_title("each test set: where the gain is", fontsize=10)
-    ax2.legend(fontsize=10, markerscale=3)
+    ax2.set_title("(c) each test set: where the gain is")
+    ax2.legend(markerscale=3)
     ax2.xaxis.set_minor_formatter(plt.NullFormatter())  # the minor labels of a log axis crowd each other
-    fig.tight_layout(w_pad=3)
+    fig.tight_layout(h_pad=2)
     files = save_figure(fig, out, "fig2b")
     res = {"test_sets": size.test_sets, "profile": profile.name, "planner": profile.planner, "weight": profile.weight,
            "per_rho_bar": per, "files": files}

@@ -106,19 +106,35 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
                      "crashes": int(crashed[k].sum()), "fallback_fraction": float(fallback[k].mean()),
                      "median_plan_time_s": float(np.median(times[k]))})
     table = write_tables(rows, out / "table.md", out / "rows.csv")
+    per_set = {"noiseless": {k: ratio[k].tolist() for k in names[1:]},
+               "noisy": {k: ratio_noisy[k].tolist() for k in names[1:]}}
     write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "weight": LEARNED_DEFAULT_WEIGHT,
-                                      "motor_noise": VEHICLE.motor_noise_std, "rows": rows})
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
-    for ax, data, title in ((axes[0], ratio, "noiseless"), (axes[1], ratio_noisy, f"motor noise, mean of {noise_seeds} seeds")):
-        ax.boxplot([data[k] for k in names[1:]], showfliers=False)
-        ax.set_xticks(range(1, len(names)), names[1:], rotation=60, ha="right", fontsize=8)
-        ax.axhline(1.0, color="gray", lw=0.8)
-        ax.set_title(title)
-    axes[0].set_ylabel("position error / min-snap's")
-    fig.tight_layout()
+                                      "motor_noise": VEHICLE.motor_noise_std, "rows": rows, "ratios": per_set})
+    fig = draw_boxplot(per_set, noise_seeds)
     save_figure(fig, out / "boxplot.png", dpi=130)
     plt.close(fig)
     return rows, table
+
+
+def draw_boxplot(per_set: dict, noise_seeds: int):
+    """Each method's ratios to min-snap, noiseless above and with motor noise below, drawn for the
+    site's width (:mod:`dragaware.plotstyle`); ``per_set``: the results file's ``ratios``."""
+    import matplotlib.pyplot as plt
+
+    from dragaware import plotstyle
+
+    plotstyle.apply()
+    names = list(per_set["noiseless"])
+    fig, axes = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 2.2 + 0.5 * len(names)), sharex=True)
+    for ax, key, title in ((axes[0], "noiseless", "noiseless"), (axes[1], "noisy", f"motor noise, mean of {noise_seeds} seeds")):
+        ax.boxplot([per_set[key][k] for k in names[::-1]], showfliers=False, orientation="horizontal", widths=0.6)
+        ax.set_yticks(range(1, len(names) + 1), names[::-1])
+        ax.axvline(1.0, color=plotstyle.INK, lw=0.8)
+        ax.set_title(title)
+        ax.grid(True, axis="x", alpha=0.3)
+    axes[1].set_xlabel("position error / min-snap's\n(boxes: quartiles and median; whiskers: 1.5 IQR; outliers not drawn)")
+    fig.tight_layout()
+    return fig
 
 
 def main():

@@ -226,49 +226,52 @@ FIGURE_METHODS = (  # the unverified plans and the paper's recipe are in the tab
     "learned + SE(3), verified on crazyflie-joint", "learned + SE(3), verified on crazyflie-wind",
     "exact + SE(3) (default: judged on crazyflie)", "exact + SE(3), judged on the model only",
 )
-FIGURE_COLOURS = ("tab:blue", "tab:orange", "tab:olive", "tab:green", "tab:purple", "tab:pink")
+FIGURE_COLOURS = ("pgd", "pgd-model-only", "pgd-joint", "pgd-wind", "exact", "exact-model-only")  # plotstyle's
 
 
 def figure(rows: list[dict], dists: list[str], path: Path) -> None:
-    """Per condition (first distribution): (a) each method's median ratio to min-snap (bar) and its
-    worst set (triangle); (b) the percentage of sets it makes worse than min-snap."""
+    """Per condition (first distribution), drawn for the site's width (:mod:`dragaware.plotstyle`):
+    (a) each method's median ratio to min-snap (bar) and its worst set (triangle); (b) the
+    percentage of sets it makes worse than min-snap. ``rows``: the results file's ``rows``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from dragaware import plotstyle
     from dragaware.io import save_figure
 
+    plotstyle.apply()
     dist = dists[0]
-    fig, axes = plt.subplots(2, 1, figsize=(10, 11.5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 10), sharex=True)
     width = 0.8 / len(FIGURE_METHODS)
     x = np.arange(len(CONDITIONS))
-    for j, (name, colour) in enumerate(zip(FIGURE_METHODS, FIGURE_COLOURS)):
+    for j, (name, method) in enumerate(zip(FIGURE_METHODS, FIGURE_COLOURS)):
+        colour = plotstyle.colour(method)
         r = [next(q for q in rows if q["distribution"] == dist and q["condition"] == c and q["method"] == name) for c in CONDITIONS]
         xs = x + (j - (len(FIGURE_METHODS) - 1) / 2) * width
         axes[0].bar(xs, [q["median_ratio"] for q in r], width, color=colour, label=name)
-        axes[0].scatter(xs, np.minimum([q["worst_ratio"] for q in r], 2.9), marker="^", s=28, color=colour, edgecolor="black",
-                        linewidth=0.5, zorder=3)
+        axes[0].scatter(xs, np.minimum([q["worst_ratio"] for q in r], 2.9), marker="^", s=18, color=colour,
+                        edgecolor=plotstyle.INK, linewidth=0.4, zorder=3)
         axes[1].bar(xs, [100 * q["worse_fraction"] for q in r], width, color=colour)
-    axes[0].axhline(1.0, color="black", lw=1.0)
-    axes[0].text(-0.45, 1.03, "min-snap", ha="left", va="bottom", fontsize=11)
+    axes[0].axhline(1.0, color=plotstyle.INK, lw=1.0)
+    axes[0].text(-0.45, 1.03, "min-snap", ha="left", va="bottom")
     axes[0].set_yscale("log")
     axes[0].set_ylim(0.3, 3.0)
     axes[0].set_yticks([0.3, 0.5, 0.7, 1, 1.5, 2, 3], ["0.3", "0.5", "0.7", "1", "1.5", "2", "3+"])
     axes[0].minorticks_off()
-    axes[0].set_ylabel("position error / min-snap's\n(bar: median; triangle: the worst set)", fontsize=12)
-    axes[0].set_title(f"(a) plans made on the model, flown on another vehicle ({dist}, no noise)", fontsize=13)
-    axes[0].legend(fontsize=11, loc="lower center", bbox_to_anchor=(0.5, 1.08), ncol=2, frameon=False)
-    axes[1].axhline(1.0, color="black", lw=1.0, ls="--")
-    axes[1].text(-0.45, 1.3, "1%", ha="left", va="bottom", fontsize=11)
-    axes[1].set_ylabel("sets made worse than min-snap, %", fontsize=12)
-    axes[1].set_title("(b) how often the plan tracks worse than min-snap on that vehicle", fontsize=13)
-    axes[1].set_xticks(x, CONDITIONS, rotation=60, ha="right", fontsize=11)
+    axes[0].set_ylabel("position error / min-snap's\n(bar: median; triangle: the worst set)")
+    axes[0].set_title(f"(a) plans made on the model, flown on another vehicle\n({dist}, no noise)")
+    axes[0].legend(loc="lower center", bbox_to_anchor=(0.5, 1.16), ncol=1, frameon=False)
+    axes[1].axhline(1.0, color=plotstyle.INK, lw=1.0, ls="--")
+    axes[1].text(-0.45, 1.3, "1%", ha="left", va="bottom")
+    axes[1].set_ylabel("sets made worse than min-snap, %")
+    axes[1].set_title("(b) how often the plan tracks worse than min-snap on that vehicle")
+    axes[1].set_xticks(x, CONDITIONS, rotation=60, ha="right")
     for ax in axes:
-        ax.tick_params(axis="y", labelsize=11)
         ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
-    save_figure(fig, path, dpi=100)
+    save_figure(fig, path, dpi=130)
     plt.close(fig)
 
 

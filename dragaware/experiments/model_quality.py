@@ -37,22 +37,29 @@ def model_quality(n: int = 2000, seed: int = 1000, out: str | Path = "out/experi
     models = models or {r: da.bundled_model(r, "paper") for r in RHO_BARS}
     test = collect(CollectConfig(n=n, seed=seed, sampler=SamplerConfig.test_set()), out / "testset", workers=workers)
     results = {"test_flights": len(test), "test_seed": seed, "motor_noise": test.configuration["motor_noise"], "per_rho_bar": {}}
-    fig, axes = plt.subplots(1, len(models), figsize=(4 * len(models), 4))
-    for ax, (r, path) in zip(np.atleast_1d(axes), models.items()):
+    from dragaware import plotstyle
+
+    plotstyle.apply()
+    rows = (len(models) + 1) // 2
+    fig, axes = plt.subplots(rows, 2, figsize=(plotstyle.WIDTH_IN, 3.4 * rows + 0.2), squeeze=False)
+    for ax in axes.flat[len(models):]:
+        ax.set_visible(False)
+    for ax, (r, path) in zip(axes.flat, models.items()):
         model = da.TrackingCostModel.load(path)
         pred, true = model.predict(test.vectors), test.cost(r)
         lp, lt = np.log(pred), np.log(true)
         r2 = 1 - np.sum((lp - lt) ** 2) / np.sum((lt - lt.mean()) ** 2)
         results["per_rho_bar"][f"{r:g}"] = {"spearman": float(spearmanr(pred, true).statistic), "r2_log_cost": float(r2),
                                            "rmse_log_cost": float(np.sqrt(np.mean((lp - lt) ** 2))), "model": Path(path).name}
-        ax.loglog(true, pred, ".", ms=2, alpha=0.5)
+        ax.loglog(true, pred, ".", ms=2, alpha=0.5, color=plotstyle.series(0))
         lim = [min(true.min(), pred.min()), max(true.max(), pred.max())]
-        ax.plot(lim, lim, "k--", lw=0.8)
+        ax.plot(lim, lim, "--", color=plotstyle.INK, lw=0.8, label="predicted = true")
         ax.set_xlabel(f"true cost(rho_bar = {r:g})")
         ax.set_ylabel("predicted")
         ax.set_title(f"Spearman {results['per_rho_bar'][f'{r:g}']['spearman']:.3f}, R^2(log) {r2:.3f}")
+        ax.legend(loc="upper left")
     fig.tight_layout()
-    save_figure(fig, out / "scatter.png", dpi=110)
+    save_figure(fig, out / "scatter.png", dpi=130)
     plt.close(fig)
     write_json(out / "results.json", results)
     return results

@@ -265,29 +265,33 @@ def checks(rows) -> dict:
 
 
 def _figure(rows, lad: dict, path):
-    """Left: the relaxed optima over rho, each set's V_G / V_F and V_S / V_F; right: the ladder's
-    (``lad``, :func:`ladder` of the rows) rungs, V / V_F per set (dots) and their median (bar)."""
-    import matplotlib.pyplot as plt
+    """Above: the relaxed optima over rho, each set's V_G / V_F and V_S / V_F; below: the ladder's
+    (``lad``, :func:`ladder` of the rows) rungs, V / V_F per set (dots) and their median (bar);
+    stacked, drawn for the site's width (:mod:`dragaware.plotstyle`), a colour per set."""
     from matplotlib.figure import Figure
 
+    from dragaware import plotstyle
+
+    plotstyle.apply()
     per = _by_set(rows)
-    fig = Figure(figsize=(12.5, 4.8))
-    left, right = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.25]})
-    colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(per), 1)))
+    fig = Figure(figsize=(plotstyle.WIDTH_IN, 9.5))
+    left, right = fig.subplots(2, 1)
+    colours = [plotstyle.series(k) for k in range(len(per))]
     for by, colour in zip(per.values(), colours):
         VF = float(by["full"]["value"])
         for reference, style in (("grid", "o-"), ("spline", "s--")):
             rel = _relaxed(by, reference)
             rho = sorted(rel)
             left.loglog(rho, [float(rel[r]["value"]) / VF for r in rho], style, color=colour, lw=1, ms=4, alpha=0.8)
-    left.axhline(1.0, color="black", lw=2.5, zorder=5)
-    left.plot([], [], "o-", color="gray", label="grid reference (exact relaxation): V_G / V_F")
-    left.plot([], [], "s--", color="gray", label="spline reference (A c = b): V_S / V_F")
-    left.plot([], [], color="black", lw=2.5, label="full OCP (V_F)")
-    left.set_xlabel("rho (gap weight, per mm^2 s)", fontsize=11)
-    left.set_ylabel("optimal value / full OCP's", fontsize=11)
-    left.set_title(f"relaxed optima over rho ({len(per)} sets, one colour each)", fontsize=12)
-    left.legend(fontsize=9, loc="upper left")
+    ink = plotstyle.INK
+    left.axhline(1.0, color=ink, lw=2.5, zorder=5)
+    left.plot([], [], "o-", color=plotstyle.REFERENCE_LINE, label="grid reference (exact relaxation): V_G / V_F")
+    left.plot([], [], "s--", color=plotstyle.REFERENCE_LINE, label="spline reference (A c = b): V_S / V_F")
+    left.plot([], [], color=ink, lw=2.5, label="full OCP (V_F)")
+    left.set_xlabel("rho (gap weight, per mm^2 s)")
+    left.set_ylabel("optimal value / full OCP's")
+    left.set_title(f"relaxed optima over rho ({len(per)} sets, one colour each)")
+    left.legend(loc="upper left")
     rungs = ["grid", "full", "spline", "exact", "learned converged", "pgd unverified", "pgd", "minsnap"]
     labels = [f"grid\nrho={lad['rho']:.0e}", "full\nOCP", f"spline\nrho={lad['rho']:.0e}", "exact\nplanner",
               "learned,\nconverged", "PGD,\nunverified", "PGD\n(default)", "min-\nsnap"]
@@ -295,14 +299,13 @@ def _figure(rows, lad: dict, path):
         ratio = np.array([p["V"][rung] / p["V"]["full"] for p in lad["per_set"]])
         right.scatter(np.full(len(ratio), k) + np.linspace(-0.15, 0.15, len(ratio)), ratio, s=18, color=colours[:len(ratio)],
                       zorder=3)
-        right.hlines(np.median(ratio), k - 0.3, k + 0.3, color="black", lw=2, zorder=4)
-    right.axhline(1.0, color="black", lw=1, ls=":", zorder=1)
+        right.hlines(np.median(ratio), k - 0.3, k + 0.3, color=ink, lw=2, zorder=4)
+    right.axhline(1.0, color=ink, lw=1, ls=":", zorder=1)
     right.set_yscale("log")
-    right.set_xticks(range(len(rungs)), labels, fontsize=8.5)
-    right.set_ylabel("V / V_F (the full OCP's objective)", fontsize=11)
-    right.set_title("the ladder: each method under the full OCP's objective (bar: median)", fontsize=12)
+    right.set_xticks(range(len(rungs)), labels)
+    right.set_ylabel("V / V_F (the full OCP's objective)")
+    right.set_title("the ladder: each method under the full OCP's objective (bar: median)")
     for ax in (left, right):
-        ax.tick_params(labelsize=10)
         ax.grid(True, which="major", alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path, dpi=130)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import dragaware as da
-from dragaware import spline
+from dragaware import plotstyle, spline
 from dragaware.api import load_model
 from dragaware.cluster import scheduler_client
 from dragaware.experiments.runner import each_set
@@ -112,13 +112,15 @@ def planner_evaluation(n=1000, seed=2000, weights=(1.0, 10.0, 100.0, 1000.0), rh
         results["rotorpy_check"] = _rotorpy_check(plans[best["method"]][:rotorpy_sample], d[:rotorpy_sample])
     write_json(out / "results.json", results)
     write_tables(rows, out / "table.md", out / "table.csv")
-    fig, ax = plt.subplots(figsize=(max(6, 0.45 * len(ratios)), 4.5))
-    ax.boxplot(list(ratios.values()), showfliers=False)
-    ax.set_xticks(range(1, len(ratios) + 1), list(ratios), rotation=80, fontsize=7)
-    ax.axhline(1.0, color="k", lw=0.8)
-    ax.axhline(0.7, color="r", ls=":", lw=0.8)
-    ax.set_ylabel("position error / min-snap's")
+    plotstyle.apply()
+    fig, ax = plt.subplots(figsize=(plotstyle.WIDTH_IN, 2 + 0.3 * len(ratios)))
+    ax.boxplot(list(ratios.values())[::-1], showfliers=False, orientation="horizontal")
+    ax.set_yticks(range(1, len(ratios) + 1), list(ratios)[::-1])
+    ax.axvline(1.0, color=plotstyle.INK, lw=0.8, label="min-snap")
+    ax.axvline(0.7, color=plotstyle.REFERENCE_LINE, ls=":", lw=0.8, label="0.7 of min-snap's")
+    ax.set_xlabel("position error / min-snap's")
     ax.set_title(f"{n} test sets, motor noise {noise:g} rad/s")
+    ax.legend()
     save_figure(fig, out / "boxplot.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
     return results
@@ -155,11 +157,12 @@ def where_it_helps(planner="pgd", rho_bar=0.1, weight=10000.0, n=1000, seed=2000
                            "q75_ratio": float(np.quantile(v_ratio, 0.75)), "fraction_improved": float(np.mean(v_ratio < 1)),
                            "fraction_ratio_above_2": float(np.mean(v_ratio > 2)), "max_ratio": float(v_ratio.max()),
                            "fraction_kept_candidate": float(np.mean(keep))}}
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.loglog(base_err, ratio, ".", ms=3, alpha=0.6, label="planner")
-    ax.loglog(base_err, v_ratio, ".", ms=3, alpha=0.6, label="planner + verify")
+    plotstyle.apply()
+    fig, ax = plt.subplots(figsize=(plotstyle.WIDTH_IN, 4.5))
+    ax.loglog(base_err, ratio, ".", ms=3, alpha=0.6, color=plotstyle.series(0), label="planner")
+    ax.loglog(base_err, v_ratio, ".", ms=3, alpha=0.6, color=plotstyle.series(1), label="planner + verify")
+    ax.axhline(1.0, color=plotstyle.INK, lw=0.8, label="min-snap")
     ax.legend()
-    ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("min-snap position error (m^2 s)")
     ax.set_ylabel("ours / min-snap")
     ax.set_title(res["method"])

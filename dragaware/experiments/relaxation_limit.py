@@ -255,43 +255,48 @@ TABLE_COLUMNS = ["set", "V_F", "full OCP iterations / s", "max V_G/V_F", "V_G no
 
 
 def _figure(results, path, example: bool = True) -> None:
+    """Two panels stacked, drawn for the site's width (:mod:`dragaware.plotstyle`); a colour per
+    keyframe set, a marker per form of the OCP. ``results``: the results file's ``sets``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from dragaware import plotstyle
     from dragaware.io import save_figure
 
-    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8))
-    colors = plt.cm.viridis(np.linspace(0, 0.9, len(results)))
+    plotstyle.apply()
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 9.5), sharex=True)
     any_failed = False
-    for r, col in zip(results, colors):
+    for k, r in enumerate(results):
+        col = plotstyle.series(k)
         V_F = r["full"]["value"]
         rho = [g["rho"] for g in r["grid"]]
         label = "example keyframes" if example and r["set"] == 0 else f"set {r['set']}"
-        ax0.loglog(rho, [g["value"] / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
+        ax0.loglog(rho, [g["value"] / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2)
         spline = spline_optima(r)
         ax0.loglog([s["rho"] for s in spline], [s["value"] / V_F for s in spline], "s--", color=col, ms=3, lw=0.8)
         ax0.loglog([x["rho"] for x in r["l1"]], [x["value"] / V_F for x in r["l1"]], "^", color=col, ms=7, mfc="none")
         ax0.axvline(r["rho_star"], color=col, lw=0.6, ls=":")
         ax1.loglog(rho, [max(V_F - g["value"], 1e-12 * V_F) / V_F for g in r["grid"]], "o-", color=col, ms=3, lw=1.2, label=label)
         failed = [x for k in ("grid", "spline", "l1") for x in r[k] if not x["success"]]
-        ax0.loglog([x["rho"] for x in failed], [x["value"] / V_F for x in failed], "x", color="red", ms=9, mew=1.5)
+        ax0.loglog([x["rho"] for x in failed], [x["value"] / V_F for x in failed], "x", color=plotstyle.INK, ms=9, mew=1.5)
         any_failed = any_failed or bool(failed)
-    ax0.axhline(1.0, color="k", lw=1.5, label="full OCP, V_F")
-    ax0.plot([], [], "ko-", ms=3, label="grid reference, quadratic gap: V_G")
-    ax0.plot([], [], "ks--", ms=3, lw=0.8, label="spline reference (A c = b): V_S")
-    ax0.plot([], [], "k^", ms=7, mfc="none", label="grid reference, l1 gap")
-    ax0.plot([], [], "k:", lw=0.6, label="rho*: the full OCP's largest multiplier")
+    ink = plotstyle.INK
+    ax0.axhline(1.0, color=ink, lw=1.5, label="full OCP, V_F")
+    ax0.plot([], [], "o-", color=ink, ms=3, label="grid reference, quadratic gap: V_G")
+    ax0.plot([], [], "s--", color=ink, ms=3, lw=0.8, label="spline reference (A c = b): V_S")
+    ax0.plot([], [], "^", color=ink, ms=7, mfc="none", label="grid reference, l1 gap")
+    ax0.plot([], [], ":", color=ink, lw=0.6, label="rho*: the full OCP's largest multiplier")
     if any_failed:
-        ax0.plot([], [], "x", color="red", ms=9, mew=1.5, label="not converged: IPOPT's last iterate\n(V_S: its retry where that converged)")
-    ax0.set(xlabel="rho (gap weight, per mm^2 s)", ylabel="optimal value / V_F", title="relaxed optima against the full OCP's")
-    ax0.legend(fontsize=8, loc="upper left")
+        ax0.plot([], [], "x", color=ink, ms=9, mew=1.5, label="not converged: IPOPT's last iterate\n(V_S: its retry where that converged)")
+    ax0.set(ylabel="optimal value / V_F", title="relaxed optima against the full OCP's (colour: the keyframe set)")
+    ax0.legend(loc="upper left")
     rr = np.array([1e4, 1e6])
-    ax1.loglog(rr, 1e-2 * (rr / 1e4) ** -1.0, "k:", lw=1, label="slope -1")
+    ax1.loglog(rr, 1e-2 * (rr / 1e4) ** -1.0, ":", color=ink, lw=1, label="slope -1")
     ax1.set(xlabel="rho (gap weight, per mm^2 s)", ylabel="(V_F - V_G(rho)) / V_F", title="the exact relaxation's gap to the full OCP")
-    ax1.axhline(1e-3, color="gray", lw=0.8, ls="--")
-    ax1.legend(fontsize=8)
+    ax1.axhline(1e-3, color=plotstyle.REFERENCE_LINE, lw=0.8, ls="--", label="0.1% below V_F")
+    ax1.legend(ncol=3, loc="lower left")
     fig.tight_layout()
     save_figure(fig, path, dpi=130)
     plt.close(fig)

@@ -25,8 +25,7 @@ from .. import spline
 from .paper_setup import (OURS, TEXT, Profile, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled, save_figure,
                           use_agg)
 
-# the paper's colours: references dotted in light colours, flights solid
-STYLE = {"minsnap": ("lightcoral", "red"), "minsnap+drag": ("plum", "purple"), "ours": ("lightskyblue", "blue")}
+METHOD = {"minsnap": "minsnap", "minsnap+drag": "minsnap+drag", "ours": "paper"}  # the flights' plotstyle colours
 
 
 @dataclass
@@ -102,39 +101,44 @@ def showcase(size: RunSize, models: dict | None = None, profile: Profile = TEXT)
 
 
 def path_figure(sc: Showcase, baseline: str, title: str):
-    """3D paths (reference dotted, flown solid) of ``baseline`` and ours, and x, y, z, yaw against time
-    with the keyframes marked."""
+    """3D paths (reference dotted, flown solid) of ``baseline`` and ours above, and x, y, z, yaw
+    against time below with the keyframes marked; drawn for the site's width (:mod:`dragaware.plotstyle`)."""
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(13, 6.5))
-    gs = fig.add_gridspec(4, 2, width_ratios=(1.15, 1), hspace=0.35, wspace=0.22)
-    ax3 = fig.add_subplot(gs[:, 0], projection="3d")
-    axes = [fig.add_subplot(gs[k, 1]) for k in range(4)]
+    from dragaware import plotstyle
+
+    plotstyle.apply()
+    fig = plt.figure(figsize=(plotstyle.WIDTH_IN, 10))
+    top, bottom = fig.subfigures(2, 1, height_ratios=(0.85, 1.45))
+    ax3 = top.add_subplot(1, 2, 1, projection="3d")
+    key = top.add_subplot(1, 2, 2)
+    key.axis("off")
+    axes = bottom.subplots(4, 1, sharex=True)
     for name in (baseline, "ours"):
         f = sc.flights[name]
-        ref_c, fly_c = STYLE[name]
-        ax3.plot(*f.reference.T, ":", color=ref_c, lw=2, label=f"{name} reference")
-        ax3.plot(*f.position.T, "-", color=fly_c, lw=1.2,
-                 label=f"{name} flown: position error {f.position_error:.3g} m^2, rotors saturated {f.saturated_fraction:.0%}"
+        c = plotstyle.colour(METHOD[name])
+        ax3.plot(*f.reference.T, ":", color=c, lw=2, alpha=0.6, label=f"{name} reference")
+        ax3.plot(*f.position.T, "-", color=c, lw=1.2,
+                 label=f"{name} flown: position error {f.position_error:.3g} m^2,\nrotors saturated {f.saturated_fraction:.0%}"
                  + (" (crashed)" if f.crashed else ""))
         for k in range(3):
-            axes[k].plot(f.t, f.reference[:, k], ":", color=ref_c, lw=2)
-            axes[k].plot(f.t, f.position[:, k], "-", color=fly_c, lw=1.1)
-        axes[3].plot(f.t, f.yaw_reference, ":", color=ref_c, lw=2)
-        axes[3].plot(f.t, f.yaw, "-", color=fly_c, lw=1.1)
-    ax3.scatter(*sc.points.T, c="k", marker="o", s=25, label="keyframes")
+            axes[k].plot(f.t, f.reference[:, k], ":", color=c, lw=2, alpha=0.6)
+            axes[k].plot(f.t, f.position[:, k], "-", color=c, lw=1.1)
+        axes[3].plot(f.t, f.yaw_reference, ":", color=c, lw=2, alpha=0.6)
+        axes[3].plot(f.t, f.yaw, "-", color=c, lw=1.1)
+    ax3.scatter(*sc.points.T, color=plotstyle.INK, marker="o", s=25, label="keyframes")
     every = np.concatenate([f.position for f in sc.flights.values()] + [f.reference for f in sc.flights.values()])
     ax3.set_box_aspect(np.maximum(np.ptp(every, axis=0), 0.2))  # metres look like metres on every axis
     ax3.set_xlabel("x (m)")
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
     ax3.locator_params(nbins=4)  # fewer ticks: at print size the 3D axes' labels ran together
-    ax3.legend(loc="upper left", bbox_to_anchor=(0.0, 1.08), fontsize=8)
+    key.legend(*ax3.get_legend_handles_labels(), loc="center left", frameon=False)
     for k, label in enumerate(("x (m)", "y (m)", "z (m)", "yaw (rad)")):
         keys = sc.points[:, k] if k < 3 else np.zeros(len(sc.points))
-        axes[k].scatter(sc.t_keyframes, keys, c="k", s=15, zorder=3)
+        axes[k].scatter(sc.t_keyframes, keys, color=plotstyle.INK, s=15, zorder=3, label="keyframes" if k == 0 else None)
         axes[k].set_ylabel(label)
-    axes[3].set_xlabel("t (s)")
+    axes[3].set_xlabel("t (s); dotted: references, solid: flown")
     fig.suptitle(title)
     return fig
 
