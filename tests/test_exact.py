@@ -85,7 +85,7 @@ def test_bfgs_never_ends_above_its_start_and_a_batch_plans_as_its_sets_do():
     kf = [sample_keyframes(SamplerConfig.test_set(), 2001, i) for i in range(4)]
     pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
     prob = pl.planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
-    C, info = solve_bfgs(prob, PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40)
+    C, info = solve_bfgs(prob, PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40, second_start_after=0)
     J0 = true_objective(prob, prob.c0, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]
     J = true_objective(prob, C, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]
     assert (J < J0).all() and (info["iterations"] <= 2 * 40).all()  # 40 trial points per start
@@ -94,8 +94,28 @@ def test_bfgs_never_ends_above_its_start_and_a_batch_plans_as_its_sets_do():
         assert (J <= true_objective(prob, Cs, PAPER_CLOSED_LOOP, 0.0, 1e4)[0]).all()
     assert np.abs(np.einsum("bij,bj->bi", prob.A, C) - prob.b).max() <= 1e-9 * (np.abs(prob.b).max() + 1)
     for i in (0, 3):
-        Ci, _ = solve_bfgs(prob.take([i]), PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40)
+        Ci, _ = solve_bfgs(prob.take([i]), PAPER_CLOSED_LOOP, 0.0, 1e4, max_iter=40, second_start_after=0)
         np.testing.assert_allclose(Ci[0], C[i], rtol=1e-9, atol=1e-12)
+
+
+def test_the_second_start_runs_only_on_the_sets_where_the_first_run_wanders():
+    from dragaware.planners.bfgs import solve_bfgs
+    from dragaware.sim.closed_loop import PAPER_CLOSED_LOOP
+
+    kf = [sample_keyframes(SamplerConfig.test_set(), 2002, i) for i in range(6)]
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    prob = pl.planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
+    kw = dict(rho_bar=0.0, weight=1e4, max_iter=60)
+    both, _ = solve_bfgs(prob, PAPER_CLOSED_LOOP, second_start_after=0, **kw)
+    first, first_info = solve_bfgs(prob, PAPER_CLOSED_LOOP, starts=("gauss-newton",), **kw)
+    K = int(np.median(first_info["iterations"]))
+    staged, info = solve_bfgs(prob, PAPER_CLOSED_LOOP, second_start_after=K, **kw)
+    wandered = first_info["iterations"] > K
+    assert wandered.any() and not wandered.all()
+    np.testing.assert_allclose(staged[wandered], both[wandered], rtol=1e-9, atol=1e-12)  # as in lockstep
+    np.testing.assert_allclose(staged[~wandered], first[~wandered], rtol=1e-9, atol=1e-12)  # the first run alone
+    assert (info["iterations"][~wandered] == first_info["iterations"][~wandered]).all()
+    assert (info["iterations"][wandered] > first_info["iterations"][wandered]).all()
 
 
 def test_the_first_optimizer_stays_selectable_and_options_are_checked():
@@ -106,6 +126,8 @@ def test_the_first_optimizer_stays_selectable_and_options_are_checked():
     assert "trials" in fast.status["message"] and fast.status["objective"] < fast.status["minsnap_objective"]
     with pytest.raises(ValueError, match="optimizer"):
         pl.ExactOptions("newton")
+    with pytest.raises(ValueError, match="second_start_after must be a non-negative integer"):
+        pl.ExactOptions(second_start_after=-1)
     with pytest.raises(da.InputError, match="optimizer"):
         da.plan(pts, yaw, planner="pgd", optimizer="bfgs")
     with pytest.raises(TypeError, match="ExactPenalty"):

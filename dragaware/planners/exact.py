@@ -17,8 +17,8 @@ cost(rho_bar) (crash rule included), its gradient the compiled reverse-mode pass
 of the constraints from min-snap, with one of two optimisers (:class:`ExactOptions`):
 
 * ``bfgs`` (default): BFGS with a weak Wolfe line search on the compiled flight and gradient, from
-  the Gauss-Newton matrix and from a scaled identity, the better kept (:mod:`dragaware.planners.bfgs`),
-  all sets batched;
+  the Gauss-Newton matrix, and from a scaled identity on the sets where that run wanders, the better
+  kept (:mod:`dragaware.planners.bfgs`), all sets batched;
 * ``ipopt``: IPOPT with a limited-memory Hessian on :func:`flight_function` in CasADi's virtual
   machine, one set at a time (the first path, kept for comparison; 13 times slower at the median,
   ``benchmarks/planner.py --exact``).
@@ -39,7 +39,7 @@ from ..interrupts import deferred_interrupt
 from ..sim.adjoint import flight_gradients
 from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import SAMPLE, ClosedLoop
-from .bfgs import STARTS, solve_bfgs
+from .bfgs import SECOND_START_AFTER, STARTS, solve_bfgs
 from .penalty import refuse_smoothing
 from .problem import PlanningProblem, check_iterations
 from .verdict import USABLE_STOPS, fly_noiseless, new_info
@@ -54,13 +54,15 @@ class ExactOptions:
     """``optimizer``: ``bfgs`` or ``ipopt`` (module doc); ``max_iter``: BFGS's limit of trial points
     (flights) per set and start, or IPOPT's iteration limit (default 300 and 50); ``ftol``: BFGS stops
     a run after three steps in a row that lower its objective by less than this fraction;
-    ``starts``: BFGS's first Hessian approximations, the better result kept
-    (:func:`~dragaware.planners.bfgs.solve_bfgs`)."""
+    ``starts``: BFGS's first Hessian approximations, the better result kept; ``second_start_after``:
+    the trial points of the first start's run past which the others run too (0: every start on every
+    set; :func:`~dragaware.planners.bfgs.solve_bfgs`)."""
 
     optimizer: str = "bfgs"
     max_iter: int | None = None
     ftol: float = 1e-7
     starts: tuple = STARTS
+    second_start_after: int = SECOND_START_AFTER
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -73,6 +75,7 @@ class ExactOptions:
         object.__setattr__(self, "starts", tuple(self.starts))
         if not self.starts or any(s not in STARTS for s in self.starts):
             raise ValueError(f"starts must be a non-empty sequence of {', '.join(STARTS)}")
+        check_iterations(self.second_start_after, "second_start_after", 0)
 
 
 def flight_function(loop: ClosedLoop, durations, rho_bars=(0.0,), degree: int = 7) -> ca.Function:
@@ -166,7 +169,7 @@ def solve_exact(problem: PlanningProblem, penalty, weight: float, options: Exact
                             "use optimizer='ipopt' for another penalty")
         try:
             return solve_bfgs(problem, penalty.loops, penalty.rho_bar, weight, options.max_iter, options.ftol,
-                              starts=options.starts)
+                              starts=options.starts, second_start_after=options.second_start_after)
         except (RuntimeError, OSError) as exc:  # no working compiler: the evaluator path still plans
             warnings.warn(f"the compiled exact planner is unavailable ({exc}); using optimizer='ipopt'",
                           RuntimeWarning, stacklevel=2)
