@@ -31,6 +31,7 @@ COLOURS = {  # by method: a planner, a planner and a controller other than SE(3)
     "exact-model-only": "#f7b6d2",  # light pink: the exact plan judged on the model alone
     "exact+retuned": "#ff9896",  # light red: the exact plan for the retuned gains, flown by them
     "paper": "#bd9e39",  # dark gold: the paper's recipe ("ours" in the reproduction of its figures)
+    "paper-ipopt": "#e7cb94",  # light gold: IPOPT on the paper's recipe for g
     "ocp-grid": "#393b79",  # navy: the relaxed OCP, grid reference, quadratic gap (V_G)
     "ocp-grid-l1": "#bcbd22",  # olive: the same with the l1 gap
     "ocp-spline": "#e377c2",  # pink: the relaxed OCP, spline reference (V_S)
@@ -75,6 +76,16 @@ def apply() -> None:
     mpl.rcParams.update({"axes.prop_cycle": cycler(color=SERIES), "font.size": 10, "axes.titlesize": 10,
                          "axes.labelsize": 10, "xtick.labelsize": 9, "ytick.labelsize": 9, "legend.fontsize": 9,
                          "figure.titlesize": 11})
+
+
+def boxplot(ax, data, colours, **kwargs):
+    """``ax.boxplot`` with each box filled in its colour (``colours``, one per box) and the medians
+    in :data:`INK`; keyword arguments go to matplotlib."""
+    kwargs = {"patch_artist": True, "medianprops": {"color": INK, "lw": 1.5}, **kwargs}
+    out = ax.boxplot(data, **kwargs)
+    for box, c in zip(out["boxes"], colours):
+        box.set(facecolor=c, alpha=0.75, edgecolor=INK)
+    return out
 
 
 def smallest_text_pt(fig) -> float:

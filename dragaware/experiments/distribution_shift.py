@@ -33,6 +33,8 @@ import numpy as np
 
 DISTRIBUTIONS = {"paper": {}, "sphere": {"steps": "sphere"}, "wide": {"spacing_m": (0.5, 4.0)}}
 RECHECK_ABOVE, RECHECK_STREAMS = 1.05, 10_000
+METHOD_COLOURS = {"minsnap": "minsnap", "pgd paper": "paper", "ipopt paper": "paper-ipopt", "pgd planner-aware": "pgd",
+                  "ipopt planner-aware": "ipopt", "exact": "exact"}  # each planner's plotstyle colour
 
 
 def planners():
@@ -126,7 +128,8 @@ def draw_ratios(per_set: dict, n: int):
     fig, axes = plt.subplots(len(per_set), 1, figsize=(plotstyle.WIDTH_IN, 2.6 * len(per_set)), sharex=True)
     for k, (ax, (dist, by_method)) in enumerate(zip(np.atleast_1d(axes), per_set.items())):
         names = list(by_method)
-        ax.boxplot([by_method[m] for m in names], whis=(5, 95), showfliers=False, orientation="horizontal", widths=0.6)
+        plotstyle.boxplot(ax, [by_method[m] for m in names], [plotstyle.colour(METHOD_COLOURS[m]) for m in names],
+                          whis=(5, 95), showfliers=False, orientation="horizontal", widths=0.6)
         ax.set_yticks(range(1, len(names) + 1), names)
         ax.invert_yaxis()
         ax.axvline(1.0, color=plotstyle.REFERENCE_LINE, lw=0.9, ls="--")

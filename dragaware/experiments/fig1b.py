@@ -14,7 +14,7 @@ from .showcase import write_path_figure
 
 
 def _title(sc) -> str:
-    return f"Figure 1b: min-snap flown by the drag-compensated SE(3), ours by SE(3), on test set {sc.index}"
+    return f"Figure 1b: min-snap flown by the drag-compensated SE(3),\nours by SE(3), on test set {sc.index}"
 
 
 def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, profile: Profile = TEXT) -> dict:

@@ -77,14 +77,15 @@ def run(out="out/reproduce", size: RunSize = FULL, models: dict | None = None, p
     plotstyle.apply()
     fig, (ax1, ax3, ax2) = plt.subplots(3, 1, figsize=(plotstyle.WIDTH_IN, 13.5), gridspec_kw={"height_ratios": (1, 1, 1.25)})
     ticks = [f"rho_bar = {r:g}" for r in RHO_BARS]
-    ax1.boxplot([ratios[r][0] for r in RHO_BARS], whis=(0, 100))  # whiskers at the extremes, as the paper
+    shades = [plotstyle.series(k) for k in range(len(RHO_BARS))]  # a colour per rho_bar, as in (c)
+    plotstyle.boxplot(ax1, [ratios[r][0] for r in RHO_BARS], shades, whis=(0, 100))  # whiskers at the extremes, as the paper
     ax1.set_xticks(range(1, len(RHO_BARS) + 1), ticks)
     ax1.axhline(1.0, color=plotstyle.INK, lw=0.8)
     ax1.set_yscale("log")
     ax1.set_ylabel("tracking cost cost(rho_bar),\nours / min-snap")
     ax1.set_title(f"(a) ours: cost(rho_bar), the same noise for both; {size.test_sets} test sets\n({profile.name} profile), "
                   f"{planner}, w = {profile.weight:g}; boxes: quartiles and median,\nwhiskers: min and max")
-    ax3.boxplot([code_ratios[r][iqr_kept(code_ratios[r])] for r in RHO_BARS], whis=(0, 100))
+    plotstyle.boxplot(ax3, [code_ratios[r][iqr_kept(code_ratios[r])] for r in RHO_BARS], shades, whis=(0, 100))
     ax3.set_xticks(range(1, len(RHO_BARS) + 1), ticks)
     ax3.axhline(1.0, color=plotstyle.INK, lw=0.8)
     ax3.set_ylabel("summed squared position error,\nours / min-snap")

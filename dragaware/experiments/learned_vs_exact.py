@@ -127,9 +127,13 @@ def draw_boxplot(per_set: dict, noise_seeds: int):
     names = list(per_set["noiseless"])
     fig, axes = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 2.2 + 0.5 * len(names)), sharex=True)
     for ax, key, title in ((axes[0], "noiseless", "noiseless"), (axes[1], "noisy", f"motor noise, mean of {noise_seeds} seeds")):
-        ax.boxplot([per_set[key][k] for k in names[::-1]], showfliers=False, orientation="horizontal", widths=0.6)
+        colours = [plotstyle.colour("exact" if k.startswith("exact") else "paper" if k.startswith("pgd") else "paper-ipopt")
+                   for k in names[::-1]]  # the paper's recipe for g, with PGD or IPOPT; the exact planner
+        plotstyle.boxplot(ax, [per_set[key][k] for k in names[::-1]], colours, showfliers=False, orientation="horizontal",
+                          widths=0.6)
         ax.set_yticks(range(1, len(names) + 1), names[::-1])
         ax.axvline(1.0, color=plotstyle.INK, lw=0.8)
+        ax.annotate("min-snap", (1.0, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -11), textcoords="offset points")
         ax.set_title(title)
         ax.grid(True, axis="x", alpha=0.3)
     axes[1].set_xlabel("position error / min-snap's\n(boxes: quartiles and median; whiskers: 1.5 IQR; outliers not drawn)")

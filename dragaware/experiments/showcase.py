@@ -109,7 +109,7 @@ def path_figure(sc: Showcase, baseline: str, title: str):
 
     plotstyle.apply()
     fig = plt.figure(figsize=(plotstyle.WIDTH_IN, 10))
-    top, bottom = fig.subfigures(2, 1, height_ratios=(0.85, 1.45))
+    top, bottom = fig.subfigures(2, 1, height_ratios=(0.75, 1.45))
     ax3 = top.add_subplot(1, 2, 1, projection="3d")
     key = top.add_subplot(1, 2, 2)
     key.axis("off")
@@ -119,7 +119,7 @@ def path_figure(sc: Showcase, baseline: str, title: str):
         c = plotstyle.colour(METHOD[name])
         ax3.plot(*f.reference.T, ":", color=c, lw=2, alpha=0.6, label=f"{name} reference")
         ax3.plot(*f.position.T, "-", color=c, lw=1.2,
-                 label=f"{name} flown: position error {f.position_error:.3g} m^2,\nrotors saturated {f.saturated_fraction:.0%}"
+                 label=f"{name} flown: error {f.position_error:.3g} m^2,\nrotors saturated {f.saturated_fraction:.0%}"
                  + (" (crashed)" if f.crashed else ""))
         for k in range(3):
             axes[k].plot(f.t, f.reference[:, k], ":", color=c, lw=2, alpha=0.6)
