@@ -15,6 +15,7 @@ the site's checks hold at :data:`MIN_DISPLAY_PT` or more.
 from __future__ import annotations
 
 WIDTH_IN = 7.0  # inches: figures this wide are shown at about their own size on the site's pages
+NOTEBOOK_WIDTH_IN = 6.0  # inches: the same for a tutorial's figures, whose output area is narrower
 COLOURS = {  # by method: a planner, a planner and a controller other than SE(3), or a form of the OCP
     "minsnap": "#1f77b4",  # blue
     "minsnap+drag": "#17becf",  # cyan: min-snap flown by the drag-compensated SE(3) law
@@ -43,7 +44,10 @@ LIMIT = "0.25"  # dark grey: a bound the vehicle cannot pass (rotor speed limits
 SERIES = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
           "#17becf")
 TEXT_KEY = "dragaware:smallest-text-pt"  # PNG text chunk: the smallest text on the figure, points
-SITE_COLUMN_PX = 688  # CSS px: the width of the site's text column on a desktop screen (Material theme)
+# CSS px, read off the built site in Chromium at 1280 px (an image's clientWidth): the text column,
+# and a notebook cell's output area within it; a wider image is scaled down to them
+SITE_COLUMN_PX = 688
+NOTEBOOK_COLUMN_PX = 584
 MIN_DISPLAY_PT = 9.0  # the smallest text a figure may show on the site, points
 
 
@@ -112,8 +116,9 @@ def display_text_pt(text_pt: float, width_px: int, dpi: float, column_px: int = 
 
 
 def show(fig, dpi: int = 100) -> None:
-    """Show a figure: in a notebook (the tutorials) as a PNG that carries :data:`TEXT_KEY`, so
-    the site's checks can read its text size; elsewhere as ``plt.show()`` does. Closes the figure."""
+    """Show a figure: in a notebook (the tutorials, whose figures are :data:`NOTEBOOK_WIDTH_IN`
+    wide) as a PNG that carries :data:`TEXT_KEY`, so the site's checks can read its text size;
+    elsewhere as ``plt.show()`` does. Closes the figure."""
     import io
 
     import matplotlib.pyplot as plt

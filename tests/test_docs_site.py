@@ -117,18 +117,21 @@ def test_no_page_shows_an_escaped_pipe_or_a_raw_equation_label():
 
 
 def _pngs_on(page: Path):
-    """(name, PIL image) of every PNG a built page shows: by relative path or inline (a notebook's)."""
+    """(name, PIL image, the width in CSS px the page gives it at most) of every PNG a built page
+    shows: by relative path in the text column, or inline in a notebook cell's output."""
     import base64
     import io
 
     from PIL import Image
 
+    from dragaware import plotstyle
+
     html = page.read_text(encoding="utf-8")
     for k, data in enumerate(re.findall(r'<img[^>]*src="data:image/png;base64,([^"]+)"', html)):
-        yield f"inline figure {k + 1}", Image.open(io.BytesIO(base64.b64decode(data)))
+        yield f"inline figure {k + 1}", Image.open(io.BytesIO(base64.b64decode(data))), plotstyle.NOTEBOOK_COLUMN_PX
     for path in _images_shown(page):
         if path.suffix == ".png":
-            yield path.name, Image.open(path)
+            yield path.name, Image.open(path), plotstyle.SITE_COLUMN_PX
 
 
 @pytest.mark.skipif(not (SITE / "index.html").exists(), reason="the site is not built (make docs)")
@@ -137,13 +140,13 @@ def test_no_figure_shows_text_smaller_than_9_pt_at_the_sites_width():
 
     small, seen = [], 0
     for page in SITE.rglob("index.html"):
-        for name, im in _pngs_on(page):
+        for name, im, column_px in _pngs_on(page):
             seen += 1
             where = f"{page.relative_to(SITE).parent}: {name}"
             if plotstyle.TEXT_KEY not in im.info:
                 small.append(f"{where} does not record its text size (save it with dragaware.io.save_figure)")
                 continue
-            shown = plotstyle.display_text_pt(float(im.info[plotstyle.TEXT_KEY]), im.size[0], im.info["dpi"][0])
+            shown = plotstyle.display_text_pt(float(im.info[plotstyle.TEXT_KEY]), im.size[0], im.info["dpi"][0], column_px)
             if shown < plotstyle.MIN_DISPLAY_PT - 1e-6:
                 small.append(f"{where}: smallest text {shown:.1f} pt at the site's width")
     assert seen >= 20, f"only {seen} figures found on the site"

@@ -48,7 +48,7 @@ for name, run in flights.items():
 
 # %%
 plotstyle.apply()
-fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 5), sharex=True)
+fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(plotstyle.NOTEBOOK_WIDTH_IN, 5), sharex=True)
 for (name, run), method in zip(flights.items(), ("minsnap", "ipopt")):
     ax1.plot(run.t, run.sample("position_error"), color=plotstyle.colour(method), label=name)
     ax2.plot(run.t, run.states[:, 13:17].max(axis=1), color=plotstyle.colour(method), label=name)

@@ -61,7 +61,7 @@ for label, vehicle in (("with drag", v), ("drag removed", no_drag)):
 
 # %%
 plotstyle.apply()
-fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 5), sharex=True)
+fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(plotstyle.NOTEBOOK_WIDTH_IN, 5), sharex=True)
 for k, (label, batch) in enumerate(runs.items()):
     n = int(batch.n_flown[0])
     ax1.plot(batch.t[:n], batch.states[0, :n, 13:17].max(axis=1), color=plotstyle.series(k), label=label)

@@ -71,7 +71,7 @@ C = spline.vector_to_coefficients(c_lib, 3)
 tk = spline.knot_times(d)
 t = np.linspace(0, tk[-1], 400)
 plotstyle.apply()
-fig, axes = plt.subplots(3, 1, figsize=(plotstyle.WIDTH_IN, 6.5), sharex=True)
+fig, axes = plt.subplots(3, 1, figsize=(plotstyle.NOTEBOOK_WIDTH_IN, 6.5), sharex=True)
 for order, ax, label in zip((0, 1, 4), axes, ("position (m)", "velocity (m/s)", "snap (m/s^4)")):
     for k, axis in enumerate("xyz"):
         ax.plot(t, spline.evaluate(C, tk, t, order)[:, k], color=plotstyle.series(k), label=axis)

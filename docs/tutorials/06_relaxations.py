@@ -125,7 +125,7 @@ for name, kwargs in {"minsnap": {}, "pgd": {"planner": "pgd"}, "exact": {"planne
 
 # %%
 plotstyle.apply()
-fig, (near, wide) = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 8.5), sharex=True)
+fig, (near, wide) = plt.subplots(2, 1, figsize=(plotstyle.NOTEBOOK_WIDTH_IN, 8.5), sharex=True)
 G = sorted(grid)
 for ax in (near, wide):
     ax.plot(G, [grid[r].objective["value"] / V_F for r in G], "o-", color=plotstyle.colour("ocp-grid"),
@@ -143,7 +143,7 @@ for name, value in layered.items():
     wide.axhline(value / V_F, ls="-.", lw=1.2, color=plotstyle.colour(name), label=f"{name}, flown by SE(3)")
 wide.set(yscale="log", ylabel="objective / V_F", title="all of them: the spline form and the layered planners above")
 near.legend(loc="lower right")
-wide.legend(loc="upper left", ncol=2)
+wide.legend(loc="upper left", bbox_to_anchor=(0, -0.2), ncol=2, frameon=False)
 fig.tight_layout()
 plotstyle.show(fig)
 

@@ -75,7 +75,7 @@ from dragaware.experiments.controller_vs_planner import METHODS
 
 plotstyle.apply()
 colours = {name: plotstyle.colour_of(plan, controller) for name, plan, controller in METHODS}
-fig, ax = plt.subplots(figsize=(plotstyle.WIDTH_IN, 5.5))
+fig, ax = plt.subplots(figsize=(plotstyle.NOTEBOOK_WIDTH_IN, 5.5))
 for name, run in runs.items():
     ax.semilogy(run.t, np.sqrt(run.sample("position_error")), color=colours[name], label=name, lw=1.4)
 for j, tk in enumerate(minsnap.t_keyframes[1:-1]):
