@@ -232,3 +232,15 @@ def test_a_cached_schedule_is_the_schedule_and_read_only():
         want = _schedule(loop.dt, d)
         assert all(np.array_equal(getattr(got, f), getattr(want, f)) for f in ("segment", "tau", "n_samples", "knots"))
         assert not got.tau.flags.writeable
+
+
+@pytest.mark.parametrize("start_yaw", ["keyframe", "zero"])
+def test_the_start_state_of_a_batch_is_each_flight_s_hover_state(start_yaw):
+    loop = ClosedLoop(start_yaw=start_yaw)
+    C = np.random.default_rng(3).normal(size=(2, 5, 3, 4, 8))
+    x0 = loop.start_state(C)
+    assert x0.shape == (2, 5, dynamics.N_STATE)
+    for c, x in zip(C.reshape(-1, 3, 4, 8), x0.reshape(-1, dynamics.N_STATE)):
+        yaw = 0.0 if start_yaw == "zero" else c[0, 3, 0]
+        np.testing.assert_array_equal(x, dynamics.hover_state(loop.vehicle, c[0, 0:3, 0], yaw))
+    np.testing.assert_array_equal(loop.start_state(C[0, 0]), x0[0, 0])
