@@ -72,14 +72,28 @@ def series(k: int) -> str:
     return SERIES[k % len(SERIES)]
 
 
-def apply() -> None:
-    """Font sizes for figures :data:`WIDTH_IN` wide: 10 pt text, 9 pt ticks and legends."""
-    import matplotlib as mpl
+def rc() -> dict:
+    """The style's matplotlib settings: 10 pt text, 9 pt ticks and legends (for figures
+    :data:`WIDTH_IN` wide), the :data:`SERIES` colour cycle."""
     from cycler import cycler
 
-    mpl.rcParams.update({"axes.prop_cycle": cycler(color=SERIES), "font.size": 10, "axes.titlesize": 10,
-                         "axes.labelsize": 10, "xtick.labelsize": 9, "ytick.labelsize": 9, "legend.fontsize": 9,
-                         "figure.titlesize": 11})
+    return {"axes.prop_cycle": cycler(color=SERIES), "font.size": 10, "axes.titlesize": 10, "axes.labelsize": 10,
+            "xtick.labelsize": 9, "ytick.labelsize": 9, "legend.fontsize": 9, "figure.titlesize": 11}
+
+
+def apply() -> None:
+    """Set :func:`rc` for every later figure (scripts, the experiments, the tutorials); a library
+    call that draws uses :func:`context` instead, leaving the caller's settings as they were."""
+    import matplotlib as mpl
+
+    mpl.rcParams.update(rc())
+
+
+def context():
+    """A ``with`` block in which figures are drawn and saved in the style (matplotlib's rc_context)."""
+    import matplotlib as mpl
+
+    return mpl.rc_context(rc())
 
 
 def boxplot(ax, data, colours, **kwargs):

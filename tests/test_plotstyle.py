@@ -56,3 +56,16 @@ def test_a_saved_png_records_its_smallest_text(tmp_path):
 def test_display_size_scales_with_the_width_the_page_gives_an_image():
     assert plotstyle.display_text_pt(10, 500, 96) == pytest.approx(10)  # shown at its own size, 96 dpi: 10 pt
     assert plotstyle.display_text_pt(10, 2 * plotstyle.SITE_COLUMN_PX, 96) == pytest.approx(5)  # scaled to half
+
+
+def test_a_library_figure_leaves_the_callers_matplotlib_settings_alone(tmp_path):
+    import matplotlib as mpl
+    from PIL import Image
+
+    from dragaware.learned.training import plot_losses
+
+    with mpl.rc_context({"font.size": 17.0}):
+        before = dict(mpl.rcParams)
+        plot_losses({"train_loss": [1.0, 0.5], "validation_loss": [1.2, 0.6]}, tmp_path / "loss.png", "t", kept_epoch=1)
+        assert dict(mpl.rcParams) == before
+    assert float(Image.open(tmp_path / "loss.png").info[plotstyle.TEXT_KEY]) == pytest.approx(9.0)  # drawn in the style

@@ -285,22 +285,21 @@ def plot_losses(history: dict, path, title: str = "", kept_epoch: int | None = N
     from matplotlib.figure import Figure
 
     from .. import plotstyle
-
-    plotstyle.apply()
-    both = "validation_gradient_loss" in history
-    fig = Figure(figsize=(plotstyle.WIDTH_IN, 4.2))
-    ax = fig.subplots()
-    ax.semilogy(history["train_loss"], color=plotstyle.series(0), label="train (total)")
-    ax.semilogy(history["validation_loss"], color=plotstyle.series(1), label="validation (total)")
-    if both:
-        ax.semilogy(history["validation_value_loss"], ls=":", color=plotstyle.series(1), label="validation: values")
-        ax.semilogy(history["validation_gradient_loss"], ls="--", color=plotstyle.series(1), label="validation: gradients")
-    if kept_epoch is not None:
-        ax.axvline(kept_epoch, color=plotstyle.REFERENCE_LINE, ls="--", lw=0.8, label=f"kept: epoch {kept_epoch}")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("value MSE + w x gradient MSE" if both else "MSE of standardised log cost")
-    ax.set_title(title + ("\n(values: MSE of standardised log cost; gradients: relative MSE along null(A))" if both else ""))
-    ax.legend()
     from ..io import save_figure
 
-    save_figure(fig, path, dpi=110, bbox_inches="tight")
+    with plotstyle.context():  # the caller's matplotlib settings stay as they were
+        both = "validation_gradient_loss" in history
+        fig = Figure(figsize=(plotstyle.WIDTH_IN, 4.2))
+        ax = fig.subplots()
+        ax.semilogy(history["train_loss"], color=plotstyle.series(0), label="train (total)")
+        ax.semilogy(history["validation_loss"], color=plotstyle.series(1), label="validation (total)")
+        if both:
+            ax.semilogy(history["validation_value_loss"], ls=":", color=plotstyle.series(1), label="validation: values")
+            ax.semilogy(history["validation_gradient_loss"], ls="--", color=plotstyle.series(1), label="validation: gradients")
+        if kept_epoch is not None:
+            ax.axvline(kept_epoch, color=plotstyle.REFERENCE_LINE, ls="--", lw=0.8, label=f"kept: epoch {kept_epoch}")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("value MSE + w x gradient MSE" if both else "MSE of standardised log cost")
+        ax.set_title(title + ("\n(values: MSE of standardised log cost; gradients: relative MSE along null(A))" if both else ""))
+        ax.legend()
+        save_figure(fig, path, dpi=110, bbox_inches="tight")
