@@ -67,11 +67,10 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
     from dragaware.experiments.paper_setup import evaluation_sets
-    from dragaware.io import save_figure, write_json
+    from dragaware.io import write_json
     from dragaware.learned.sampling import SamplerConfig
     from dragaware.experiments.runner import results_in_order
     from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
@@ -110,10 +109,20 @@ def run(n: int = 1000, seed: int = 6000, noise_seeds: int = 10, workers: int = 2
                                       "motor_noise": VEHICLE.motor_noise_std, "recheck_above": RECHECK_ABOVE,
                                       "recheck_streams": RECHECK_STREAMS, "rows": rows, "rechecked": rechecked,
                                       "ratios": per_set})
-    fig = draw_ratios(per_set, n)
-    save_figure(fig, out / "ratios.png", dpi=130)
-    plt.close(fig)
+    write_ratios_figure(per_set, n, out / "ratios.png")
     return rows, table
+
+
+def write_ratios_figure(per_set: dict, n: int, path) -> None:
+    """:func:`draw_ratios` saved as a PNG at ``path`` (the run writes it; so does
+    :mod:`dragaware.experiments.redraw` from a run's results file)."""
+    import matplotlib.pyplot as plt
+
+    from dragaware.io import save_figure
+
+    fig = draw_ratios(per_set, n)
+    save_figure(fig, path, dpi=130)
+    plt.close(fig)
 
 
 def draw_ratios(per_set: dict, n: int):

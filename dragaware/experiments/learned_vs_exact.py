@@ -70,7 +70,6 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
     with scheduler_client(scheduler) as client:  # before anything is written
@@ -110,10 +109,18 @@ def run(n: int = 200, seed: int = 4000, out="out/experiments/learned_vs_exact", 
                "noisy": {k: ratio_noisy[k].tolist() for k in names[1:]}}
     write_json(out / "results.json", {"n": n, "seed": seed, "noise_seeds": noise_seeds, "weight": LEARNED_DEFAULT_WEIGHT,
                                       "motor_noise": VEHICLE.motor_noise_std, "rows": rows, "ratios": per_set})
-    fig = draw_boxplot(per_set, noise_seeds)
-    save_figure(fig, out / "boxplot.png", dpi=130)
-    plt.close(fig)
+    write_boxplot(per_set, noise_seeds, out / "boxplot.png")
     return rows, table
+
+
+def write_boxplot(per_set: dict, noise_seeds: int, path) -> None:
+    """:func:`draw_boxplot` saved as a PNG at ``path`` (the run writes it; so does
+    :mod:`dragaware.experiments.redraw` from a run's results file)."""
+    import matplotlib.pyplot as plt
+
+    fig = draw_boxplot(per_set, noise_seeds)
+    save_figure(fig, path, dpi=130)
+    plt.close(fig)
 
 
 def draw_boxplot(per_set: dict, noise_seeds: int):
@@ -126,9 +133,9 @@ def draw_boxplot(per_set: dict, noise_seeds: int):
     plotstyle.apply()
     names = list(per_set["noiseless"])
     fig, axes = plt.subplots(2, 1, figsize=(plotstyle.WIDTH_IN, 2.2 + 0.5 * len(names)), sharex=True)
+    colours = [plotstyle.colour("exact" if k.startswith("exact") else "paper" if k.startswith("pgd") else "paper-ipopt")
+               for k in names[::-1]]  # the paper's recipe for g, with PGD or IPOPT; the exact planner
     for ax, key, title in ((axes[0], "noiseless", "noiseless"), (axes[1], "noisy", f"motor noise, mean of {noise_seeds} seeds")):
-        colours = [plotstyle.colour("exact" if k.startswith("exact") else "paper" if k.startswith("pgd") else "paper-ipopt")
-                   for k in names[::-1]]  # the paper's recipe for g, with PGD or IPOPT; the exact planner
         plotstyle.boxplot(ax, [per_set[key][k] for k in names[::-1]], colours, showfliers=False, orientation="horizontal",
                           widths=0.6)
         ax.set_yticks(range(1, len(names) + 1), names[::-1])

@@ -34,25 +34,15 @@ def _relaxation_limit(res: dict, png: Path) -> None:
 
 
 def _distribution_shift(res: dict, png: Path) -> None:
-    import matplotlib.pyplot as plt
+    from .distribution_shift import write_ratios_figure
 
-    from ..io import save_figure
-    from .distribution_shift import draw_ratios
-
-    fig = draw_ratios(res["ratios"], res["n"])
-    save_figure(fig, png, dpi=130)
-    plt.close(fig)
+    write_ratios_figure(res["ratios"], res["n"], png)
 
 
 def _learned_vs_exact(res: dict, png: Path) -> None:
-    import matplotlib.pyplot as plt
+    from .learned_vs_exact import write_boxplot
 
-    from ..io import save_figure
-    from .learned_vs_exact import draw_boxplot
-
-    fig = draw_boxplot(res["ratios"], res["noise_seeds"])
-    save_figure(fig, png, dpi=130)
-    plt.close(fig)
+    write_boxplot(res["ratios"], res["noise_seeds"], png)
 
 
 # name: (results file, figure file, what the drawing needs in the results, drawing function)

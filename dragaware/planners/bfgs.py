@@ -81,8 +81,8 @@ def _solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, m
         runs.step()
         if staged:  # the later starts join, in the same lockstep, the sets whose first run passes the mark
             late = np.flatnonzero((row_of[1] < 0) & (runs.trials[row_of[0]] > second_start_after))
-            for k in range(1, S):
-                if late.size:
+            if late.size:
+                for k in range(1, S):
                     row_of[k, late] = runs.add(late, starts[k] == "gauss-newton")
     F = np.where(row_of >= 0, runs.F[row_of], np.inf)
     best = np.argmin(F, axis=0)
