@@ -30,8 +30,11 @@ CFLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp", "-fno-math-err
 # the simulator's drivers: no fused multiply-add, so that a step's lane form computes what its
 # scalar form and CasADi's evaluator do, bit for bit (dragaware/sim/lanes.py), on CPUs with FMA and
 # without. -ffp-contract=off alone is not enough: GCC 12.2's SLP vectoriser still fused products and
-# sums in the adjoint step where the CPU has FMA, so on x86-64 the instructions are switched off too.
-DRIVER_CFLAGS = CFLAGS + ["-ffp-contract=off"] + (["-mno-fma"] if platform.machine().lower() in ("x86_64", "amd64") else [])
+# sums in the adjoint step where the CPU has FMA, so on x86-64 the instructions are switched off too,
+# and so is AVX-512, whose vectorised scalar code differed from the lanes in the last bits on a Xeon
+# with it (the lanes are four doubles wide, AVX2's width).
+_X86 = platform.machine().lower() in ("x86_64", "amd64")
+DRIVER_CFLAGS = CFLAGS + ["-ffp-contract=off"] + (["-mno-fma", "-mno-avx512f"] if _X86 else [])
 _DRIVER_VERSION = "1"
 # C sources above this size take long enough to compile (the OCP's derivatives: about 6 MB, 100 s;
 # a flight function's drivers: 15 s) that a line on stderr says what the wait is
