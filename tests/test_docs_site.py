@@ -112,7 +112,7 @@ def test_no_page_shows_an_escaped_pipe_or_a_raw_equation_label():
     for page in SITE.rglob("index.html"):
         text = re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8"))
         assert "\\|" not in text, (page.relative_to(SITE), "an escaped pipe")
-        labels = re.findall(r"eq\. [a-z]+(?:-[a-z]+)+", text)
+        labels = re.findall(r"eq\.\s+[a-z]+(?:-[a-z]+)+", text)  # a line break may follow "eq."
         assert not labels, (page.relative_to(SITE), labels)
 
 

@@ -11,7 +11,7 @@
 # # 6. Relaxations: the full OCP, its exact relaxation, the paper's planning form, and the planners
 #
 # The paper starts from an optimal control problem on the quadrotor itself (its eq.
-# quad-master-problem): choose the rotor commands so that the flown position passes the keyframes,
+# (11)): choose the rotor commands so that the flown position passes the keyframes,
 # minimising the snap of the flown path, the yaw rate and the effort. Solving it is the ground truth.
 # Its eq. (3) relaxes it: a reference r takes over the keyframes and the trajectory cost,
 # and the gap between r and the flight is penalised with weight rho. The layered architecture

@@ -1,5 +1,5 @@
 """One trajectory cost and one feasible set for the full OCP and its relaxations (the paper's eq.
-relaxed-problem on the quadrotor grid), so that the relaxation is exact in the limit.
+(3) on the quadrotor grid), so that the relaxation is exact in the limit.
 
 A **grid trajectory** y = (p, v, a, yaw) holds, at every grid point t_0..t_N (.grid), a position
 (m), a velocity (m/s), an acceleration (m/s^2) and a yaw (rad): 10 rows, N + 1 columns. The same
