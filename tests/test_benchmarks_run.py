@@ -14,6 +14,7 @@ TINY = {  # script (and a label where it runs twice): its smallest arguments
     "collect.py": ["--n", "200", "--workers", "1"],
     "integrator_accuracy.py": ["--n", "4"],
     "ocp_command_line.py": ["--quick"],
+    "ocp_fatrop.py": ["--quick"],
     "oracle_agreement.py": ["--n", "2"],
     "planner.py": ["--quick"],
     "planner.py --solvers": ["--solvers", "--n", "2", "--exact-n", "1"],
