@@ -19,8 +19,9 @@ full OCP. The start state, the keyframes and the rest conditions are bounds. It 
 the same objective, the same feasible set, and the same start as the project's solve (the exact
 planner's plan flown).
 
-Rows per set, in one process one after the other: the project's solve (IPOPT), IPOPT on the stage-wise
-form (which separates the formulation's effect from the solver's), and fatrop on it. Each row gives
+Rows per set, in one process one after the other: the project's solve (IPOPT, its adaptive barrier),
+the same with IPOPT's monotone barrier (fatrop's kind, which separates the barrier's effect from the
+solver's), IPOPT on the stage-wise form (the formulation's effect), and fatrop on it. Each row gives
 iterations, wall time (s), the objective relative to the project's, and the largest defects against
 RotorPy. The solves are at ``--substeps`` RK4 sub-steps, cold, one stage: the coarse stage of the
 project's coarse-to-fine solve, which takes most of its iterations. Run it on a quiet machine.
@@ -163,8 +164,8 @@ def solve_stagewise(points, yaw, solver: str, substeps: int, max_iter: int = 300
             "success": bool(stats.get("success", False)), "X": X, "U": U, "grid": grid}
 
 
-def solve_project(points, yaw, substeps: int) -> dict:
-    s = solve_layered(points, yaw, "full", substeps=substeps)
+def solve_project(points, yaw, substeps: int, ipopt_options: dict | None = None) -> dict:
+    s = solve_layered(points, yaw, "full", substeps=substeps, ipopt_options=ipopt_options)
     return {"iterations": s.status["iterations"], "solve_time_s": s.status["solve_time_s"],
             "objective": s.objective["value"], "status": s.status["message"], "success": s.status["success"],
             "X": s.X, "U": s.U, "grid": s.grid}
@@ -190,6 +191,7 @@ def main(names: list[str], substeps: int, defect_every: int) -> list[dict]:
     rows = []
     for name, (points, yaw) in sets(names).items():
         runs = {"project (IPOPT)": solve_project(points, yaw, substeps),
+                "project, IPOPT monotone": solve_project(points, yaw, substeps, {"mu_strategy": "monotone"}),
                 "stage-wise, IPOPT": solve_stagewise(points, yaw, "ipopt", substeps),
                 "stage-wise, fatrop": solve_stagewise(points, yaw, "fatrop", substeps)}
         reference = runs["project (IPOPT)"]["objective"]
@@ -207,8 +209,9 @@ def main(names: list[str], substeps: int, defect_every: int) -> list[dict]:
         print(f"| {r['set']} | {r['solve']}{'' if r['success'] else ' (' + r['status'] + ')'} | {r['iterations']} "
               f"| {r['solve_time_s']:.1f} | {r['objective_vs_project']:+.2e} | {r['defects']['position_m']:.1e} "
               f"| {r['defects']['velocity_m_s']:.1e} |")
-    summary = {"sets": len(rows) // 3, "fatrop_time_over_project":
-               [round(b["solve_time_s"] / a["solve_time_s"], 3) for a, b in zip(rows[0::3], rows[2::3])]}
+    per = len(rows) // len(sets(names))
+    summary = {"sets": len(rows) // per, "fatrop_time_over_project":
+               [round(b["solve_time_s"] / a["solve_time_s"], 3) for a, b in zip(rows[0::per], rows[per - 1::per])]}
     print(json.dumps(summary))
     return rows
 
