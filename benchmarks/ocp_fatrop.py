@@ -189,7 +189,8 @@ def main(names: list[str], substeps: int, defect_every: int) -> list[dict]:
               "python": platform.python_version(), "casadi": ca.__version__, "substeps": substeps, "threads": THREADS}
     print(json.dumps(header), flush=True)
     rows = []
-    for name, (points, yaw) in sets(names).items():
+    chosen = sets(names)
+    for name, (points, yaw) in chosen.items():
         runs = {"project (IPOPT)": solve_project(points, yaw, substeps),
                 "project, IPOPT monotone": solve_project(points, yaw, substeps, {"mu_strategy": "monotone"}),
                 "stage-wise, IPOPT": solve_stagewise(points, yaw, "ipopt", substeps),
@@ -209,7 +210,7 @@ def main(names: list[str], substeps: int, defect_every: int) -> list[dict]:
         print(f"| {r['set']} | {r['solve']}{'' if r['success'] else ' (' + r['status'] + ')'} | {r['iterations']} "
               f"| {r['solve_time_s']:.1f} | {r['objective_vs_project']:+.2e} | {r['defects']['position_m']:.1e} "
               f"| {r['defects']['velocity_m_s']:.1e} |")
-    per = len(rows) // len(sets(names))
+    per = len(rows) // len(chosen)
     summary = {"sets": len(rows) // per, "fatrop_time_over_project":
                [round(b["solve_time_s"] / a["solve_time_s"], 3) for a, b in zip(rows[0::per], rows[per - 1::per])]}
     print(json.dumps(summary))
