@@ -16,8 +16,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from dragaware.sim.closed_loop import ClosedLoop
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))

@@ -90,7 +90,7 @@ def _compile_times(problem) -> dict:
     t0 = time.perf_counter()
     f = pl.flight_function(LOOP, d)
     c = ca.MX.sym("c", problem.c0.shape[1])
-    g = ca.Function("g", [c], [ca.gradient(f(c)[0][0], c)])
+    ca.Function("g", [c], [ca.gradient(f(c)[0][0], c)])  # built for its time, as the old path built it
     z = ca.MX.sym("z", problem.N.shape[2])
     ca.nlpsol("s", "ipopt", {"x": z, "f": f(ca.DM(problem.c0[0]) + ca.DM(problem.N[0]) @ z)[0][0]},
               {"ipopt": {"print_level": 0, "sb": "yes", "hessian_approximation": "limited-memory"}, "print_time": False})

@@ -7,7 +7,6 @@ import pytest
 from dragaware import planners as pl
 from dragaware import spline
 from dragaware.learned.collect import CollectConfig, collect
-from dragaware.learned.dataset import Dataset
 from dragaware.learned.references import KINDS, ReferenceRecipe, references
 from dragaware.learned.sampling import SamplerConfig, sample_keyframes
 from dragaware.learned.training import TrainConfig, input_map_matrix, train
@@ -42,7 +41,7 @@ def test_references_keep_the_keyframes_and_add_the_snap_they_say():
 def test_a_planner_aware_dataset_is_resumable_bytes_and_records_its_recipe(tmp_path):
     cfg = CollectConfig(n=24, seed=3, shard_size=8, motor_noise=0.0, references=RECIPE)
     one = collect(cfg, tmp_path / "a", progress=False)
-    two = collect(cfg, tmp_path / "b", workers=2, progress=False)
+    collect(cfg, tmp_path / "b", workers=2, progress=False)
     assert [p.read_bytes() for p in sorted((tmp_path / "a").glob("shard_*.npy"))] == \
         [p.read_bytes() for p in sorted((tmp_path / "b").glob("shard_*.npy"))]
     assert one.configuration["references"] == RECIPE.to_dict()

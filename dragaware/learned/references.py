@@ -73,7 +73,7 @@ def references(recipe: ReferenceRecipe, problem, seed: int, indices, loop, threa
     ``threads``: the exact planner's (default: the compiled drivers' default)."""
     from ..planners.bfgs import solve_bfgs
 
-    B, n_free = problem.B, problem.N.shape[2]
+    n_free = problem.N.shape[2]
     draws = [_draws(seed, i, n_free, len(recipe.exact_weights)) for i in indices]
     u = np.array([dr["kind"] for dr in draws])
     kind = np.where(u < recipe.perturbed, 1, np.where(u < recipe.perturbed + recipe.toward_exact, 2, 0))
