@@ -159,12 +159,15 @@ def step_function(vehicle: Vehicle, dt: float = 0.01, substeps: int = 2, method:
 def hover_state(vehicle: Vehicle, position=(0.0, 0.0, 0.0), yaw=0.0):
     """State (17,) hovering at ``position`` (m) with heading ``yaw`` (rad), rotors at hover speed.
 
-    NumPy for numbers; a CasADi column for symbolic position or yaw (the exact planner's start)."""
+    NumPy for numbers, broadcast over leading axes (positions (..., 3), yaws (...) -> (..., 17): a
+    batch of flights' start states); a CasADi column for symbolic position or yaw (the exact
+    planner's start)."""
     if isinstance(position, (ca.SX, ca.MX)) or isinstance(yaw, (ca.SX, ca.MX)):
         return ca.vertcat(position, ca.DM.zeros(3), *yaw_quaternion(yaw), ca.DM.zeros(3),
                           ca.DM.ones(4) * vehicle.hover_rotor_speed)
-    x = np.zeros(N_STATE)
-    x[P] = position
-    x[Q] = yaw_quaternion(yaw)
-    x[ETA] = vehicle.hover_rotor_speed
+    position, yaw = np.asarray(position, float), np.asarray(yaw, float)
+    x = np.zeros(np.broadcast_shapes(position.shape[:-1], yaw.shape) + (N_STATE,))
+    x[..., P] = position
+    x[..., Q] = np.stack(np.broadcast_arrays(*yaw_quaternion(yaw)), axis=-1)
+    x[..., ETA] = vehicle.hover_rotor_speed
     return x

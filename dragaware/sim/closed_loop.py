@@ -54,7 +54,7 @@ from ..control.base import checked_command
 from ..control.nmpc import is_predictive, nmpc_from_parameters
 from ..dynamics import P, V
 from ..errors import InputError, finite_real, is_seed
-from ..geometry import hopf_yaw, quat_to_rotmat, wrap_angle, yaw_quaternion
+from ..geometry import hopf_yaw, quat_to_rotmat, wrap_angle
 from ..vehicle import CRAZYFLIE_PAPER, Vehicle, get_vehicle, vehicle_from_dict
 
 SAMPLE_FIELDS = (
@@ -202,13 +202,8 @@ class ClosedLoop:
         heading its yaw (NumPy (..., 17)). For a CasADi vector of the decision vector c
         (``plan.vector()`` order, m segments) use :meth:`start_state_of_vector`."""
         C = np.asarray(coefficients, float)
-        flat = C.reshape((-1,) + C.shape[-3:])
-        yaw = np.zeros(len(flat)) if self.start_yaw == "zero" else flat[:, 0, 3, 0]
-        x0 = np.zeros((len(flat), dynamics.N_STATE))  # dynamics.hover_state, a row per flight
-        x0[:, dynamics.P] = flat[:, 0, 0:3, 0]
-        x0[:, dynamics.Q] = np.stack(np.broadcast_arrays(*yaw_quaternion(yaw)), axis=1)
-        x0[:, dynamics.ETA] = self.vehicle.hover_rotor_speed
-        return x0.reshape(C.shape[:-3] + (dynamics.N_STATE,))
+        yaw = 0.0 if self.start_yaw == "zero" else C[..., 0, 3, 0]
+        return dynamics.hover_state(self.vehicle, C[..., 0, 0:3, 0], yaw)
 
     def start_state_of_vector(self, c, m: int, degree: int = 7):
         """The start state as a CasADi expression of the decision vector c (4 m (n+1))."""
