@@ -44,13 +44,14 @@ import casadi as ca
 import numpy as np
 
 from dragaware import dynamics, spline
+from dragaware.experiments.toolkit import markdown_table
 from dragaware.geometry import wrap_angle
 from dragaware.keyframes import validate_keyframes
 from dragaware.ocp.compiled import grid_point, interval_step
 from dragaware.ocp.defects import rotorpy_defects
 from dragaware.ocp.grid import keyframe_grid
-from dragaware.ocp.layered import _start, solve_layered, tie_scale
-from dragaware.ocp.objective import wrench_function
+from dragaware.ocp.layered import _start, solve_layered, tie_scale, wrapped_difference
+from dragaware.ocp.objective import effort_term
 from dragaware.ocp.transcription import IPOPT_OPTIONS, THREADS, state_bounds, state_scale
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
@@ -74,8 +75,7 @@ def stagewise_full_ocp(vehicle, grid, points, yaw0, substeps: int) -> dict:
     X = ca.repmat(ca.DM(xs), 1, N + 1) * Xs
     X_next = interval_step(vehicle, substeps).map(N, "thread", THREADS)(X[:, :N], U, ca.DM(h).T)
     a, yaw = grid_point(vehicle).map(N + 1, "thread", THREADS)(X)
-    D = R - ca.vertcat(X[dynamics.P, :], X[dynamics.V, :], a, yaw)
-    tie = ca.DM(tie_scale(N)) * ca.vertcat(D[:9, :], wrap_angle(D[9, :]))
+    tie = ca.DM(tie_scale(N)) * wrapped_difference(R, ca.vertcat(X[dynamics.P, :], X[dynamics.V, :], a, yaw))
 
     g = []
     for k in range(N):
@@ -90,8 +90,7 @@ def stagewise_full_ocp(vehicle, grid, points, yaw0, substeps: int) -> dict:
     mid = 0.5 * (h[k] + h[k - 1])
     snap = (jerk_out - jerk_in) * ca.repmat(ca.DM(1 / mid).T, 3, 1)
     yaw_rate = wrap_angle(R_next[9, :] - R[9, :N]) * ca.DM(1 / h).T
-    f = (ca.sum2(ca.sum1(snap**2) * ca.DM(mid).T) + ca.sum2(yaw_rate**2 * ca.DM(h).T)
-         + ca.sum1(ca.sum2(wrench_function(vehicle).map(N)(U) ** 2)))
+    f = ca.sum2(ca.sum1(snap**2) * ca.DM(mid).T) + ca.sum2(yaw_rate**2 * ca.DM(h).T) + effort_term(vehicle, U)
 
     lo, hi = state_bounds(vehicle)
     keyframe_at = {int(i): j for j, i in enumerate(grid.keyframe_index)}
@@ -188,14 +187,14 @@ def main(names: list[str], substeps: int, defect_every: int) -> list[dict]:
     header = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
               "python": platform.python_version(), "casadi": ca.__version__, "substeps": substeps, "threads": THREADS}
     print(json.dumps(header), flush=True)
-    rows = []
-    chosen = sets(names)
-    for name, (points, yaw) in chosen.items():
+    rows, fatrop_ratio = [], []
+    for name, (points, yaw) in sets(names).items():
         runs = {"project (IPOPT)": solve_project(points, yaw, substeps),
                 "project, IPOPT monotone": solve_project(points, yaw, substeps, {"mu_strategy": "monotone"}),
                 "stage-wise, IPOPT": solve_stagewise(points, yaw, "ipopt", substeps),
                 "stage-wise, fatrop": solve_stagewise(points, yaw, "fatrop", substeps)}
         reference = runs["project (IPOPT)"]["objective"]
+        fatrop_ratio.append(round(runs["stage-wise, fatrop"]["solve_time_s"] / runs["project (IPOPT)"]["solve_time_s"], 3))
         for label, r in runs.items():
             defects = rotorpy_defects(SimpleNamespace(X=r["X"], U=r["U"], grid=r["grid"]), every=defect_every)
             row = {"set": name, "solve": label, "success": r["success"], "status": r["status"],
@@ -204,16 +203,12 @@ def main(names: list[str], substeps: int, defect_every: int) -> list[dict]:
                    "defects": defects}
             print(json.dumps(row), flush=True)
             rows.append(row)
-    print("\n| set | solve | iterations | time (s) | objective vs the project's | defect p (m) | defect v (m/s) |")
-    print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
-    for r in rows:
-        print(f"| {r['set']} | {r['solve']}{'' if r['success'] else ' (' + r['status'] + ')'} | {r['iterations']} "
-              f"| {r['solve_time_s']:.1f} | {r['objective_vs_project']:+.2e} | {r['defects']['position_m']:.1e} "
-              f"| {r['defects']['velocity_m_s']:.1e} |")
-    per = len(rows) // len(chosen)
-    summary = {"sets": len(rows) // per, "fatrop_time_over_project":
-               [round(b["solve_time_s"] / a["solve_time_s"], 3) for a, b in zip(rows[0::per], rows[per - 1::per])]}
-    print(json.dumps(summary))
+    print("\n" + markdown_table([
+        {"set": r["set"], "solve": r["solve"] + ("" if r["success"] else f" ({r['status']})"), "iterations": r["iterations"],
+         "time (s)": f"{r['solve_time_s']:.1f}", "objective vs the project's": f"{r['objective_vs_project']:+.2e}",
+         "defect p (m)": f"{r['defects']['position_m']:.1e}", "defect v (m/s)": f"{r['defects']['velocity_m_s']:.1e}"}
+        for r in rows]))
+    print(json.dumps({"sets": len(fatrop_ratio), "fatrop_time_over_project": fatrop_ratio}))
     return rows
 
 
