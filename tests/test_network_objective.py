@@ -181,3 +181,25 @@ def test_compiled_pgd_takes_the_numpy_loop_s_steps(activation):
         J, J_np = objective(problem, model, weight, C)[0], objective(problem, model, weight, C_np)[0]
         np.testing.assert_allclose(J, J_np, rtol=1e-6)
         assert (info["success"] == info_np["success"]).all()
+
+
+def test_compiled_pgd_gives_the_same_bits_on_any_number_of_threads():
+    """The compiled PGD shares the sets out over threads, each set one thread's work from start to end:
+    one thread and two give the same iterates and objectives, bit for bit."""
+    from dragaware.experiments.paper_setup import evaluation_sets
+    from dragaware.learned.sampling import SamplerConfig
+    from dragaware.planners.pgd import _compiled
+
+    model = random_model("relu", [48, 32, 8], seed=22)
+    pts, yaw, durations = evaluation_sets(9, 9401, SamplerConfig.test_set())
+    problem = planning_problem(pts, yaw, durations)
+    model.input_mean, model.input_std = problem.c0.mean(axis=0), problem.c0.std(axis=0) + 1e-3
+    compiled = _compiled(model, problem)
+    out = {}
+    for threads in (1, 2):
+        step = np.full(problem.B, 1e-3)
+        path, J = compiled.pgd(problem.c0, problem.H, problem.P, step, 300.0, 12, threads=threads)
+        out[threads] = (path, J, step)
+    for a, b in zip(out[1], out[2]):
+        np.testing.assert_array_equal(a, b)
+    assert np.ptp(out[1][0][-1], axis=0).max() > 0  # the sets moved, each its own way

@@ -12,6 +12,7 @@
  * #defines from the caller: K (the subspace's dimension), NAME (the functions' base name).
  */
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 #if defined(__SSE2__)
 #include <xmmintrin.h>
@@ -100,10 +101,10 @@ static void activation(double a, double* f, double* d1, double* d2) {
 }
 
 /* Forward pass at z: every hidden layer's pre-activation in pre, act' in d1, act'' in d2 (each laid out
- * layer after layer); returns log g. */
-static double forward(const double* z, double* pre, double* d1, double* d2) {
+ * layer after layer); returns log g. work: scratch of at least the widest layer. */
+static double forward(const double* z, double* pre, double* d1, double* d2, double* work) {
     int off = 0, n = ctx.width[0];
-    double* h = ctx.work;  /* the current layer's outputs */
+    double* h = work;  /* the current layer's outputs */
     for (int i = 0; i < n; i++) pre[i] = ctx.a1_0[i] + dot(ctx.A1 + (size_t)i * K, z, K);
     for (int k = 1; k <= ctx.layers; k++) {
         for (int i = 0; i < n; i++) activation(pre[off + i], h + i, d1 + off + i, d2 + off + i);
@@ -124,12 +125,13 @@ static int total_hidden(void) {
 }
 
 /* Backward pass: the adjoint of every hidden layer's output (d log g / d h_k) into hbar, laid out as
- * pre; the gradient of log g with respect to z into grad. */
-static void backward(const double* d1, double* hbar, double* grad) {
+ * pre; the gradient of log g with respect to z into grad. work: scratch of at least the hidden
+ * units plus the widest layer. */
+static void backward(const double* d1, double* hbar, double* grad, double* work) {
     int offs[MAX_LAYERS + 1], off = 0;
     for (int k = 0; k < ctx.layers; k++) { offs[k] = off; off += ctx.width[k]; }
-    double* abar = ctx.work;  /* adjoint of the pre-activations of the layer above */
-    double* tmp = ctx.work + total_hidden();
+    double* abar = work;  /* adjoint of the pre-activations of the layer above */
+    double* tmp = work + total_hidden();
     abar[0] = ctx.out_std;
     for (int k = ctx.layers; k >= 1; k--) {  /* from layer k's pre-activations to layer k-1's outputs */
         int n_in = ctx.width[k - 1], n_out = ctx.width[k];
@@ -163,7 +165,7 @@ static double s_pre[MAX_HIDDEN + 1], s_d1[MAX_HIDDEN], s_d2[MAX_HIDDEN], s_hbar[
 
 static int value(const double* z, double* f) {
     if (total_hidden() > MAX_HIDDEN) return 1;
-    double logg = forward(z, s_pre, s_d1, s_d2);
+    double logg = forward(z, s_pre, s_d1, s_d2, ctx.work);
     *f = (snap_part(z, 0, 0) + ctx.weight * exp(logg)) / ctx.J0;
     return 0;
 }
@@ -171,8 +173,8 @@ static int value(const double* z, double* f) {
 static int gradient(const double* z, double* out) {
     double glog[K], gs[K];
     if (total_hidden() > MAX_HIDDEN) return 1;
-    double g = exp(forward(z, s_pre, s_d1, s_d2));
-    backward(s_d1, s_hbar, glog);
+    double g = exp(forward(z, s_pre, s_d1, s_d2, ctx.work));
+    backward(s_d1, s_hbar, glog, ctx.work);
     snap_part(z, gs, 0);
     for (int j = 0; j < K; j++) out[j] = (gs[j] + ctx.weight * g * glog[j]) / ctx.J0;
     return 0;
@@ -181,8 +183,8 @@ static int gradient(const double* z, double* out) {
 static int hessian(const double* z, double* out) {
     double glog[K];
     if (total_hidden() > MAX_HIDDEN) return 1;
-    double g = exp(forward(z, s_pre, s_d1, s_d2));
-    backward(s_d1, s_hbar, glog);
+    double g = exp(forward(z, s_pre, s_d1, s_d2, ctx.work));
+    backward(s_d1, s_hbar, glog, ctx.work);
     static vd Hacc[K * KV];  /* d2 log g / dz2, rows padded to KP */
     for (int i = 0; i < K * KV; i++) Hacc[i] = (vd){0, 0, 0, 0};
     /* tangents: T (width, KP) of the current layer's pre-activations, U = act' * T; padding zero */
@@ -299,7 +301,8 @@ int HF(const double** arg, double** res, casadi_int* iw, double* w, int mem) {
  * the same rule as the NumPy loop: grad = 2 H c + w grad g, direction -P grad, Armijo backtracking
  * (factor 0.5, at most 15 halvings, decrease 1e-4 t |d|^2) from twice the last accepted step; a set
  * whose trials all fail keeps its iterate and gradient. Writes path ((iterations + 1), B, K), the
- * final objective J (B) and the step (B, updated). The network must be bound with c0 = 0, N = I. */
+ * final objective J (B) and the step (B, updated). The sets are shared out over ``threads`` OpenMP
+ * threads. The network must be bound with c0 = 0, N = I. */
 static double snap_full(const double* H, const double* c, double* Hc) {
     double v = 0;
     for (int i = 0; i < K; i++) {
@@ -311,16 +314,28 @@ static double snap_full(const double* H, const double* c, double* Hc) {
 }
 
 int CAT(NAME, _pgd)(int B, int iterations, const double* c0, const double* H, const double* P, double* step,
-                    double weight, double* path, double* J_out) {
+                    double weight, double* path, double* J_out, int threads) {
     if (total_hidden() > MAX_HIDDEN) return 1;
+    int hidden = total_hidden(), widest = 0, failed = 0;
+    for (int k = 0; k <= ctx.layers; k++) if (ctx.width[k] > widest) widest = ctx.width[k];
+    /* each thread its own scratch; a set is one thread's work from start to end, so the result does
+     * not depend on the number of threads */
+    #pragma omp parallel num_threads(threads) reduction(|: failed)
+    {
     FLUSH_BEGIN
+    size_t n_scratch = 4 * (size_t)hidden + 1 + (size_t)hidden + widest;
+    double* scratch = malloc(n_scratch * sizeof(double));
+    if (!scratch) failed = 1;
+    double *pre = scratch, *d1 = pre + hidden + 1, *d2 = d1 + hidden, *hbar = d2 + hidden, *work = hbar + hidden;
     double C[K], trial[K], gg[K], grad[K], dir[K], Hc[K], glog[K];
+    #pragma omp for schedule(dynamic, 1)
     for (int b = 0; b < B; b++) {
+        if (!scratch) continue;
         const double* Hb = H + (size_t)b * K * K;
         const double* Pb = P + (size_t)b * K * K;
         memcpy(C, c0 + (size_t)b * K, K * sizeof(double));
-        double gv = exp(forward(C, s_pre, s_d1, s_d2));
-        backward(s_d1, s_hbar, glog);
+        double gv = exp(forward(C, pre, d1, d2, work));
+        backward(d1, hbar, glog, work);
         for (int j = 0; j < K; j++) gg[j] = gv * glog[j];
         double J = snap_full(Hb, C, 0) + weight * gv;
         memcpy(path + (size_t)b * K, C, K * sizeof(double));
@@ -335,7 +350,7 @@ int CAT(NAME, _pgd)(int B, int iterations, const double* c0, const double* H, co
             double g_acc = 0;
             for (int ls = 0; ls < 15; ls++) {
                 for (int j = 0; j < K; j++) trial[j] = C[j] + t * dir[j];
-                double gt = exp(forward(trial, s_pre, s_d1, s_d2));
+                double gt = exp(forward(trial, pre, d1, d2, work));
                 double Jt = snap_full(Hb, trial, 0) + weight * gt;
                 if (isfinite(Jt) && Jt <= J - 1e-4 * t * dd) {
                     memcpy(C, trial, K * sizeof(double));
@@ -346,13 +361,15 @@ int CAT(NAME, _pgd)(int B, int iterations, const double* c0, const double* H, co
             }
             memcpy(path + ((size_t)(it + 1) * B + b) * K, C, K * sizeof(double));
             if (it + 1 == iterations) break;  /* the last iterate's gradient is not used */
-            if (accepted) {  /* s_d1 holds the accepted trial's forward pass */
-                backward(s_d1, s_hbar, glog);
+            if (accepted) {  /* d1 holds the accepted trial's forward pass */
+                backward(d1, hbar, glog, work);
                 for (int j = 0; j < K; j++) gg[j] = g_acc * glog[j];
             }
         }
         J_out[b] = J;
     }
+    free(scratch);
     FLUSH_END
-    return 0;
+    }
+    return failed ? 2 : 0;
 }

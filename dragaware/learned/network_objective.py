@@ -49,7 +49,7 @@ def _library(K: int):
                        ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double, ctypes.c_double, _P]
     pgd = getattr(lib, f"{name}_pgd")
     pgd.restype = ctypes.c_int
-    pgd.argtypes = [ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, ctypes.c_double, _P, _P]
+    pgd.argtypes = [ctypes.c_int, ctypes.c_int, _P, _P, _P, _P, ctypes.c_double, _P, _P, ctypes.c_int]
     return lib, setter, pgd, ca.external(name, str(path))
 
 
@@ -104,12 +104,17 @@ class SubspaceObjective:
         if status != 0:
             raise RuntimeError("the compiled objective refused the network's shape")
 
-    def pgd(self, c0: np.ndarray, H: np.ndarray, P: np.ndarray, step: np.ndarray, weight: float, iterations: int):
+    def pgd(self, c0: np.ndarray, H: np.ndarray, P: np.ndarray, step: np.ndarray, weight: float, iterations: int,
+            threads: int | None = None):
         """The paper's PGD (:mod:`dragaware.planners.pgd`, the same rule as its NumPy loop) on this
         network as trained, compiled, for B sets at once: c0 (B, K) the starts, H and P (B, K, K)
         the snap matrices and null-space projectors, step (B,) the first steps (updated in place).
-        Needs K = n_c. Returns (path (iterations + 1, B, K), J (B,)), the iterates before the final
+        Needs K = n_c. ``threads``: how many threads share the sets (default
+        :func:`~dragaware.sim.backends.default_threads`); each set's result is the same whatever the
+        number. Returns (path (iterations + 1, B, K), J (B,)), the iterates before the final
         projection onto A c = b."""
+        from ..sim.backends import driver_threads
+
         K = self.K
         if K != self.model.n_inputs:
             raise ValueError(f"PGD runs on the decision vector itself: K must be {self.model.n_inputs}, not {K}")
@@ -124,6 +129,6 @@ class SubspaceObjective:
         path = np.empty((iterations + 1, B, K))
         J = np.empty(B)
         if self._pgd(B, iterations, c0.ctypes.data, H.ctypes.data, P.ctypes.data, step.ctypes.data, float(weight),
-                     path.ctypes.data, J.ctypes.data) != 0:
+                     path.ctypes.data, J.ctypes.data, driver_threads(threads, B)) != 0:
             raise RuntimeError("the compiled PGD refused the network's shape")
         return path, J
