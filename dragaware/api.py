@@ -218,8 +218,10 @@ def plan(points, yaw=None, planner: str = "minsnap", model=None, v_avg: float = 
     choose IPOPT's variant, ``start`` its start (``pgd``, the default, or ``minsnap``) and
     ``smoothing`` the softplus beta that smooths a ReLU network for IPOPT (None: as trained); the
     result is judged by the network as trained. ``optimizer``: the exact planner's, ``bfgs`` (the
-    default: compiled flight gradients) or ``ipopt`` (CasADi's virtual machine, the first path,
-    about ten times slower; plan times in the README). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s): min-snap with each
+    default: compiled flight gradients, Levenberg-Marquardt where BFGS wanders), ``bfgs-thorough``
+    (BFGS alone from two starts, as the experiments plan: slower on hard sets, now and then a deeper
+    optimum) or ``ipopt`` (CasADi's virtual machine, the first path, about ten times slower; plan
+    times in the README). ``v_max`` (m/s) and ``yaw_rate_max`` (rad/s): min-snap with each
     axis's velocity and the yaw rate bounded from above at every segment's midpoint, as RotorPy
     3.0.0's ``MinSnap`` does (:mod:`dragaware.planners.bounded_minsnap`), is the plan (min-snap)
     or the start and the baseline the plan must beat (the drag-aware planners, as in the paper's

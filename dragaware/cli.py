@@ -94,8 +94,10 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--robust", action="store_true",
                     help="the exact planner minimises the mean tracking cost over the model and the uncertainty set's "
                          "corners (the learned planners: --model robust:0)")
-    pl.add_argument("--optimizer", choices=("bfgs", "ipopt"), default=None,
-                    help="the exact planner's optimiser: bfgs (compiled, default) or ipopt (CasADi's virtual machine, slower)")
+    pl.add_argument("--optimizer", choices=("bfgs", "bfgs-thorough", "ipopt"), default=None,
+                    help="the exact planner's optimiser: bfgs (compiled, default; Levenberg-Marquardt where BFGS wanders), "
+                         "bfgs-thorough (BFGS alone from two starts: slower on hard sets, now and then a deeper optimum) "
+                         "or ipopt (CasADi's virtual machine, slower)")
     pl.add_argument("--v-avg", type=_finite_float, default=None, help="average speed for time allocation, m/s (default: the file's, else 2.0)")
     pl.add_argument("--v-max", type=_finite_float, default=None,
                     help="min-snap with each axis's velocity bounded at every segment's midpoint, m/s (RotorPy's MinSnap: 3): "

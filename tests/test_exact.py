@@ -118,6 +118,29 @@ def test_the_second_start_runs_only_on_the_sets_where_the_first_run_wanders():
     assert (info["iterations"][wandered] > first_info["iterations"][wandered]).all()
 
 
+def test_a_wandering_bfgs_run_continues_by_levenberg_marquardt_and_never_ends_above_its_switch():
+    from dragaware.planners.bfgs import solve_bfgs
+    from dragaware.planners.verdict import true_objective
+    from dragaware.sim.closed_loop import PAPER_CLOSED_LOOP
+
+    kf = [sample_keyframes(SamplerConfig.test_set(), 2003, i) for i in (0, 1)]  # set 1's BFGS run wanders
+    pts, yaw = np.stack([k[0] for k in kf]), np.stack([k[1] for k in kf])
+    prob = pl.planning_problem(pts, yaw, spline.time_allocation(pts, 2.0))
+    kw = dict(rho_bar=0.0, weight=1e4, starts=("gauss-newton",))
+    C, info = solve_bfgs(prob, PAPER_CLOSED_LOOP, max_iter=60, switch_after=20, **kw)
+    bfgs, bfgs_info = solve_bfgs(prob, PAPER_CLOSED_LOOP, max_iter=60, **kw)
+    at_switch, _ = solve_bfgs(prob, PAPER_CLOSED_LOOP, max_iter=20, **kw)  # BFGS's point when it hands over
+    assert bfgs_info["iterations"][0] < 20 < bfgs_info["iterations"][1]
+    np.testing.assert_array_equal(C[0], bfgs[0])  # a run that ends before the switch is BFGS's alone
+    assert "Levenberg-Marquardt" in info["message"][1] and "Levenberg-Marquardt" not in info["message"][0]
+    assert 20 < info["iterations"][1] <= 60
+    J = lambda c: true_objective(prob.take([1]), c[None], PAPER_CLOSED_LOOP, 0.0, 1e4)[0][0]  # noqa: E731
+    assert J(C[1]) < J(at_switch[1])  # accepted steps only lower the true objective
+    assert np.abs(np.einsum("bij,bj->bi", prob.A, C) - prob.b).max() <= 1e-9 * (np.abs(prob.b).max() + 1)
+    alone, _ = solve_bfgs(prob.take([1]), PAPER_CLOSED_LOOP, max_iter=60, switch_after=20, **kw)
+    np.testing.assert_allclose(alone[0], C[1], rtol=1e-9, atol=1e-12)  # a batch plans as its sets do
+
+
 def test_the_first_optimizer_stays_selectable_and_options_are_checked():
     pts, yaw = sample_keyframes(SamplerConfig.test_set(), 2000, 3)
     plan = da.plan(pts, yaw, planner="exact", optimizer="ipopt", iterations=5)
@@ -128,6 +151,8 @@ def test_the_first_optimizer_stays_selectable_and_options_are_checked():
         pl.ExactOptions("newton")
     with pytest.raises(ValueError, match="second_start_after must be a non-negative integer"):
         pl.ExactOptions(second_start_after=-1)
+    with pytest.raises(ValueError, match="switch_after must be a non-negative integer"):
+        pl.ExactOptions(switch_after=-1)
     with pytest.raises(da.InputError, match="optimizer"):
         da.plan(pts, yaw, planner="pgd", optimizer="bfgs")
     with pytest.raises(TypeError, match="ExactPenalty"):

@@ -19,6 +19,10 @@ first run took more than ``second_start_after`` trial points: the sets where it 
 are those where the first run wanders (on an easy set the Gauss-Newton run ends in about ten trials),
 and it is most of the time on the others (how often each start wins, and what the rule costs:
 benchmarks/README.md). ``second_start_after=0`` runs every start on every set, in lockstep.
+
+With ``switch_after`` > 0 a run still going after that many trial points hands over to
+Levenberg-Marquardt from its point (:mod:`dragaware.planners.levenberg`), in the same lockstep: how
+the exact planner runs by default (:class:`~dragaware.planners.exact.ExactOptions`).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 
 from ..sim.adjoint import flight_gradients
 from ..sim.sensitivity import flight_sensitivities
+from .levenberg import LMRuns
 from .problem import PlanningProblem
 from .verdict import new_info
 
@@ -44,7 +49,8 @@ STOPS = {
 
 
 def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 300, ftol: float = 1e-7,
-               patience: int = 3, starts=STARTS, threads: int | None = None, second_start_after: int = SECOND_START_AFTER):
+               patience: int = 3, starts=STARTS, threads: int | None = None, second_start_after: int = SECOND_START_AFTER,
+               switch_after: int = 0):
     """Minimise F (module doc) from z = 0 (min-snap) for every set of ``problem``, once per entry of
     ``starts`` (the first Hessian approximation: ``gauss-newton`` or ``identity``), keeping the lower
     objective: the first start on every set, the others on the sets whose first run took more than
@@ -55,44 +61,69 @@ def solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, ma
 
     ``max_iter`` bounds the trial points per set and start (each one flight and its gradient),
     ``ftol`` the relative decrease of F per accepted step that ends a run after ``patience`` such
-    steps in a row. Returns (C (B, n_c), info) like the other planners; info's ``solve_time_s`` is
-    the batch's wall time shared equally between its sets, ``iterations`` the trial points of all
-    starts together.
+    steps in a row. ``switch_after`` > 0: a run still going after that many trial points continues
+    from its point by Levenberg-Marquardt (:mod:`dragaware.planners.levenberg`), in the same
+    lockstep, its trial points counted against the same ``max_iter``; 0: BFGS to the end. Returns
+    (C (B, n_c), info) like the other planners; info's ``solve_time_s`` is the batch's wall time
+    shared equally between its sets, ``iterations`` the trial points of all starts together.
     """
     # far outside the data the objective can overflow; such points are rejected (line search)
     # or handed to the safety rules, never printed as warnings
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return _solve_bfgs(problem, loop, rho_bar, weight, max_iter, ftol, patience, starts, threads, second_start_after)
+        return _solve_bfgs(problem, loop, rho_bar, weight, max_iter, ftol, patience, starts, threads, second_start_after,
+                           switch_after)
 
 
 def _solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, max_iter: int = 300, ftol: float = 1e-7,
-                patience: int = 3, starts=STARTS, threads: int | None = None, second_start_after: int = SECOND_START_AFTER):
+                patience: int = 3, starts=STARTS, threads: int | None = None, second_start_after: int = SECOND_START_AFTER,
+                switch_after: int = 0):
     t0 = time.perf_counter()
     starts = tuple(starts)
     if not starts or any(s not in STARTS for s in starts):
         raise ValueError(f"starts must be a non-empty sequence of {', '.join(STARTS)}")
     B, S = problem.B, len(starts)
     runs = _Runs(problem, loop, rho_bar, weight, max_iter, ftol, patience, threads)
+    lm = LMRuns(problem, runs.loops, rho_bar, weight, max_iter, threads) if switch_after > 0 else None
+    lm_of = np.zeros(0, int)  # per BFGS run, its Levenberg-Marquardt run (-1: none)
     staged = second_start_after > 0 and S > 1
     row_of = np.full((S, B), -1)  # the run of start k on set b, -1 where it did not run
     for k in range(1 if staged else S):
         row_of[k] = runs.add(np.arange(B), starts[k] == "gauss-newton")
-    while runs.active.any():
-        runs.step()
+    while runs.active.any() or (lm is not None and lm.active.any()):
+        if runs.active.any():
+            runs.step()
+        if lm is not None:
+            lm.step()
+            lm_of = np.concatenate([lm_of, np.full(runs.sets.size - lm_of.size, -1)])
+            switch = np.flatnonzero(runs.active & (runs.trials >= switch_after))
+            if switch.size:  # these runs wander: Levenberg-Marquardt from their points, in the same lockstep
+                runs.active[switch], runs.stop[switch] = False, "switched"
+                lm_of[switch] = lm.add(runs.sets[switch], runs.z[switch], runs.F[switch], runs.scale[switch],
+                                       runs.trials[switch])
         if staged:  # the later starts join, in the same lockstep, the sets whose first run passes the mark
             late = np.flatnonzero((row_of[1] < 0) & (runs.trials[row_of[0]] > second_start_after))
             if late.size:
                 for k in range(1, S):
                     row_of[k, late] = runs.add(late, starts[k] == "gauss-newton")
-    F = np.where(row_of >= 0, runs.F[row_of], np.inf)
+    lm_of = np.concatenate([lm_of, np.full(runs.sets.size - lm_of.size, -1)])
+    switched = lm_of >= 0
+    final_F, trials = runs.F.copy(), runs.trials.copy()
+    if switched.any():
+        final_F[switched], trials[switched] = lm.F[lm_of[switched]], lm.trials[lm_of[switched]]
+    F = np.where(row_of >= 0, final_F[row_of], np.inf)
     best = np.argmin(F, axis=0)
     kept = row_of[best, np.arange(B)]
     info = new_info(B)
     info["success"][:] = True  # every accepted point is feasible and lowers the true objective
-    info["iterations"][:] = np.where(row_of >= 0, runs.trials[row_of], 0).sum(axis=0)
+    info["iterations"][:] = np.where(row_of >= 0, trials[row_of], 0).sum(axis=0)
     info["solve_time_s"][:] = (time.perf_counter() - t0) / B
-    info["message"][:] = [f"{starts[k]} start kept: {runs.message(r)}" for k, r in zip(best, kept)]
-    return runs.coefficients(kept), info
+    info["message"][:] = [f"{starts[k]} start kept: " + (f"BFGS for {runs.trials[r]} trials, then {lm.message(lm_of[r])}, "
+                                                         f"{lm.trials[lm_of[r]]} trials in all" if switched[r] else runs.message(r))
+                          for k, r in zip(best, kept)]
+    C = runs.coefficients(kept)
+    if switched[kept].any():
+        C[switched[kept]] = lm.coefficients(lm_of[kept[switched[kept]]])
+    return C, info
 
 
 class _Runs:

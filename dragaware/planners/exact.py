@@ -14,11 +14,15 @@ cost(rho_bar) (crash rule included), its gradient the compiled reverse-mode pass
 (:mod:`dragaware.sim.adjoint`) and its CasADi function :func:`flight_function`.
 
 :func:`solve_exact` is the exact planner, min_c c'Hc + w cost_rho_bar(flight(c)) on the null space
-of the constraints from min-snap, with one of two optimisers (:class:`ExactOptions`):
+of the constraints from min-snap, with one of three optimisers (:class:`ExactOptions`):
 
 * ``bfgs`` (default): BFGS with a weak Wolfe line search on the compiled flight and gradient, from
-  the Gauss-Newton matrix, and from a scaled identity on the sets where that run wanders, the better
-  kept (:mod:`dragaware.planners.bfgs`), all sets batched;
+  the Gauss-Newton matrix (:mod:`dragaware.planners.bfgs`); where it wanders (still going after
+  ``switch_after`` trial points), Levenberg-Marquardt from its point on the Gauss-Newton matrices
+  of the compiled forward sensitivities (:mod:`dragaware.planners.levenberg`); all sets batched;
+* ``bfgs-thorough``: BFGS alone to the end, from the Gauss-Newton matrix and, on the sets where
+  that run wanders, from a scaled identity, the better kept: slower on those sets, and now and then
+  a deeper basin (the planner before Levenberg-Marquardt, which the experiments use as the bound);
 * ``ipopt``: IPOPT with a limited-memory Hessian on :func:`flight_function` in CasADi's virtual
   machine, one set at a time (the first path, kept for comparison; 13 times slower at the median,
   ``benchmarks/planner.py --exact``).
@@ -45,30 +49,41 @@ from .problem import PlanningProblem, check_iterations
 from .verdict import USABLE_STOPS, fly_noiseless, new_info
 
 
-OPTIMIZERS = ("bfgs", "ipopt")
-DEFAULT_MAX_ITER = {"bfgs": 300, "ipopt": 50}
+OPTIMIZERS = ("bfgs", "bfgs-thorough", "ipopt")
+DEFAULT_STARTS = ("gauss-newton",)
+SWITCH_AFTER = 30  # BFGS trial points past which a run continues by Levenberg-Marquardt (benchmarks/README.md)
+DEFAULT_MAX_ITER = {"bfgs": 300, "bfgs-thorough": 300, "ipopt": 50}
 
 
 @dataclass(frozen=True)
 class ExactOptions:
-    """``optimizer``: ``bfgs`` or ``ipopt`` (module doc); ``max_iter``: BFGS's limit of trial points
+    """``optimizer``: ``bfgs``, ``bfgs-thorough`` or ``ipopt`` (module doc); ``max_iter``: BFGS's limit of trial points
     (flights) per set and start, or IPOPT's iteration limit (default 300 and 50); ``ftol``: BFGS stops
     a run after three steps in a row that lower its objective by less than this fraction;
     ``starts``: BFGS's first Hessian approximations, the better result kept; ``second_start_after``:
     the trial points of the first start's run past which the others run too (0: every start on every
-    set; :func:`~dragaware.planners.bfgs.solve_bfgs`)."""
+    set; :func:`~dragaware.planners.bfgs.solve_bfgs`); ``switch_after``: the trial points past which
+    a BFGS run still going continues by Levenberg-Marquardt (:mod:`dragaware.planners.levenberg`;
+    0: BFGS to the end). The defaults run the Gauss-Newton start alone and switch it after 30 trial
+    points. ``bfgs-thorough`` sets ``starts=STARTS, switch_after=0``: both starts, the second after
+    40 trial points, BFGS to the end (the planner before Levenberg-Marquardt; how the two compare:
+    benchmarks/README.md)."""
 
     optimizer: str = "bfgs"
     max_iter: int | None = None
     ftol: float = 1e-7
-    starts: tuple = STARTS
+    starts: tuple = DEFAULT_STARTS
     second_start_after: int = SECOND_START_AFTER
+    switch_after: int = SWITCH_AFTER
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r} for the exact planner; use one of {', '.join(OPTIMIZERS)}")
         if self.max_iter is None:
             object.__setattr__(self, "max_iter", DEFAULT_MAX_ITER[self.optimizer])
+        if self.optimizer == "bfgs-thorough":
+            object.__setattr__(self, "starts", STARTS)
+            object.__setattr__(self, "switch_after", 0)
         check_iterations(self.max_iter, "the exact planner's iteration limit", 1)
         if not (np.isfinite(self.ftol) and self.ftol >= 0):
             raise ValueError("ftol must be finite and non-negative")
@@ -76,6 +91,7 @@ class ExactOptions:
         if not self.starts or any(s not in STARTS for s in self.starts):
             raise ValueError(f"starts must be a non-empty sequence of {', '.join(STARTS)}")
         check_iterations(self.second_start_after, "second_start_after", 0)
+        check_iterations(self.switch_after, "switch_after", 0)
 
 
 def flight_function(loop: ClosedLoop, durations, rho_bars=(0.0,), degree: int = 7) -> ca.Function:
@@ -163,13 +179,14 @@ def solve_exact(problem: PlanningProblem, penalty, weight: float, options: Exact
     Returns (C (B, n_c), info dict of arrays) like the other planners; judge the result with the
     simulator (:func:`~dragaware.planners.verdict.finalize` with an :class:`ExactPenalty`).
     """
-    if options.optimizer == "bfgs":
+    if options.optimizer in ("bfgs", "bfgs-thorough"):
         if not isinstance(penalty, ExactPenalty):
             raise TypeError("the exact planner's bfgs optimiser plans against the closed loop itself (an ExactPenalty); "
                             "use optimizer='ipopt' for another penalty")
         try:
             return solve_bfgs(problem, penalty.loops, penalty.rho_bar, weight, options.max_iter, options.ftol,
-                              starts=options.starts, second_start_after=options.second_start_after)
+                              starts=options.starts, second_start_after=options.second_start_after,
+                              switch_after=options.switch_after)
         except (RuntimeError, OSError) as exc:  # no working compiler: the evaluator path still plans
             warnings.warn(f"the compiled exact planner is unavailable ({exc}); using optimizer='ipopt'",
                           RuntimeWarning, stacklevel=2)
