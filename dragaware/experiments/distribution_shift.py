@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from dragaware.experiments import EXACT_OPTIMIZER
 
 DISTRIBUTIONS = {"paper": {}, "sphere": {"steps": "sphere"}, "wide": {"spacing_m": (0.5, 4.0)}}
 RECHECK_ABOVE, RECHECK_STREAMS = 1.05, 10_000
@@ -45,7 +46,7 @@ def planners():
     for recipe in ("paper", "planner-aware"):
         for planner in ("pgd", "ipopt"):
             out.append((f"{planner} {recipe}", {"planner": planner, "model": bundled_model(0.0, recipe)}))
-    out.append(("exact", {"planner": "exact"}))
+    out.append(("exact", {"planner": "exact", "optimizer": EXACT_OPTIMIZER}))
     return out
 
 

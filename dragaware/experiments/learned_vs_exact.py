@@ -33,6 +33,7 @@ from dragaware.planners import LEARNED_DEFAULT_WEIGHT
 from dragaware.sim.rollout import RHO_BARS
 from dragaware.experiments.paper_setup import evaluation_sets
 from dragaware.experiments.toolkit import VEHICLE, fly, write_tables
+from dragaware.experiments import EXACT_OPTIMIZER
 
 
 def planners():
@@ -43,8 +44,8 @@ def planners():
             out.append((f"{planner} rho_bar={r:g}", {"planner": planner, "model": bundled_model(r, "paper")}))
     for planner in ("pgd", "ipopt"):  # the learned planners at the exact planner's second weight too
         out.append((f"{planner} rho_bar=0 w=1e4", {"planner": planner, "model": bundled_model(0.0, "paper"), "weight": 1e4}))
-    out.append(("exact rho_bar=0", {"planner": "exact", "weight": 1000.0}))  # the learned planners' default w
-    out.append(("exact rho_bar=0 w=1e4", {"planner": "exact", "weight": 1e4}))
+    out.append(("exact rho_bar=0", {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "weight": 1000.0}))  # the learned planners' default w
+    out.append(("exact rho_bar=0 w=1e4", {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "weight": 1e4}))
     return out
 
 

@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from dragaware.experiments import EXACT_OPTIMIZER
 
 DISTRIBUTIONS = {"paper 2 m/s": {}, "shifted 2 m/s": {"steps": "sphere", "spacing_m": (1.0, 3.0)}}
 V_AVG = 2.0
@@ -62,10 +63,10 @@ PLANS = {  # name: da.plan keywords
     "learned, unverified": {"planner": "pgd", "verify": False},
     "paper recipe": {"planner": "accelerated-pgd", "model": "paper:0", "verify": False},
     "learned, robust labels": {"planner": "pgd", "model": "robust:0"},
-    "exact": {"planner": "exact"},
-    "exact, model only": {"planner": "exact", "uncertainty": "nominal"},
-    "exact, mean over crazyflie": {"planner": "exact", "robust": True},
-    "exact for SE(3)-drag": {"planner": "exact", "controller": "se3-drag"},
+    "exact": {"planner": "exact", "optimizer": EXACT_OPTIMIZER},
+    "exact, model only": {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "uncertainty": "nominal"},
+    "exact, mean over crazyflie": {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "robust": True},
+    "exact for SE(3)-drag": {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "controller": "se3-drag"},
 }
 MEAN_EXACT = "exact, mean over crazyflie"  # 11 flights per trial point: its own, smaller run (--mean-exact N)
 DEFAULT_PLANS = tuple(k for k in PLANS if k != MEAN_EXACT)
@@ -372,9 +373,9 @@ def wind_known(n: int = 50, seed: int = 4200, out="out/experiments/model_mismatc
         fit = calibrate_on(truth, seed + 7 + k, fit_wind=True)
         calibrations[wname] = {"wind_m_s": fit["wind_m_s"], "factors": fit["factors"], "logged_flights": LOGGED_FLIGHTS}
         fitted = vehicle_from_dict(fit["vehicle"])
-        keywords = {"learned (default)": {"planner": "pgd"}, "exact (default)": {"planner": "exact"},
-                    "exact knowing the wind": {"planner": "exact", "wind": wind},
-                    "exact for the calibrated vehicle and wind": {"planner": "exact", "vehicle": fitted, "wind": fit["wind_m_s"],
+        keywords = {"learned (default)": {"planner": "pgd"}, "exact (default)": {"planner": "exact", "optimizer": EXACT_OPTIMIZER},
+                    "exact knowing the wind": {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "wind": wind},
+                    "exact for the calibrated vehicle and wind": {"planner": "exact", "optimizer": EXACT_OPTIMIZER, "vehicle": fitted, "wind": fit["wind_m_s"],
                                                                   "controller": da.SE3(model=CRAZYFLIE_PAPER)}}
         err, oracle = {name: [] for name in ("minsnap", *WIND_PLANS)}, {}
         seconds = {name: [] for name in WIND_PLANS}

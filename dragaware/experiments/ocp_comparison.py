@@ -65,6 +65,7 @@ from dragaware.ocp.transcription import SUBSTEPS
 from dragaware.vehicle import CRAZYFLIE_PAPER
 from dragaware.experiments.runner import SetFiles, each_set
 from dragaware.experiments.toolkit import csv_table, markdown_table
+from dragaware.experiments import EXACT_OPTIMIZER
 
 RHOS = (1.0, 10.0, 100.0, 1e3, 1e4)
 SPACING_M = (1.0, 2.0)
@@ -120,7 +121,7 @@ def compare_one(i, pts, yaw, rhos=RHOS, max_iter=3000, model=None):
         plan = da.plan(pts, yaw, model=model, **kw)
         rows.append(_flown_row(i, name, grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"],
                                plan.status["objective"], plan.status["iterations"]))
-    plan = da.plan(pts, yaw, planner="exact", model=model)
+    plan = da.plan(pts, yaw, planner="exact", optimizer=EXACT_OPTIMIZER, model=model)
     rows.append(_flown_row(i, "exact", grid, pts, plan.coefficients, "se3", plan.status["solve_time_s"],
                            plan.status["objective"], plan.status["iterations"]))
     for s in rho_sweep(pts, yaw, rhos, max_iter=max_iter, reference="spline"):

@@ -28,6 +28,7 @@ from ..io import write_atomic, write_json
 from .cli_common import figure_main
 from .toolkit import csv_table, markdown_table
 from .paper_setup import FULL, OURS, TEXT, Profile, RunSize, fly, learned_plans, minsnap_baseline, models_or_bundled
+from . import EXACT_OPTIMIZER
 
 COLUMNS = ("method", "sets", "position_error_median_m2", "position_error_q25_m2", "position_error_q75_m2",
            "median_ratio_to_minsnap", "fraction_improved", "crashes", "saturated_fraction", "median_plan_time_s")
@@ -64,7 +65,7 @@ def test_set_rows(size: RunSize, models: dict | None = None, progress: bool = Tr
     C, times = [], []
     for i in tqdm(range(n), desc="tables: exact planner", unit="set", disable=not progress):
         t0 = time.perf_counter()
-        C.append(da.plan(pts[i], yaw[i], planner="exact").vector())
+        C.append(da.plan(pts[i], yaw[i], planner="exact", optimizer=EXACT_OPTIMIZER).vector())
         times.append(time.perf_counter() - t0)
     rows.append(_row("exact", fly(np.stack(C), d[:n], index=np.arange(n), profile=profile), base.position_error[:n], times))
     return rows
