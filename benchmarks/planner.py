@@ -48,6 +48,7 @@ API_CONFIGS = {  # name: da.plan keywords
     "ipopt": {"planner": "ipopt"},
     "ipopt from-minsnap": {"planner": "ipopt", "start": "minsnap"},
     "exact": {"planner": "exact"},
+    "exact thorough": {"planner": "exact", "optimizer": "bfgs-thorough"},  # BFGS alone from two starts, as before
 }
 DISTRIBUTIONS = {"paper": ({}, 6161), "shifted": ({"steps": "sphere", "spacing_m": (1.0, 3.0)}, 6262)}
 
