@@ -8,9 +8,11 @@ for every lane. Each lane computes exactly what the scalar code computes for it 
 in both, its payload bits aside): addition,
 subtraction, multiplication, division and square root are correctly rounded lane by lane, branches
 become masks with the scalar code's values (a comparison gives 1.0 or 0.0, ``c ? x : 0`` keeps x
-wherever c is non-zero, NaN included), the functions without a vector form here (sin, cos, atan2,
-fmin, fmax, sign, fabs) are called lane by lane, and any other assignment (a user's controller may
-use tanh, or a NaN constant) is the scalar statement itself, run once per lane. This holds when the compiler does not fuse
+wherever c is non-zero, NaN included), and so do fabs (the sign bit cleared), sign, fmin and fmax
+(on x86-64: x where x < y, or x > y, or y is NaN, else y, the C library's choice there, signed
+zeros and NaNs included, which the tests check; elsewhere lane by lane); the functions without a vector form here (sin, cos, atan2)
+are called lane by lane, and any other assignment (a user's controller may use tanh, or a NaN
+constant) is the scalar statement itself, run once per lane. This holds when the compiler does not fuse
 a multiplication and an addition into one rounding, which it may do differently in the two forms:
 the drivers are compiled without fused multiply-adds (:data:`~dragaware.sim.backends.DRIVER_CFLAGS`),
 and the tests check the lanes against the scalar function and CasADi's evaluator bit for bit.
@@ -36,9 +38,20 @@ static inline lane_v lane_bool(lane_m m) {{ return (lane_v)(m & (lane_m)lane_spl
   lane_v r; for (int l = 0; l < LANES; ++l) r[l] = f(x[l]); return r; }}
 #define LANE_MAP2(name, f) static inline lane_v name(lane_v x, lane_v y) {{ \\
   lane_v r; for (int l = 0; l < LANES; ++l) r[l] = f(x[l], y[l]); return r; }}
-LANE_MAP1(lane_sqrt, sqrt) LANE_MAP1(lane_sin, sin) LANE_MAP1(lane_cos, cos)
-LANE_MAP1(lane_sign, casadi_sign) LANE_MAP1(lane_fabs, casadi_fabs)
-LANE_MAP2(lane_atan2, atan2) LANE_MAP2(lane_fmax, casadi_fmax) LANE_MAP2(lane_fmin, casadi_fmin)
+LANE_MAP1(lane_sin, sin) LANE_MAP1(lane_cos, cos)
+LANE_MAP2(lane_atan2, atan2)
+/* a loop the compiler makes one vector square root (correctly rounded either way) */
+static inline lane_v lane_sqrt(lane_v x) {{ lane_v r; for (int l = 0; l < LANES; ++l) r[l] = __builtin_sqrt(x[l]); return r; }}
+static inline lane_v lane_fabs(lane_v x) {{ return (lane_v)((lane_m)x & ~(lane_m)lane_splat(-0.0)); }}
+static inline lane_v lane_sign(lane_v x) {{ lane_m neg = x < 0, pos = x > 0;
+  return (lane_v)((neg & (lane_m)lane_splat(-1.0)) | (pos & (lane_m)lane_splat(1.0)) | (~(neg | pos) & (lane_m)x)); }}
+#if defined(__x86_64__)  /* the C library's fmin / fmax there: y where x and y are equal (signed zeros) */
+static inline lane_v lane_pick(lane_m keep, lane_v x, lane_v y) {{ return (lane_v)((keep & (lane_m)x) | (~keep & (lane_m)y)); }}
+static inline lane_v lane_fmax(lane_v x, lane_v y) {{ return lane_pick((x > y) | (y != y), x, y); }}
+static inline lane_v lane_fmin(lane_v x, lane_v y) {{ return lane_pick((x < y) | (y != y), x, y); }}
+#else
+LANE_MAP2(lane_fmax, casadi_fmax) LANE_MAP2(lane_fmin, casadi_fmin)
+#endif
 """
 _CALL1 = {"sqrt": "lane_sqrt", "sin": "lane_sin", "cos": "lane_cos", "casadi_sign": "lane_sign", "casadi_fabs": "lane_fabs"}
 _CALL2 = {"atan2": "lane_atan2", "casadi_fmax": "lane_fmax", "casadi_fmin": "lane_fmin"}
