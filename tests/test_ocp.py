@@ -275,7 +275,7 @@ def test_the_default_guess_flies_the_exact_planner_s_plan():
     grid = keyframe_grid(d)
     C_ms = minsnap_coefficients(POINTS[None], YAW[None], d[None])[0]
     C = guess_reference("exact", POINTS, YAW, 2.0, d, C_ms)
-    np.testing.assert_array_equal(C, da.plan(POINTS, YAW, planner="exact").coefficients)
+    np.testing.assert_array_equal(C, da.plan(POINTS, YAW, planner="exact", optimizer="bfgs-thorough").coefficients)
     assert not np.allclose(C, C_ms)
     X, U = initial_guess("exact", CRAZYFLIE_PAPER, grid, POINTS, YAW, C)
     X_ref, U_ref, _ = fly_on_grid(CRAZYFLIE_PAPER, grid, C)

@@ -78,17 +78,20 @@ def guess_reference(kind: str, points, yaw, v_avg: float, durations, minsnap_coe
     """The spline (m, 4, n+1) the guess ``kind`` flies: the exact planner's plan at average speed
     ``v_avg`` (m/s) for ``exact``, else min-snap's (``minsnap_coefficients``; also the ``plain``
     guess's reference). ``durations`` (m,) s: the OCP's, which the plan must share. ``controller``
-    ``se3`` or ``se3-drag`` is the one the exact planner plans for; a Controller object: SE(3)."""
+    ``se3`` or ``se3-drag`` is the one the exact planner plans for; a Controller object: SE(3). The
+    plan is the thorough optimiser's (``bfgs-thorough``): its longer search is small beside an OCP
+    solve, and the OCPs' solutions were found from its plans."""
     if kind != "exact":
         return minsnap_coefficients
-    from ..planners import EXACT_DEFAULT_WEIGHT, ExactPenalty, plan_problem, planning_problem
+    from ..planners import EXACT_DEFAULT_WEIGHT, ExactOptions, ExactPenalty, plan_problem, planning_problem
 
     pts, psi = np.asarray(points, float)[None], np.asarray(yaw, float)[None]
     d = spline.time_allocation(pts[0], v_avg)[None]
     if d.shape[1:] != np.shape(durations) or not np.allclose(d[0], durations):
         raise ValueError("the exact planner's plan does not share the OCP's segment durations")
     loop = ClosedLoop(controller=controller if isinstance(controller, str) else "se3")
-    C, _, _ = plan_problem("exact", planning_problem(pts, psi, d), ExactPenalty(loop, 0.0), EXACT_DEFAULT_WEIGHT)
+    C, _, _ = plan_problem("exact", planning_problem(pts, psi, d), ExactPenalty(loop, 0.0), EXACT_DEFAULT_WEIGHT,
+                           ExactOptions("bfgs-thorough"))
     return spline.vector_to_coefficients(C[0], d.shape[1])
 
 
