@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from dragaware.experiments import EXACT_OPTIMIZER
 
 TRUE_VEHICLES = (  # (name, Perturbation keywords; None: a random combination from crazyflie)
@@ -130,11 +131,12 @@ def set_job(points, yaw, fitted: dict) -> dict:
     from dragaware.sim.rollout import SUMMARY_ONLY, rollout
 
     points, yaw = np.asarray(points, float), np.asarray(yaw, float)
-    shared = {"min-snap": da.plan(points, yaw), "exact, model only": da.plan(points, yaw, planner="exact", optimizer=EXACT_OPTIMIZER, uncertainty="nominal"),
-              "exact (default)": da.plan(points, yaw, planner="exact", optimizer=EXACT_OPTIMIZER), "learned (default)": da.plan(points, yaw, planner="pgd")}
+    exact = {"planner": "exact", "optimizer": EXACT_OPTIMIZER}
+    shared = {"min-snap": da.plan(points, yaw), "exact, model only": da.plan(points, yaw, **exact, uncertainty="nominal"),
+              "exact (default)": da.plan(points, yaw, **exact), "learned (default)": da.plan(points, yaw, planner="pgd")}
     out = {}
     for name, (perturbation, vehicle) in fitted.items():
-        plans = {**shared, "exact on the calibrated vehicle": da.plan(points, yaw, planner="exact", optimizer=EXACT_OPTIMIZER, vehicle=vehicle,
+        plans = {**shared, "exact on the calibrated vehicle": da.plan(points, yaw, **exact, vehicle=vehicle,
                                                                       controller=da.SE3(model=da.CRAZYFLIE_PAPER))}
         loop = perturbation.loop(ClosedLoop())
         C = np.stack([plans[m].coefficients for m in METHODS])
@@ -175,7 +177,8 @@ def run(n: int = 100, seed: int = 3900, workers: int = 2, out="out/experiments/m
         print("calibrated on RotorPy flights: " + ", ".join(f"{q} {e:+.3%}" for q, e in rotorpy["relative_error"].items()))
     pts, yaw, _ = evaluation_sets(n, seed, SamplerConfig.test_set())
     for name, (_, vehicle) in fitted.items():  # compile each fitted vehicle's exact planner once, before the workers
-        da.plan(pts[0], yaw[0], planner="exact", optimizer=EXACT_OPTIMIZER, vehicle=vehicle, controller=da.SE3(model=da.CRAZYFLIE_PAPER), iterations=2)
+        da.plan(pts[0], yaw[0], planner="exact", optimizer=EXACT_OPTIMIZER, vehicle=vehicle,
+                controller=da.SE3(model=da.CRAZYFLIE_PAPER), iterations=2)
     results = {}
     with tqdm(total=n, desc="calibrated planning", unit="set", disable=not progress) as bar:
         with each_set(set_job, [(pts[i].tolist(), yaw[i].tolist(), fitted) for i in range(n)], list(range(n)), workers=workers) as work:

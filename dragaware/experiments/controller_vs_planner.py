@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from dragaware.experiments import EXACT_OPTIMIZER
 
 DISTRIBUTIONS = {  # name: (sampler keywords of SamplerConfig.test_set, average speed m/s)
@@ -155,7 +156,8 @@ def set_job(points, yaw, v_avg: float, index: int, noise_seed: int, gains: dict,
     points, yaw = np.asarray(points, float), np.asarray(yaw, float)
     plans = {"minsnap": _plan(points, yaw, v_avg), "learned": _plan(points, yaw, v_avg, planner="pgd", model=model),
              "exact": _plan(points, yaw, v_avg, planner="exact", optimizer=EXACT_OPTIMIZER),
-             "exact-retuned": _plan(points, yaw, v_avg, planner="exact", optimizer=EXACT_OPTIMIZER, controller=da.SE3(gains=da.SE3Gains(**gains)))}
+             "exact-retuned": _plan(points, yaw, v_avg, planner="exact", optimizer=EXACT_OPTIMIZER,
+                                    controller=da.SE3(gains=da.SE3Gains(**gains)))}
     out = {"plans": {k: {"seconds": t, "failed": f} for k, (_, t, f) in plans.items()}, "flights": {}}
     noise = MotorNoise(CRAZYFLIE_PAPER.motor_noise_std, noise_seed, (index,))
     for vname, vehicle in vehicles().items():

@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from dragaware.experiments import EXACT_OPTIMIZER
 
 DISTRIBUTIONS = {"paper": {}, "sphere": {"steps": "sphere"}, "wide": {"spacing_m": (0.5, 4.0)}}

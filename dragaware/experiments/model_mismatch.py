@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from dragaware.experiments import EXACT_OPTIMIZER
 
 DISTRIBUTIONS = {"paper 2 m/s": {}, "shifted 2 m/s": {"steps": "sphere", "spacing_m": (1.0, 3.0)}}

@@ -5,7 +5,8 @@ Hessian plus w 2 sum_k R_k' R_k, :mod:`dragaware.sim.sensitivity`) is a model of
 that costs one forward-sensitivity pass. From z, a step p solves (M + lambda diag(M)) p = -g; it is
 flown (one noiseless flight: the simulator's value) and accepted where F falls by at least 1e-4 of
 the decrease the quadratic model predicts. Accepted steps take a new Gauss-Newton matrix at the new
-point and shrink lambda (Nielsen's rule); rejected ones double its growth factor. The damping
+point and shrink lambda (Nielsen's rule); a rejected one multiplies lambda by a factor that
+doubles with each rejection in a row. The damping
 makes this a trust-region method: where the rotor limits put kinks, and the crash rule cliffs,
 into F, rejected steps shrink until the model holds, where BFGS's line search spends hundreds of
 flights (benchmarks/README.md). Every accepted point lowers F, so a run never ends above its start.
