@@ -631,12 +631,8 @@ def check_flyable(plan: Plan, samples_per_segment: int = 64) -> None:
     where = f"the {plan.planner} plan" if plan.planner in PLANNERS else "the plan"
     tau = np.linspace(0.0, 1.0, samples_per_segment)
     t = (plan.t_keyframes[:-1, None] + plan.durations[:, None] * tau).ravel()
-    C = np.asarray(plan.coefficients, float)
-    seg, local = spline.locate(t, plan.t_keyframes)  # once for the five orders: what plan.evaluate does for each
-    C_seg = C[seg]
     with np.errstate(all="ignore"):
-        for order in range(5):
-            values = np.einsum("kvn,kn->kv", C_seg, spline.basis_matrix(local, order, C.shape[-1] - 1))
+        for order, values in enumerate(spline.evaluate_orders(plan.coefficients, plan.t_keyframes, t, range(5))):
             if not np.isfinite(values).all():
                 raise InputError(f"{where}'s reference (derivative {order}) is not finite; it cannot be flown")
             if order == 0 and np.abs(values[:, :3]).max() > 10 * MAX_COORDINATE_M:

@@ -90,7 +90,7 @@ class SplineTrajectory:
     def update(self, t):
         from dragaware import spline
 
-        vals = [spline.evaluate(self.C, self.t_knots, [t], r)[0] for r in range(5)]
+        vals = [v[0] for v in spline.evaluate_orders(self.C, self.t_knots, [t], range(5))]
         return {"x": vals[0][:3], "x_dot": vals[1][:3], "x_ddot": vals[2][:3], "x_dddot": vals[3][:3],
                 "x_ddddot": vals[4][:3], "yaw": vals[0][3], "yaw_dot": vals[1][3], "yaw_ddot": vals[2][3]}
 

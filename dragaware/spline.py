@@ -181,10 +181,17 @@ def locate(t, t_knots):
 
 def evaluate(C, t_knots, t, order: int = 0) -> np.ndarray:
     """Values (len(t), 4) of the order-th derivative of (x, y, z, yaw) at times t (s)."""
+    return next(evaluate_orders(C, t_knots, t, (order,)))
+
+
+def evaluate_orders(C, t_knots, t, orders):
+    """:func:`evaluate` for each of ``orders`` in turn (a generator of (len(t), 4) arrays), the times
+    located once."""
     C = np.asarray(C, float)
     seg, tau = locate(t, t_knots)
-    rows = basis_matrix(tau, order, C.shape[-1] - 1)  # (K, n+1)
-    return np.einsum("kvn,kn->kv", C[seg], rows)
+    C_seg = C[seg]
+    for order in orders:
+        yield np.einsum("kvn,kn->kv", C_seg, basis_matrix(tau, order, C.shape[-1] - 1))
 
 
 def evaluation_matrix(durations, t, order: int = 0, degree: int = 7) -> np.ndarray:

@@ -153,7 +153,7 @@ class NMPCProblem:
         s) at control times t (K,) s, each held after the spline's end like the reference, and the
         spline's values, rates and accelerations at those points ((K, N+1, 4) each)."""
         times = np.minimum(np.asarray(t, float), knots[-1])[:, None] + self.offsets[None, :]
-        values = [spline.evaluate(C, knots, times.ravel(), order).reshape(times.shape + (4,)) for order in (0, 1, 2)]
+        values = [v.reshape(times.shape + (4,)) for v in spline.evaluate_orders(C, knots, times.ravel(), (0, 1, 2))]
         p, v, a = (x[..., :3] for x in values)
         return self.preview(p, v, a, values[0][..., 3]), values
 
