@@ -84,7 +84,7 @@ def _solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, m
     B, S = problem.B, len(starts)
     runs = _Runs(problem, loop, rho_bar, weight, max_iter, ftol, patience, threads)
     lm = LMRuns(problem, runs.loops, rho_bar, weight, max_iter, threads) if switch_after > 0 else None
-    lm_of = np.zeros(0, int)  # per BFGS run, its Levenberg-Marquardt run (-1: none)
+    switched_to = {}  # BFGS run -> the Levenberg-Marquardt run that continues it
     staged = second_start_after > 0 and S > 1
     row_of = np.full((S, B), -1)  # the run of start k on set b, -1 where it did not run
     for k in range(1 if staged else S):
@@ -94,18 +94,18 @@ def _solve_bfgs(problem: PlanningProblem, loop, rho_bar: float, weight: float, m
             runs.step()
         if lm is not None:
             lm.step()
-            lm_of = np.concatenate([lm_of, np.full(runs.sets.size - lm_of.size, -1)])
             switch = np.flatnonzero(runs.active & (runs.trials >= switch_after))
             if switch.size:  # these runs wander: Levenberg-Marquardt from their points, in the same lockstep
                 runs.active[switch], runs.stop[switch] = False, "switched"
-                lm_of[switch] = lm.add(runs.sets[switch], runs.z[switch], runs.F[switch], runs.scale[switch],
-                                       runs.trials[switch])
+                switched_to.update(zip(switch, lm.add(runs.sets[switch], runs.z[switch], runs.F[switch],
+                                                      runs.scale[switch], runs.trials[switch])))
         if staged:  # the later starts join, in the same lockstep, the sets whose first run passes the mark
             late = np.flatnonzero((row_of[1] < 0) & (runs.trials[row_of[0]] > second_start_after))
             if late.size:
                 for k in range(1, S):
                     row_of[k, late] = runs.add(late, starts[k] == "gauss-newton")
-    lm_of = np.concatenate([lm_of, np.full(runs.sets.size - lm_of.size, -1)])
+    lm_of = np.full(runs.sets.size, -1)  # per BFGS run, its Levenberg-Marquardt run (-1: none)
+    lm_of[list(switched_to)] = list(switched_to.values())
     switched = lm_of >= 0
     final_F, trials = runs.F.copy(), runs.trials.copy()
     if switched.any():
