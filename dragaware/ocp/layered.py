@@ -50,6 +50,7 @@ from ..geometry import wrap_angle
 from ..keyframes import validate_keyframes
 from ..planners.minsnap import minsnap_coefficients
 from ..vehicle import Vehicle, get_vehicle
+from .blockmap import block_map
 from .compiled import grid_point
 from .grid import KeyframeGrid, keyframe_grid
 from .guess import guess_reference, initial_guess
@@ -88,7 +89,7 @@ def time_weights(grid: KeyframeGrid) -> np.ndarray:
 
 def state_trajectory(tr, compiled="auto"):
     """y(x) (10, N+1) of the transcription's states: p, v, the model's acceleration, the Hopf yaw."""
-    a, yaw = grid_point(tr.vehicle, compiled).map(tr.grid.N + 1, "thread", THREADS)(tr.X)
+    a, yaw = block_map(grid_point(tr.vehicle, compiled), tr.grid.N + 1, THREADS, "ocp_points")(tr.X)
     return ca.vertcat(tr.X[dynamics.P, :], tr.X[dynamics.V, :], a, yaw)
 
 

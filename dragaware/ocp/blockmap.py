@@ -1,0 +1,51 @@
+"""A map of a small function over the grid's columns whose derivatives are made of its own per-column
+Jacobians.
+
+The OCP evaluates two small functions at every grid column (the interval map and the grid point's
+acceleration and yaw, .compiled) as a CasADi ``map``. IPOPT's constraint Jacobian and Lagrangian
+Hessian are then derived by CasADi's graph AD, which pushes every colour of the sparse Jacobian
+through the map as one forward direction, and one call of the column function's ``fwd1_`` per
+direction and column: 29 directions of the interval map cost about ten times its Jacobian. Here
+the map's Jacobian is a block-diagonal matrix whose nonzeros are, in the same order, the per-column
+Jacobian blocks side by side, so it is one call of the column Jacobian's map, its nonzeros cast to
+the block-diagonal pattern; forward directions multiply it (``enable_forward`` off sends CasADi
+that way). The reverse derivative is the map of the column function's own ``adj1_``, and its
+Jacobian (the Hessian's blocks) is the cast map of ``jac_adj1_`` in the same way. The values are
+the same derivatives, summed in another order.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+# CasADi derives these directions from the Jacobian instead of by its own forward sweeps
+_FROM_JACOBIAN = {"enable_forward": False, "enable_fd": False}
+
+
+def block_map(f: ca.Function, n: int, threads: int, name: str) -> ca.Function:
+    """``f`` mapped over ``n`` columns on ``threads`` threads, named ``name``, with the derivatives of
+    the module doc. Every input of ``f`` is mapped (none is shared by the columns)."""
+    adj = f.reverse(1)
+    reverse = _mapped(adj, n, threads, "adj1_" + name,
+                      dict(_FROM_JACOBIAN, enable_reverse=False, custom_jacobian=_block_jacobian(adj, n, threads, "adj1_" + name)))
+    return _mapped(f, n, threads, name, dict(_FROM_JACOBIAN, custom_jacobian=_block_jacobian(f, n, threads, name),
+                                               cache={"adj1_" + name: reverse}))
+
+
+def _mapped(f: ca.Function, n: int, threads: int, name: str, options: dict) -> ca.Function:
+    """An MX function ``name`` calling ``f.map(n)``, with its inputs' and outputs' names."""
+    inputs = [ca.MX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i) * n) for i in range(f.n_in())]
+    outputs = f.map(n, "thread", threads).call(inputs)
+    return ca.Function(name, inputs, outputs, f.name_in(), f.name_out(), options)
+
+
+def _block_jacobian(f: ca.Function, n: int, threads: int, name: str) -> ca.Function:
+    """``jac_<name>``: the map's Jacobian blocks, each the column blocks' nonzeros on a block diagonal."""
+    jac = f.jacobian()
+    inputs = [ca.MX.sym(jac.name_in(i), jac.size1_in(i), jac.size2_in(i) * n) for i in range(jac.n_in())]
+    blocks = jac.map(n, "thread", threads).call(inputs)
+    outputs = []
+    for k, block in enumerate(blocks):
+        pattern = ca.diagcat(*[jac.sparsity_out(k)] * n)
+        outputs.append(ca.sparsity_cast(block, pattern) if pattern.nnz() else ca.MX(pattern))
+    return ca.Function("jac_" + name, inputs, outputs, jac.name_in(), jac.name_out())
