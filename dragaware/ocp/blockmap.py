@@ -11,39 +11,50 @@ Jacobian blocks side by side, so it is one call of the column Jacobian's map, it
 the block-diagonal pattern; forward directions multiply it (``enable_forward`` off sends CasADi
 that way). The reverse derivative is the map of the column function's own ``adj1_``, and its
 Jacobian (the Hessian's blocks) is the cast map of ``jac_adj1_`` in the same way. The values are
-the same derivatives, summed in another order.
+the same derivatives, summed in another order. CasADi asks for reverse derivatives one direction at
+a time (``max_num_dir``), each the cached ``adj1_``: a reverse sweep of several directions would
+otherwise differentiate the map's own graph, which a lane form (.lanemap) cannot be.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-# CasADi derives these directions from the Jacobian instead of by its own forward sweeps
-_FROM_JACOBIAN = {"enable_forward": False, "enable_fd": False}
+from .lanemap import mapped_call
+
+# CasADi derives forward directions from the Jacobian instead of by its own sweeps, and reverse ones
+# from adj1_, one at a time (module doc)
+_FROM_JACOBIAN = {"enable_forward": False, "enable_fd": False, "max_num_dir": 1}
 
 
-def block_map(f: ca.Function, n: int, threads: int, name: str) -> ca.Function:
+def block_map(f: ca.Function, n: int, threads: int, name: str, lanes: dict | None = None) -> ca.Function:
     """``f`` mapped over ``n`` columns on ``threads`` threads, named ``name``, with the derivatives of
-    the module doc. Every input of ``f`` is mapped (none is shared by the columns)."""
+    the module doc. Every input of ``f`` is mapped (none is shared by the columns). ``lanes``: the lane
+    forms of ``f`` and its derivatives (:func:`.compiled.lane_forms`, ``f`` then its SX function),
+    which evaluate the columns four at a time; else ``f``'s own maps."""
+    lanes = lanes or {}
     adj = f.reverse(1)
-    reverse = _mapped(adj, n, threads, "adj1_" + name,
-                      dict(_FROM_JACOBIAN, enable_reverse=False, custom_jacobian=_block_jacobian(adj, n, threads, "adj1_" + name)))
-    return _mapped(f, n, threads, name, dict(_FROM_JACOBIAN, custom_jacobian=_block_jacobian(f, n, threads, name),
-                                               cache={"adj1_" + name: reverse}))
+    jac_adj = _block_jacobian(adj.jacobian(), lanes.get("jac_adj"), n, threads, "adj1_" + name)
+    reverse = _mapped(adj, lanes.get("adj"), n, threads, "adj1_" + name,
+                      dict(_FROM_JACOBIAN, enable_reverse=False, custom_jacobian=jac_adj))
+    jac = _block_jacobian(f.jacobian(), lanes.get("jac"), n, threads, name)
+    return _mapped(f, lanes.get("f"), n, threads, name, dict(_FROM_JACOBIAN, custom_jacobian=jac,
+                                                             cache={"adj1_" + name: reverse}))
 
 
-def _mapped(f: ca.Function, n: int, threads: int, name: str, options: dict) -> ca.Function:
-    """An MX function ``name`` calling ``f.map(n)``, with its inputs' and outputs' names."""
+def _mapped(f: ca.Function, chunk, n: int, threads: int, name: str, options: dict) -> ca.Function:
+    """An MX function ``name`` calling ``f.map(n)`` (through its lane form ``chunk`` where there is
+    one), with its inputs' and outputs' names."""
     inputs = [ca.MX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i) * n) for i in range(f.n_in())]
-    outputs = f.map(n, "thread", threads).call(inputs)
+    outputs = mapped_call(f, chunk, n, threads, inputs)
     return ca.Function(name, inputs, outputs, f.name_in(), f.name_out(), options)
 
 
-def _block_jacobian(f: ca.Function, n: int, threads: int, name: str) -> ca.Function:
-    """``jac_<name>``: the map's Jacobian blocks, each the column blocks' nonzeros on a block diagonal."""
-    jac = f.jacobian()
+def _block_jacobian(jac: ca.Function, chunk, n: int, threads: int, name: str) -> ca.Function:
+    """``jac_<name>``: the map's Jacobian blocks, each the column blocks' nonzeros on a block diagonal;
+    ``jac`` is the column function's Jacobian, ``chunk`` its lane form or None."""
     inputs = [ca.MX.sym(jac.name_in(i), jac.size1_in(i), jac.size2_in(i) * n) for i in range(jac.n_in())]
-    blocks = jac.map(n, "thread", threads).call(inputs)
+    blocks = mapped_call(jac, chunk, n, threads, inputs)
     outputs = []
     for k, block in enumerate(blocks):
         pattern = ca.diagcat(*[jac.sparsity_out(k)] * n)

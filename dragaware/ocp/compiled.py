@@ -21,6 +21,7 @@ import casadi as ca
 from .. import dynamics
 from ..sim.backends import compiled_path, generated_source
 from ..vehicle import Vehicle
+from .lanemap import chunk_functions
 from .objective import acceleration_function, yaw_function
 
 # -O1: the derivative code of F is about 6 MB of straight-line C; -O1 compiles it in about half a
@@ -49,6 +50,28 @@ def with_derivatives(f: ca.Function, compiled="auto") -> ca.Function:
     return ca.external(f.name(), str(path))
 
 
+def lane_forms(f: ca.Function, compiled="auto") -> dict | None:
+    """The lane forms (.lanemap) of the SX function ``f`` and of the derivatives the OCP's maps take
+    (``f``, ``jac``, ``adj``, ``jac_adj``: f, its Jacobian, its reverse derivative and that one's
+    Jacobian), with ``column``: f itself; ``None`` for ``compiled=False``, or, with a warning, where
+    ``"auto"`` finds no working compiler (the maps then call :func:`with_derivatives`' functions)."""
+    if compiled not in COMPILED:
+        raise ValueError(f"compiled must be one of {COMPILED}")
+    if compiled is False:
+        return None
+    adj = f.reverse(1)
+    try:
+        # f determines its derivatives: its serialisation keys the library
+        chunks = chunk_functions([f, f.jacobian(), adj, adj.jacobian()], f.name() + "_lanes", CFLAGS, key=f.serialize())
+    except RuntimeError as err:
+        if compiled is True:
+            raise
+        warnings.warn(f"{f.name()}'s lane forms not compiled ({err}); the OCP's maps call it a column at a time",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    return dict(zip(("f", "jac", "adj", "jac_adj"), chunks), column=f)
+
+
 def step_with_length(vehicle: Vehicle, substeps: int) -> ca.Function:
     """``ocp_step(x[17], eta_cmd[4], h) -> x_next[17]``: the simulator's integrator
     (:func:`dragaware.dynamics.integrate_held_command`, clipping left out) over an interval of h s."""
@@ -67,6 +90,18 @@ def point_function(vehicle: Vehicle) -> ca.Function:
 def interval_step(vehicle: Vehicle, substeps: int, compiled="auto") -> ca.Function:
     """F for ``vehicle`` with ``substeps`` RK4 sub-steps, compiled (see :func:`with_derivatives`)."""
     return with_derivatives(step_with_length(vehicle, substeps), compiled)
+
+
+@functools.lru_cache(maxsize=8)
+def interval_lanes(vehicle: Vehicle, substeps: int, compiled="auto") -> dict | None:
+    """:func:`lane_forms` of F for ``vehicle`` with ``substeps`` RK4 sub-steps."""
+    return lane_forms(step_with_length(vehicle, substeps), compiled)
+
+
+@functools.lru_cache(maxsize=8)
+def point_lanes(vehicle: Vehicle, compiled="auto") -> dict | None:
+    """:func:`lane_forms` of :func:`point_function` for ``vehicle``."""
+    return lane_forms(point_function(vehicle), compiled)
 
 
 @functools.lru_cache(maxsize=8)

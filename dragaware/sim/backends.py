@@ -93,8 +93,12 @@ def generated_source(*functions: ca.Function) -> str:
         return (Path(tmp) / "gen.c").read_text()
 
 
-def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Path:
+def compiled_path(source, stem: str, cflags: list[str] | None = None, key: str | None = None) -> Path:
     """Compile C source to a shared library in the cache (once per source, flags and CPU); its path.
+
+    ``source``: the C text, or a function returning it, called only when there is something to
+    compile; ``key``: a text that determines the source, hashed in its place (for a source that
+    takes seconds to write, such as the OCP's lane forms).
 
     Beside each library its size and sha256 (``.so.sha256``), written after it: a library that does
     not match them (truncated, emptied, half-copied) is compiled again, never loaded (a truncated
@@ -105,11 +109,15 @@ def compiled_path(source: str, stem: str, cflags: list[str] | None = None) -> Pa
     compiler = shutil.which(os.environ.get("CC", "gcc"))
     if compiler is None:
         raise RuntimeError("no C compiler found (set CC or install gcc)")
-    key = hashlib.sha256("\0".join([source, " ".join(cflags), _cpu_tag(), ca.__version__]).encode()).hexdigest()[:20]
+    if key is None:
+        source = source() if callable(source) else source
+        key = source
+    digest = hashlib.sha256("\0".join([key, " ".join(cflags), _cpu_tag(), ca.__version__]).encode()).hexdigest()[:20]
     folder = _usable_cache()
-    target = folder / f"{stem}_{key}.so"
+    target = folder / f"{stem}_{digest}.so"
     if _intact(target):
         return target
+    source = source() if callable(source) else source
     long_wait = len(source) > ANNOUNCE_SOURCE_BYTES
     if long_wait or not _ANNOUNCED:
         _ANNOUNCED.append(stem)
