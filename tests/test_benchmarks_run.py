@@ -15,6 +15,7 @@ TINY = {  # script (and a label where it runs twice): its smallest arguments
     "integrator_accuracy.py": ["--n", "4"],
     "ocp_command_line.py": ["--quick"],
     "ocp_fatrop.py": ["--quick"],
+    "ocp_solve_time.py": ["--quick"],
     "oracle_agreement.py": ["--n", "2"],
     "planner.py": ["--quick"],
     "planner.py --solvers": ["--solvers", "--n", "2", "--exact-n", "1"],

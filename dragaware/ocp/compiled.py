@@ -8,7 +8,9 @@ function, its reverse and forward derivative, its Jacobian and the Jacobian of i
 derivative are generated as C in one file, compiled with gcc and cached like the simulator
 (:func:`dragaware.sim.backends.compiled_path`), and loaded as a CasADi ``external``, which finds
 those derivatives by their names (``adj1_``, ``fwd1_``, ``jac_``, ``jac_adj1_``). Same values and
-derivatives as the SX functions to rounding (tested).
+derivatives as the SX functions to rounding (tested). The OCP's grid maps call the lane forms of
+the same functions instead (:func:`lane_forms`, .lanemap: four columns per pass), where they
+compile; these externals serve one column at a time.
 """
 
 from __future__ import annotations
