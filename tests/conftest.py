@@ -138,3 +138,19 @@ def small_dataset(tmp_path_factory):
     folder = tmp_path_factory.mktemp("ds") / "d"
     collect(CollectConfig(n=40, seed=4, shard_size=20), folder, progress=False)
     return folder
+
+
+def random_states(rng, n):
+    """n random vehicle states (17, n) of the paper's Crazyflie about hover: positions, velocities,
+    unit quaternions, body rates and rotor speeds spread out."""
+    from dragaware import dynamics
+    from dragaware.vehicle import CRAZYFLIE_PAPER
+
+    X = np.tile(dynamics.hover_state(CRAZYFLIE_PAPER)[:, None], (1, n))
+    X[dynamics.P] += rng.normal(0, 1, (3, n))
+    X[dynamics.V] += rng.normal(0, 2, (3, n))
+    q = rng.normal(0, 1, (4, n))
+    X[dynamics.Q] = q / np.linalg.norm(q, axis=0)
+    X[dynamics.W] += rng.normal(0, 3, (3, n))
+    X[dynamics.ETA] *= rng.uniform(0.6, 1.3, (4, n))
+    return X

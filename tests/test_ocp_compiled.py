@@ -3,21 +3,10 @@
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import random_states
 
-from dragaware import dynamics
 from dragaware.ocp.compiled import grid_point, interval_step, point_function, step_with_length, with_derivatives
 from dragaware.vehicle import CRAZYFLIE_PAPER
-
-
-def _random_states(rng, n):
-    X = np.tile(dynamics.hover_state(CRAZYFLIE_PAPER)[:, None], (1, n))
-    X[dynamics.P] += rng.normal(0, 1, (3, n))
-    X[dynamics.V] += rng.normal(0, 2, (3, n))
-    q = rng.normal(0, 1, (4, n))
-    X[dynamics.Q] = q / np.linalg.norm(q, axis=0)
-    X[dynamics.W] += rng.normal(0, 3, (3, n))
-    X[dynamics.ETA] *= rng.uniform(0.6, 1.3, (4, n))
-    return X
 
 
 def _value_jacobian_hessian(f, args, n_out_rows, rng):
@@ -33,7 +22,7 @@ def _value_jacobian_hessian(f, args, n_out_rows, rng):
 @pytest.mark.parametrize("which", ["step", "point"])
 def test_compiled_equals_sx_with_derivatives(which):
     rng = np.random.default_rng(3)
-    x = _random_states(rng, 1)[:, 0]
+    x = random_states(rng, 1)[:, 0]
     if which == "step":
         sx, compiled = step_with_length(CRAZYFLIE_PAPER, 2), interval_step(CRAZYFLIE_PAPER, 2, True)
         args, rows = [x, CRAZYFLIE_PAPER.hover_rotor_speed * rng.uniform(0.7, 1.3, 4), 0.0098], 17

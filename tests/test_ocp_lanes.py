@@ -4,22 +4,12 @@ same sparsity, and the maps built on them give IPOPT the same derivatives."""
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import random_states
 
-from dragaware import dynamics
 from dragaware.ocp.blockmap import block_map
 from dragaware.ocp.compiled import interval_lanes, point_lanes
 from dragaware.ocp.lanemap import CHUNK, in_parts, mapped_call
 from dragaware.vehicle import CRAZYFLIE_PAPER
-
-
-def _states(rng, n):
-    X = np.tile(dynamics.hover_state(CRAZYFLIE_PAPER)[:, None], (1, n))
-    X[dynamics.P] += rng.normal(0, 1, (3, n))
-    X[dynamics.V] += rng.normal(0, 2, (3, n))
-    q = rng.normal(0, 1, (4, n))
-    X[dynamics.Q] = q / np.linalg.norm(q, axis=0)
-    X[dynamics.W] += rng.normal(0, 3, (3, n))
-    return X
 
 
 def _inputs(f, n, rng):
@@ -30,7 +20,7 @@ def _inputs(f, n, rng):
         shape = (f.size1_in(i), f.size2_in(i) * n)
         name = f.name_in(i)
         if name == "x":
-            args.append(_states(rng, n))
+            args.append(random_states(rng, n))
         elif name == "eta_cmd":
             args.append(CRAZYFLIE_PAPER.hover_rotor_speed * rng.uniform(0.7, 1.3, shape))
         elif name == "h":

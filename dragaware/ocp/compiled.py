@@ -36,20 +36,12 @@ def with_derivatives(f: ca.Function, compiled="auto") -> ca.Function:
     """``f`` as a compiled external with the derivatives above. compiled: ``True`` (compile or raise),
     ``False`` (``f`` itself, CasADi's evaluator) or ``"auto"`` (compile; ``f``, with a warning, when
     there is no working compiler)."""
-    if compiled not in COMPILED:
-        raise ValueError(f"compiled must be one of {COMPILED}")
-    if compiled is False:
-        return f
-    adj = f.reverse(1)
-    try:
+    def build():
+        adj = f.reverse(1)
         path = compiled_path(generated_source(f, adj, f.forward(1), f.jacobian(), adj.jacobian()), f.name(), CFLAGS)
-    except RuntimeError as err:
-        if compiled is True:
-            raise
-        warnings.warn(f"{f.name()} not compiled ({err}); using CasADi's evaluator, several times slower",
-                      RuntimeWarning, stacklevel=2)
-        return f
-    return ca.external(f.name(), str(path))
+        return ca.external(f.name(), str(path))
+
+    return _compiled_or(compiled, build, f, f"{f.name()} not compiled ({{err}}); using CasADi's evaluator, several times slower")
 
 
 def lane_forms(f: ca.Function, compiled="auto") -> dict | None:
@@ -57,21 +49,30 @@ def lane_forms(f: ca.Function, compiled="auto") -> dict | None:
     (``f``, ``jac``, ``adj``, ``jac_adj``: f, its Jacobian, its reverse derivative and that one's
     Jacobian), with ``column``: f itself; ``None`` for ``compiled=False``, or, with a warning, where
     ``"auto"`` finds no working compiler (the maps then call :func:`with_derivatives`' functions)."""
+    def build():
+        adj = f.reverse(1)
+        # f determines its derivatives: its serialisation keys the library
+        chunks = chunk_functions([f, f.jacobian(), adj, adj.jacobian()], f.name() + "_lanes", CFLAGS, key=f.serialize())
+        return dict(zip(("f", "jac", "adj", "jac_adj"), chunks), column=f)
+
+    return _compiled_or(compiled, build, None,
+                        f"{f.name()}'s lane forms not compiled ({{err}}); the OCP's maps call it a column at a time")
+
+
+def _compiled_or(compiled, build, fallback, warning: str):
+    """``build()`` for ``compiled`` True or ``"auto"``; ``fallback`` for False, and for ``"auto"`` with
+    ``warning`` (its ``{err}`` the reason) where ``build`` finds no working compiler (RuntimeError)."""
     if compiled not in COMPILED:
         raise ValueError(f"compiled must be one of {COMPILED}")
     if compiled is False:
-        return None
-    adj = f.reverse(1)
+        return fallback
     try:
-        # f determines its derivatives: its serialisation keys the library
-        chunks = chunk_functions([f, f.jacobian(), adj, adj.jacobian()], f.name() + "_lanes", CFLAGS, key=f.serialize())
+        return build()
     except RuntimeError as err:
         if compiled is True:
             raise
-        warnings.warn(f"{f.name()}'s lane forms not compiled ({err}); the OCP's maps call it a column at a time",
-                      RuntimeWarning, stacklevel=2)
-        return None
-    return dict(zip(("f", "jac", "adj", "jac_adj"), chunks), column=f)
+        warnings.warn(warning.format(err=err), RuntimeWarning, stacklevel=3)
+        return fallback
 
 
 def step_with_length(vehicle: Vehicle, substeps: int) -> ca.Function:
