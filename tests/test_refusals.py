@@ -205,7 +205,9 @@ def test_a_second_collect_into_a_folder_is_refused_at_once(tmp_path):
     t = threading.Thread(target=first)
     t.start()
     deadline = time.time() + 30
-    while not (folder / ".collect.lock").exists() and time.time() < deadline:
+    lock = folder / ".collect.lock"
+    # the first collect names itself in the lock just after taking it: wait for the name, not only the file
+    while not (lock.exists() and lock.read_text().startswith("process")) and time.time() < deadline:
         time.sleep(0.01)
     t0 = time.perf_counter()
     with pytest.raises(da.InputError, match="being collected into by process"):
