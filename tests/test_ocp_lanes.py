@@ -7,7 +7,7 @@ import pytest
 from conftest import random_states
 
 from dragaware.ocp.blockmap import block_map
-from dragaware.ocp.compiled import interval_lanes, point_lanes
+from dragaware.ocp.compiled import interval_parts, point_parts
 from dragaware.ocp.lanemap import CHUNK, in_parts, mapped_call
 from dragaware.vehicle import CRAZYFLIE_PAPER
 
@@ -31,16 +31,13 @@ def _inputs(f, n, rng):
 
 
 @pytest.fixture(scope="module", params=["point", "step"])
-def lanes(request):
-    forms = point_lanes(CRAZYFLIE_PAPER, True) if request.param == "point" else interval_lanes(CRAZYFLIE_PAPER, 2, True)
-    f = forms["column"]
-    adj = f.reverse(1)
-    return forms, {"f": f, "jac": f.jacobian(), "adj": adj, "jac_adj": adj.jacobian()}
+def parts(request):
+    return point_parts(CRAZYFLIE_PAPER, True) if request.param == "point" else interval_parts(CRAZYFLIE_PAPER, 2, True)
 
 
 @pytest.mark.parametrize("n", [CHUNK, 7])
-def test_lane_maps_equal_the_column_maps_with_their_sparsity(lanes, n):
-    forms, columns = lanes
+def test_lane_maps_equal_the_column_maps_with_their_sparsity(parts, n):
+    columns, forms = parts
     rng = np.random.default_rng(11)
     for key, g in columns.items():
         chunk = forms[key]
@@ -56,16 +53,16 @@ def test_lane_maps_equal_the_column_maps_with_their_sparsity(lanes, n):
             assert np.allclose(v, w, rtol=1e-13, atol=1e-13 * max(1.0, np.abs(w).max())), key
 
 
-def test_a_map_on_lanes_gives_the_same_jacobian_and_hessian(lanes):
-    forms, columns = lanes
+def test_a_map_on_lanes_gives_the_same_jacobian_and_hessian(parts):
+    columns, forms = parts
     f, n = columns["f"], 6
     rng = np.random.default_rng(12)
     args = _inputs(f, n, rng)
     syms = [ca.MX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i) * n) for i in range(f.n_in())]
     w = ca.vertcat(*[ca.vec(s) for s in syms])
     results = []
-    for lane_forms in (None, forms):
-        out = ca.vertcat(*[ca.vec(y) for y in block_map(f, n, 2, "test_map", lane_forms).call(syms)])
+    for chunks in (None, forms):
+        out = ca.vertcat(*[ca.vec(y) for y in block_map(columns, n, 2, "test_map", chunks).call(syms)])
         lam = ca.DM(np.random.default_rng(13).normal(size=out.shape))
         g = ca.Function("g", syms, [out, ca.jacobian(out, w), ca.hessian(ca.dot(lam, out), w)[0]])
         results.append(g.call(args))

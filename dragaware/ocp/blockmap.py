@@ -5,7 +5,7 @@ The OCP evaluates two small functions at every grid column (the interval map and
 acceleration and yaw, .compiled) as a CasADi ``map``. IPOPT's constraint Jacobian and Lagrangian
 Hessian are then derived by CasADi's graph AD, which pushes every colour of the sparse Jacobian
 through the map as one forward direction, and one call of the column function's ``fwd1_`` per
-direction and column: 29 directions of the interval map cost about ten times its Jacobian. Here
+direction and column: many times the cost of its Jacobian (figures in benchmarks/README.md). Here
 the map's Jacobian is a block-diagonal matrix whose nonzeros are, in the same order, the per-column
 Jacobian blocks side by side, so it is one call of the column Jacobian's map, its nonzeros cast to
 the block-diagonal pattern; forward directions multiply it (``enable_forward`` off sends CasADi
@@ -27,19 +27,19 @@ from .lanemap import mapped_call
 _FROM_JACOBIAN = {"enable_forward": False, "enable_fd": False, "max_num_dir": 1}
 
 
-def block_map(f: ca.Function, n: int, threads: int, name: str, lanes: dict | None = None) -> ca.Function:
-    """``f`` mapped over ``n`` columns on ``threads`` threads, named ``name``, with the derivatives of
-    the module doc. Every input of ``f`` is mapped (none is shared by the columns). ``lanes``: the lane
-    forms of ``f`` and its derivatives (:func:`.compiled.lane_forms`, ``f`` then its SX function),
-    which evaluate the columns four at a time; else ``f``'s own maps."""
-    lanes = lanes or {}
-    adj = f.reverse(1)
-    jac_adj = _block_jacobian(adj.jacobian(), lanes.get("jac_adj"), n, threads, "adj1_" + name)
-    reverse = _mapped(adj, lanes.get("adj"), n, threads, "adj1_" + name,
+def block_map(columns: dict, n: int, threads: int, name: str, chunks: dict | None = None) -> ca.Function:
+    """A column function mapped over ``n`` columns on ``threads`` threads, named ``name``, with the
+    derivatives of the module doc. ``columns``: the function and the derivatives the map takes
+    (:func:`.compiled.column_functions`); every input is mapped (none is shared by the columns).
+    ``chunks``: their lane forms by the same keys (:func:`.compiled.map_parts`), which evaluate the
+    columns four at a time; else the functions' own maps."""
+    chunks = chunks or {}
+    jac_adj = _block_jacobian(columns["jac_adj"], chunks.get("jac_adj"), n, threads, "adj1_" + name)
+    reverse = _mapped(columns["adj"], chunks.get("adj"), n, threads, "adj1_" + name,
                       dict(_FROM_JACOBIAN, enable_reverse=False, custom_jacobian=jac_adj))
-    jac = _block_jacobian(f.jacobian(), lanes.get("jac"), n, threads, name)
-    return _mapped(f, lanes.get("f"), n, threads, name, dict(_FROM_JACOBIAN, custom_jacobian=jac,
-                                                             cache={"adj1_" + name: reverse}))
+    jac = _block_jacobian(columns["jac"], chunks.get("jac"), n, threads, name)
+    return _mapped(columns["f"], chunks.get("f"), n, threads, name, dict(_FROM_JACOBIAN, custom_jacobian=jac,
+                                                                         cache={"adj1_" + name: reverse}))
 
 
 def _mapped(f: ca.Function, chunk, n: int, threads: int, name: str, options: dict) -> ca.Function:

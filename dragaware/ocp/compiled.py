@@ -9,7 +9,7 @@ derivative are generated as C in one file, compiled with gcc and cached like the
 (:func:`dragaware.sim.backends.compiled_path`), and loaded as a CasADi ``external``, which finds
 those derivatives by their names (``adj1_``, ``fwd1_``, ``jac_``, ``jac_adj1_``). Same values and
 derivatives as the SX functions to rounding (tested). The OCP's grid maps call the lane forms of
-the same functions instead (:func:`lane_forms`, .lanemap: four columns per pass), where they
+the same functions instead (:func:`map_parts`, .lanemap: four columns per pass), where they
 compile; these externals serve one column at a time.
 """
 
@@ -44,19 +44,27 @@ def with_derivatives(f: ca.Function, compiled="auto") -> ca.Function:
     return _compiled_or(compiled, build, f, f"{f.name()} not compiled ({{err}}); using CasADi's evaluator, several times slower")
 
 
-def lane_forms(f: ca.Function, compiled="auto") -> dict | None:
-    """The lane forms (.lanemap) of the SX function ``f`` and of the derivatives the OCP's maps take
-    (``f``, ``jac``, ``adj``, ``jac_adj``: f, its Jacobian, its reverse derivative and that one's
-    Jacobian), with ``column``: f itself; ``None`` for ``compiled=False``, or, with a warning, where
-    ``"auto"`` finds no working compiler (the maps then call :func:`with_derivatives`' functions)."""
-    def build():
-        adj = f.reverse(1)
-        # f determines its derivatives: its serialisation keys the library
-        chunks = chunk_functions([f, f.jacobian(), adj, adj.jacobian()], f.name() + "_lanes", CFLAGS, key=f.serialize())
-        return dict(zip(("f", "jac", "adj", "jac_adj"), chunks), column=f)
+def column_functions(f: ca.Function) -> dict:
+    """What the OCP's grid maps take of a column function ``f`` (.blockmap): ``f``, its Jacobian
+    ``jac``, its reverse derivative ``adj`` and that one's Jacobian ``jac_adj``."""
+    adj = f.reverse(1)
+    return {"f": f, "jac": f.jacobian(), "adj": adj, "jac_adj": adj.jacobian()}
 
-    return _compiled_or(compiled, build, None,
-                        f"{f.name()}'s lane forms not compiled ({{err}}); the OCP's maps call it a column at a time")
+
+def map_parts(f: ca.Function, compiled="auto") -> tuple[dict, dict | None]:
+    """(columns, lane forms) of the SX function ``f`` for the OCP's grid maps: its
+    :func:`column_functions` and their lane forms (.lanemap) by the same keys; for
+    ``compiled=False``, or, with a warning, where ``"auto"`` finds no working compiler, the column
+    functions of :func:`with_derivatives` and no lane forms."""
+    def build():
+        columns = column_functions(f)
+        # f determines its derivatives: its serialisation keys the library
+        chunks = chunk_functions(list(columns.values()), f.name() + "_lanes", CFLAGS, key=f.serialize())
+        return columns, dict(zip(columns, chunks))
+
+    parts = _compiled_or(compiled, build, None,
+                         f"{f.name()}'s lane forms not compiled ({{err}}); the OCP's maps call it a column at a time")
+    return parts if parts is not None else (column_functions(with_derivatives(f, compiled)), None)
 
 
 def _compiled_or(compiled, build, fallback, warning: str):
@@ -96,15 +104,16 @@ def interval_step(vehicle: Vehicle, substeps: int, compiled="auto") -> ca.Functi
 
 
 @functools.lru_cache(maxsize=8)
-def interval_lanes(vehicle: Vehicle, substeps: int, compiled="auto") -> dict | None:
-    """:func:`lane_forms` of F for ``vehicle`` with ``substeps`` RK4 sub-steps."""
-    return lane_forms(step_with_length(vehicle, substeps), compiled)
+def interval_parts(vehicle: Vehicle, substeps: int, compiled="auto") -> tuple[dict, dict | None]:
+    """:func:`map_parts` of F for ``vehicle`` with ``substeps`` RK4 sub-steps (kept, so that every
+    solve's maps reuse the same column functions)."""
+    return map_parts(step_with_length(vehicle, substeps), compiled)
 
 
 @functools.lru_cache(maxsize=8)
-def point_lanes(vehicle: Vehicle, compiled="auto") -> dict | None:
-    """:func:`lane_forms` of :func:`point_function` for ``vehicle``."""
-    return lane_forms(point_function(vehicle), compiled)
+def point_parts(vehicle: Vehicle, compiled="auto") -> tuple[dict, dict | None]:
+    """:func:`map_parts` of :func:`point_function` for ``vehicle``."""
+    return map_parts(point_function(vehicle), compiled)
 
 
 @functools.lru_cache(maxsize=8)

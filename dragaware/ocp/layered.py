@@ -51,7 +51,7 @@ from ..keyframes import validate_keyframes
 from ..planners.minsnap import minsnap_coefficients
 from ..vehicle import Vehicle, get_vehicle
 from .blockmap import block_map
-from .compiled import grid_point, point_lanes
+from .compiled import grid_point, point_parts
 from .grid import KeyframeGrid, keyframe_grid
 from .guess import guess_reference, initial_guess
 from .objective import effort_term, paper_objective, trajectory_cost_terms
@@ -89,9 +89,8 @@ def time_weights(grid: KeyframeGrid) -> np.ndarray:
 
 def state_trajectory(tr, compiled="auto"):
     """y(x) (10, N+1) of the transcription's states: p, v, the model's acceleration, the Hopf yaw."""
-    lanes = point_lanes(tr.vehicle, compiled)
-    f = lanes["column"] if lanes else grid_point(tr.vehicle, compiled)
-    a, yaw = block_map(f, tr.grid.N + 1, THREADS, "ocp_points", lanes)(tr.X)
+    columns, chunks = point_parts(tr.vehicle, compiled)
+    a, yaw = block_map(columns, tr.grid.N + 1, THREADS, "ocp_points", chunks)(tr.X)
     return ca.vertcat(tr.X[dynamics.P, :], tr.X[dynamics.V, :], a, yaw)
 
 

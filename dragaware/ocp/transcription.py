@@ -27,7 +27,7 @@ from ..sim.backends import single_threaded_blas
 from ..sim.closed_loop import PAPER_CLOSED_LOOP
 from .grid import KeyframeGrid
 from .blockmap import block_map
-from .compiled import interval_lanes, interval_step
+from .compiled import interval_parts
 
 # RK4 sub-steps per 10 ms interval. The simulator takes 2; the OCPs, the ground truth, take 3, whose
 # velocity defect against RotorPy's tight RK45 is within the ground truth's bar where 2 is not
@@ -87,8 +87,8 @@ def multiple_shooting(vehicle: Vehicle, grid: KeyframeGrid, substeps: int = SUBS
     Us = opti.variable(4, N)
     X = ca.repmat(ca.DM(x_scale), 1, N + 1) * Xs
     U = u_scale * Us
-    lanes = interval_lanes(vehicle, substeps, compiled)
-    step = block_map(lanes["column"] if lanes else interval_step(vehicle, substeps, compiled), N, THREADS, "ocp_steps", lanes)
+    columns, chunks = interval_parts(vehicle, substeps, compiled)
+    step = block_map(columns, N, THREADS, "ocp_steps", chunks)
     defect = step(X[:, :N], U, ca.DM(grid.h).T) - X[:, 1:]
     opti.subject_to(ca.vec(defect * ca.repmat(ca.DM(1.0 / x_scale), 1, N)) == 0)
     opti.subject_to(opti.bounded(vehicle.rotor_speed_min / u_scale, Us, vehicle.rotor_speed_max / u_scale))
